@@ -1,0 +1,1 @@
+"""quadlink controller side: the paper's hybrid laws, references, allocation and metrics."""

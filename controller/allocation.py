@@ -1,0 +1,69 @@
+"""Allocation: U1..U4 to rotor speeds through the inverse of Eq. 2, with a saturation policy. Pure.
+
+Policy (stated once, here): rotor speeds must lie in [omega_min, omega_max]. Each rotor's w_i^2 is
+the sum of a thrust part (U1), a roll/pitch part (U2, U3) and a yaw part (U4), as in
+sitl.mixing.rotor_speeds_squared. Priority: roll/pitch first, then thrust, then yaw.
+1. Roll/pitch is kept whole if the rotor range can hold its spread at all; otherwise it is scaled
+   down (direction kept) until it fits.
+2. Thrust is then moved, by as little as possible, so that thrust plus roll/pitch fits.
+3. Yaw gets the largest scale in [0, 1] that still fits.
+This is the order of PX4's sequential desaturation (ControlAllocationSequentialDesaturation:
+roll/pitch, then thrust, then yaw). Thrust before roll/pitch was tried and rejected: when the
+thrust demand reaches the limit it leaves no differential thrust, attitude control is lost and
+the paper's spiral crashes within 3 s (measured with this project's runner). Yaw goes last: its
+authority is the weakest (kb << kt) and losing it does not tip the vehicle.
+"""
+
+from __future__ import annotations
+
+from math import sqrt
+from typing import NamedTuple
+
+from sitl.params import Rotors, Table1
+
+
+class Allocation(NamedTuple):
+    """Rotor speeds [rad/s] and the fraction kept of each part (1.0 = delivered as asked)."""
+
+    w: tuple[float, float, float, float]
+    thrust_scale: float  # U1 delivered / U1 asked
+    rp_scale: float  # roll/pitch part kept
+    yaw_scale: float  # yaw part kept
+
+    @property
+    def saturated(self) -> bool:
+        """Any input was not delivered as asked."""
+        return self.thrust_scale != 1.0 or self.rp_scale != 1.0 or self.yaw_scale != 1.0
+
+
+def _max_scale(base: tuple[float, ...], part: tuple[float, ...], lo: float, hi: float) -> float:
+    """Largest s in [0, 1] with lo <= base_i + s part_i <= hi for all i (base itself feasible)."""
+    s = 1.0
+    for b, q in zip(base, part, strict=True):
+        if q > 0.0 and b + q > hi:
+            s = min(s, (hi - b) / q)
+        elif q < 0.0 and b + q < lo:
+            s = min(s, (lo - b) / q)
+    return max(0.0, s)
+
+
+def allocate(U1: float, U2: float, U3: float, U4: float, p: Table1, r: Rotors) -> Allocation:
+    """Rotor speeds for (U1 [N], U2 [N], U3 [N], U4 [N m]) under the policy of the module."""
+    lo, hi = r.omega_min**2, r.omega_max**2
+    T_asked = U1 / (4.0 * p.kt)
+    ru, qu, yu = U2 / (2.0 * p.kt), U3 / (2.0 * p.kt), U4 / (4.0 * p.kb)
+    # Roll/pitch part of w^2 is (ru, -qu, -ru, qu), yaw part (-yu, yu, -yu, yu): the inverse of
+    # Eq. 2 split as in sitl.mixing.rotor_speeds_squared. Written out: this runs every period.
+    spread = 2.0 * max(abs(ru), abs(qu))
+    rp_scale = 1.0 if spread <= hi - lo else (hi - lo) / spread
+    ru, qu = rp_scale * ru, rp_scale * qu
+    rp = (ru, -qu, -ru, qu)
+    # The thrust range that keeps every rotor in range with the roll/pitch part.
+    m = max(abs(ru), abs(qu))
+    T = min(hi - m, max(lo + m, T_asked))
+    thrust_scale = 1.0 if T_asked == T else (T / T_asked if T_asked > 0.0 else 0.0)
+    base = (T + rp[0], T + rp[1], T + rp[2], T + rp[3])
+    yaw = (-yu, yu, -yu, yu)
+    yaw_scale = _max_scale(base, yaw, lo, hi)
+    w = tuple(sqrt(min(hi, max(lo, b + yaw_scale * q))) for b, q in zip(base, yaw, strict=True))
+    return Allocation(w, thrust_scale, rp_scale, yaw_scale)  # type: ignore[arg-type]

@@ -1,0 +1,384 @@
+"""The paper's hybrid laws, corrected per shared/paper-notes.md items 5-9. Pure.
+
+Position: Theorem 1 (altitude SMC, U1), Theorems 2-3 (adaptive SMC for x and y, v1 and v2).
+Attitude references: paper-notes 7 (inverting the translational model). Attitude: the
+Lyapunov-based laws of Eqs. 27, 30, 31 (U2, U3, U4). Each law sits beside its Lyapunov function.
+Frame and units as sitl.dynamics: z up, ZYX Euler angles, SI.
+
+Symbol        Code              Meaning                                            Unit
+e1, e2        e1, e2            x error and its rate (Eq. 11)                      m, m/s
+e3, e4        e3, e4            y error and its rate (Eq. 17)                      m, m/s
+e5, e6        e5, e6            z error and its rate (Eq. 5)                       m, m/s
+e7..e12       e7..e12           phi, theta, psi errors and rates (Eqs. 23, 28, 29) rad, rad/s
+sigma1..3     sigma1..3         sliding surfaces (Eqs. 12, 18, 6)                  m/s
+xi1, xi2      xi1, xi2          adaptive estimates (paper-notes 6)                 m/s^2
+v1, v2        v1, v2            commanded thrust acceleration along x, y           m/s^2
+a_z           a_z               Theorem 1's bracket: commanded vertical thrust acc m/s^2
+
+The attitude references (paper-notes 7) need phi_d, theta_d and two derivatives. Choice made
+here: phi_d = phi_ff + delta_f. phi_ff is the attitude that the reference itself asks for (its
+acceleration plus the drag and gravity the model knows), differentiated exactly with its jerk and
+snap (differential flatness, no lag); delta_f is the remainder phi_c - phi_ff (the feedback of the
+sliding-mode laws, with its switching) through a critically damped third-order filter of
+bandwidth wn, exactly discretised, which also supplies its two derivatives. With
+attitude_feedforward off, phi_ff = 0 and the filter carries all of phi_c.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from math import atan2, cos, exp, hypot, radians, sin, tan
+from typing import NamedTuple
+
+import numpy as np
+from scipy.linalg import expm
+
+from controller.params import Table2
+from controller.references import Ref
+from sitl.params import Table1
+
+Jet = tuple[float, float, float]  # (f, f_dot, f_ddot)
+
+
+# ---------------------------------------------------------------- switching (paper-notes 9)
+def switch(sigma: float, k: Table2) -> float:
+    """sign(sigma) (the paper's form) or sat(sigma / boundary_layer) (paper-notes 9)."""
+    if k.switching == "sign":
+        return (sigma > 0.0) - (sigma < 0.0)
+    u = sigma / k.boundary_layer
+    return 1.0 if u > 1.0 else -1.0 if u < -1.0 else u
+
+
+# ---------------------------------------------------------------- Theorem 1: altitude
+def altitude_law(
+    z1: float, z2: float, rz: tuple[float, ...], phi: float, theta: float, p: Table1, k: Table2
+) -> tuple[float, float, float]:
+    """Theorem 1, corrected per paper-notes 5: returns (U1 [N], sigma3 [m/s], a_z [m/s^2]).
+
+    e5 = z1 - z1d, e6 = z2 - z1d_dot                                      (Eq. 5)
+    sigma3 = lambda3 e5 + e6                                              (Eq. 6)
+    a_z = g + k3/m z2 - lambda3 e6 + z1d_ddot - M3 sign(sigma3)          (note 5: z1d_ddot)
+    U1 = m a_z / (cos phi cos theta), the cosine product floored at cos(tilt_max)
+    Closed loop: sigma3_dot = -M3 sign(sigma3) + d3. a_z is floored at a_z_min (note 7).
+    """
+    e5 = z1 - rz[0]
+    e6 = z2 - rz[1]
+    sigma3 = k.lambda3 * e5 + e6
+    a_z = p.g + p.k3 / p.m * z2 - k.lambda3 * e6 + rz[2] - k.M3 * switch(sigma3, k)
+    a_z = max(a_z, k.a_z_min)
+    cc = max(cos(phi) * cos(theta), cos(radians(k.tilt_max_deg)))
+    return p.m * a_z / cc, sigma3, a_z
+
+
+def V3(sigma3: float) -> float:
+    """Eq. 7: V3 = sigma3^2 / 2. Along the loop V3_dot <= -(M3 - D3) |sigma3| (Eq. 8)."""
+    return 0.5 * sigma3 * sigma3
+
+
+def reaching_time_bound(sigma_0: float, M: float, D: float) -> float:
+    """After Eq. 8: t_r <= |sigma(0)| / (M - D)  [s], for M > D."""
+    return abs(sigma_0) / (M - D)
+
+
+# ---------------------------------------------------------------- Theorems 2 and 3: x and y
+def position_law(
+    q1: float,
+    q2: float,
+    rq: tuple[float, ...],
+    xi: float,
+    k_over_m: float,
+    lam: float,
+    M: float,
+    gamma: float,
+    dt: float,
+    k: Table2,
+) -> tuple[float, float, float]:
+    """Theorem 2 (x: e1, e2, sigma1, xi1) or 3 (y: e3, e4, sigma2, xi2), as read in paper-notes 6.
+
+    Returns (v [m/s^2], sigma [m/s], xi at t + dt [m/s^2]).
+        e = q1 - q1d, e_dot = q2 - q1d_dot, sigma = lam e + e_dot           (Eqs. 11, 12)
+        v = q1d_ddot - lam e_dot + k/m q2 - xi - M sign(sigma)            (note 6)
+        xi_dot = sigma - gamma xi                                          (note 6)
+    If the thrust delivers v, sigma_dot = -M sign(sigma) + d - xi and V = (sigma^2 + xi^2)/2 has
+    V_dot = -M|sigma| + d sigma - gamma xi^2. xi is integrated exactly for sigma held over dt.
+    """
+    e = q1 - rq[0]
+    e_dot = q2 - rq[1]
+    sigma = lam * e + e_dot
+    v = rq[2] - lam * e_dot + k_over_m * q2 - xi - M * switch(sigma, k)
+    if gamma > 0.0:
+        a = exp(-gamma * dt)
+        xi_next = xi * a + sigma * (1.0 - a) / gamma
+    else:
+        xi_next = xi + sigma * dt
+    return v, sigma, xi_next
+
+
+def V1(sigma: float, xi: float) -> float:
+    """Proof 2: V1 = (sigma1^2 + xi1^2) / 2 (V2 likewise for y)."""
+    return 0.5 * (sigma * sigma + xi * xi)
+
+
+def V1_dot(sigma: float, xi: float, d: float, M: float, gamma: float, k: Table2) -> float:
+    """Proof 2 closed form: V1_dot = sigma (-M sign(sigma) + d - xi) + xi (sigma - gamma xi)."""
+    return sigma * (-M * switch(sigma, k) + d - xi) + xi * (sigma - gamma * xi)
+
+
+# ---------------------------------------------------------------- paper-notes 7: attitude refs
+def limit_tilt(a_x: float, a_y: float, a_z: float, tilt_max: float) -> tuple[float, float]:
+    """Scale the horizontal demand so atan(|a_h| / a_z) <= tilt_max, keeping its direction."""
+    a_h = hypot(a_x, a_y)
+    a_h_max = a_z * tan(tilt_max)
+    if a_h > a_h_max:
+        s = a_h_max / a_h
+        return a_x * s, a_y * s
+    return a_x, a_y
+
+
+def attitude_from_acceleration(
+    a_x: float, a_y: float, a_z: float, psi: float
+) -> tuple[float, float]:
+    """paper-notes 7: (phi_d, theta_d) [rad] at which thrust m a_z / (cos phi cos theta) gives
+    the accelerations (a_x, a_y, a_z) through Eq. 1's x, y, z rows at yaw psi.
+
+        theta_d = atan2(a_x cos psi + a_y sin psi, a_z)
+        phi_d   = atan2((a_x sin psi - a_y cos psi) cos theta_d, a_z)
+    """
+    theta_d = atan2(a_x * cos(psi) + a_y * sin(psi), a_z)
+    phi_d = atan2((a_x * sin(psi) - a_y * cos(psi)) * cos(theta_d), a_z)
+    return phi_d, theta_d
+
+
+def _add(a: Jet, b: Jet, sign: float = 1.0) -> Jet:
+    return (a[0] + sign * b[0], a[1] + sign * b[1], a[2] + sign * b[2])
+
+
+def _mul(a: Jet, b: Jet) -> Jet:
+    return (a[0] * b[0], a[1] * b[0] + a[0] * b[1], a[2] * b[0] + 2.0 * a[1] * b[1] + a[0] * b[2])
+
+
+def _cos(a: Jet) -> Jet:
+    c, s = cos(a[0]), sin(a[0])
+    return (c, -s * a[1], -c * a[1] * a[1] - s * a[2])
+
+
+def _sin(a: Jet) -> Jet:
+    c, s = cos(a[0]), sin(a[0])
+    return (s, c * a[1], -s * a[1] * a[1] + c * a[2])
+
+
+def _atan2(n: Jet, d: Jet) -> Jet:
+    r2 = n[0] * n[0] + d[0] * d[0]
+    num = d[0] * n[1] - n[0] * d[1]  # (atan2)' = (d n' - n d') / r2
+    num_dot = d[0] * n[2] - n[0] * d[2]
+    r2_dot = 2.0 * (n[0] * n[1] + d[0] * d[1])
+    return (atan2(n[0], d[0]), num / r2, (num_dot * r2 - num * r2_dot) / (r2 * r2))
+
+
+def attitude_feedforward(ref: Ref, p: Table1) -> tuple[Jet, Jet]:
+    """(phi_ff, theta_ff) with two exact derivatives: paper-notes 7 applied to the reference.
+
+    a = (x1d_ddot + k1/m x1d_dot, y1d_ddot + k2/m y1d_dot, z1d_ddot + g + k3/m z1d_dot), the
+    thrust acceleration the model needs to fly the reference; its derivatives use jerk and snap.
+    """
+    rx, ry, rz, rpsi = ref
+    k1, k2, k3 = p.k1 / p.m, p.k2 / p.m, p.k3 / p.m
+    ax = (rx[2] + k1 * rx[1], rx[3] + k1 * rx[2], rx[4] + k1 * rx[3])
+    ay = (ry[2] + k2 * ry[1], ry[3] + k2 * ry[2], ry[4] + k2 * ry[3])
+    az = (rz[2] + p.g + k3 * rz[1], rz[3] + k3 * rz[2], rz[4] + k3 * rz[3])
+    cpsi, spsi = _cos(rpsi), _sin(rpsi)
+    theta = _atan2(_add(_mul(ax, cpsi), _mul(ay, spsi)), az)
+    phi = _atan2(_mul(_add(_mul(ax, spsi), _mul(ay, cpsi), -1.0), _cos(theta)), az)
+    return phi, theta
+
+
+@lru_cache(maxsize=16)
+def command_filter(wn: float, dt: float) -> tuple[tuple[tuple[float, ...], ...], tuple[float, ...]]:
+    """Exact ZOH discretisation (Ad, Bd) of y''' = wn^3 (u - y) - 3 wn^2 y' - 3 wn y''.
+
+    The critically damped third-order filter wn^3 / (s + wn)^3; state (y, y_dot, y_ddot).
+    """
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [-(wn**3), -3.0 * wn**2, -3.0 * wn]])
+    B = np.array([0.0, 0.0, wn**3])
+    M = np.zeros((4, 4))
+    M[:3, :3], M[:3, 3] = A, B
+    E = expm(M * dt)
+    return tuple(map(tuple, E[:3, :3].tolist())), tuple(E[:3, 3].tolist())
+
+
+def filter_step(x: Jet, u: float, wn: float, dt: float) -> Jet:
+    """The command filter's state after dt with input u held."""
+    (a, b, c), B = command_filter(wn, dt)
+    return (
+        a[0] * x[0] + a[1] * x[1] + a[2] * x[2] + B[0] * u,
+        b[0] * x[0] + b[1] * x[1] + b[2] * x[2] + B[1] * u,
+        c[0] * x[0] + c[1] * x[1] + c[2] * x[2] + B[2] * u,
+    )
+
+
+# ---------------------------------------------------------------- Eqs. 27, 30, 31: attitude
+def wrap_pi(a: float) -> float:
+    """a wrapped to (-pi, pi]: the yaw error turns the short way (a choice the paper leaves)."""
+    return atan2(sin(a), cos(a))
+
+
+def attitude_laws(
+    s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_d: Jet, w_r: float, p: Table1, k: Table2
+) -> tuple[float, float, float, float, float, float]:
+    """Eqs. 27, 30, 31, corrected per paper-notes 2-4 and 8: returns (U2, U3, U4 [N m],
+    e7, e9, e11 [rad]).
+
+    e7 = phi - phi_d, e8 = phi_dot - phi_d_dot (Eq. 23); e9, e10 and e11, e12 likewise (Eqs. 28,
+    29). Each law cancels its row of Eq. 1 and leaves e_ddot + kd e_dot + kp e = 0, so with
+    V4 = (kp e7^2 + e8^2) / 2, V4_dot = -kd e8^2 (paper-notes 8: the paper prints +e8^2).
+    """
+    _, _, _, phi, theta, psi, _, _, _, phi2, theta2, psi2 = s
+    Ix, Iy, Iz, Jr, l = p.Ix, p.Iy, p.Iz, p.Jr, p.l
+    e7, e8 = phi - phi_d[0], phi2 - phi_d[1]
+    e9, e10 = theta - theta_d[0], theta2 - theta_d[1]
+    e11, e12 = wrap_pi(psi - psi_d[0]), psi2 - psi_d[1]
+    U2 = (
+        Ix
+        / l
+        * (
+            -k.kp_phi * e7
+            - theta2 * psi2 * (Iy - Iz) / Ix
+            - Jr / Ix * theta2 * w_r  # paper-notes 2
+            + l * p.k4 / Ix * phi2
+            - k.kd_phi * e8
+            + phi_d[2]
+        )
+    )
+    U3 = (
+        Iy
+        / l
+        * (  # paper-notes 8: Iy / l, not l_y / l
+            -k.kp_theta * e9
+            - phi2 * psi2 * (Iz - Ix) / Iy  # paper-notes 3
+            + Jr / Iy * phi2 * w_r  # paper-notes 2
+            + l * p.k5 / Iy * theta2  # paper-notes 4
+            - k.kd_theta * e10
+            + theta_d[2]
+        )
+    )
+    U4 = (
+        Iz
+        / p.C
+        * (  # paper-notes 8: Iz / C, not l_z / c
+            -k.kp_psi * e11
+            - phi2 * theta2 * (Ix - Iy) / Iz
+            + l * p.k6 / Iz * psi2  # paper-notes 8: + cancels the drag (printed -)
+            - k.kd_psi * e12
+            + psi_d[2]
+        )
+    )
+    return U2, U3, U4, e7, e9, e11
+
+
+def V4(e: float, e_dot: float, kp: float) -> float:
+    """Eq. 25 with the attitude gains: V4 = (kp e^2 + e_dot^2) / 2; V4_dot = -kd e_dot^2."""
+    return 0.5 * (kp * e * e + e_dot * e_dot)
+
+
+# ---------------------------------------------------------------- the whole hybrid step
+class HybridState(NamedTuple):
+    """Controller state carried from one control period to the next."""
+
+    xi1: float = 0.0  # m/s^2, Theorem 2's adaptive estimate
+    xi2: float = 0.0  # m/s^2, Theorem 3's
+    f_phi: Jet = (0.0, 0.0, 0.0)  # command filter of the roll feedback remainder
+    f_theta: Jet = (0.0, 0.0, 0.0)  # and of pitch
+    w_r: float = 0.0  # rad/s, Eq. 3 of the last commanded rotor speeds
+
+
+class HybridOutput(NamedTuple):
+    """One control period's inputs and internals (the paper's Figs. 10-11 plot these)."""
+
+    U1: float
+    U2: float
+    U3: float
+    U4: float
+    sigma1: float
+    sigma2: float
+    sigma3: float
+    xi1: float
+    xi2: float
+    v1: float
+    v2: float
+    a_z: float
+    phi_d: float
+    theta_d: float
+    psi_d: float
+
+
+def hybrid_init(s: tuple[float, ...], ref: Ref, p: Table1, k: Table2) -> HybridState:
+    """The controller state for engaging at state s: a bumpless start.
+
+    The command filters start where the vehicle is (phi_d = phi, phi_d_dot = phi_dot,
+    phi_d_ddot = 0), so e7 = e8 = 0 at engagement and the attitude reference moves from the
+    vehicle's attitude to the commanded one at the filter's pace, instead of stepping to it.
+    The adaptive estimates start at zero.
+    """
+    phi, theta, phi_dot, theta_dot = s[3], s[4], s[9], s[10]
+    if k.attitude_feedforward:
+        phi_ff, theta_ff = attitude_feedforward(ref, p)
+    else:
+        phi_ff = theta_ff = (0.0, 0.0, 0.0)
+    return HybridState(
+        f_phi=(phi - phi_ff[0], phi_dot - phi_ff[1], -phi_ff[2]),
+        f_theta=(theta - theta_ff[0], theta_dot - theta_ff[1], -theta_ff[2]),
+    )
+
+
+def hybrid_step(
+    s: tuple[float, ...], ref: Ref, c: HybridState, dt: float, p: Table1, k: Table2
+) -> tuple[HybridOutput, HybridState]:
+    """One control period of the hybrid controller: state and reference to U1..U4. Pure.
+
+    p is the controller's nominal model (it may differ from the plant's). dt [s] is the control
+    period over which the inputs are held (zero-order hold).
+    """
+    x1, y1, z1, phi, theta, psi, x2, y2, z2 = s[:9]
+    U1, sigma3, a_z = altitude_law(z1, z2, ref.z, phi, theta, p, k)
+    v1, sigma1, xi1 = position_law(
+        x1, x2, ref.x, c.xi1, p.k1 / p.m, k.lambda1, k.M1, k.gamma, dt, k
+    )
+    v2, sigma2, xi2 = position_law(
+        y1, y2, ref.y, c.xi2, p.k2 / p.m, k.lambda2, k.M2, k.gamma, dt, k
+    )
+    tilt_max = radians(k.tilt_max_deg)
+    a_x, a_y = limit_tilt(v1, v2, a_z, tilt_max)
+    psi_d = ref.psi
+    phi_c, theta_c = attitude_from_acceleration(a_x, a_y, a_z, psi)
+    if k.attitude_feedforward:
+        phi_ff, theta_ff = attitude_feedforward(ref, p)
+    else:
+        phi_ff = theta_ff = (0.0, 0.0, 0.0)
+    f_phi, f_theta = c.f_phi, c.f_theta
+    phi_d, theta_d = _add(phi_ff, f_phi), _add(theta_ff, f_theta)
+    U2, U3, U4, _, _, _ = attitude_laws(s, phi_d, theta_d, psi_d, c.w_r, p, k)
+    wn = k.attitude_filter_wn
+    c_next = HybridState(
+        xi1, xi2,
+        filter_step(f_phi, phi_c - phi_ff[0], wn, dt),
+        filter_step(f_theta, theta_c - theta_ff[0], wn, dt),
+        c.w_r,
+    )  # fmt: skip
+    out = HybridOutput(
+        U1,
+        U2,
+        U3,
+        U4,
+        sigma1,
+        sigma2,
+        sigma3,
+        c.xi1,
+        c.xi2,
+        v1,
+        v2,
+        a_z,
+        phi_d[0],
+        theta_d[0],
+        psi_d[0],
+    )
+    return out, c_next

@@ -1,0 +1,66 @@
+"""Controller parameters: Table 2 and what the paper leaves open (attitude gains, switching
+function, tilt limit, attitude-reference filter), and the PID baseline's gains. Pure.
+
+Symbol     Code         Meaning                                              Unit
+lambda1..3 lambda1..3   sliding-surface slopes (sigma = lambda e + e_dot)    1/s
+M1..M3     M1..M3       switching gains; Theorems 1-3 need M > D             m/s^2
+gamma      gamma        adaptive-estimate decay, xi_dot = sigma - gamma xi   1/s (paper-notes 6)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from sitl.params import param
+
+
+@dataclass(frozen=True, slots=True)
+class Table2:
+    """Hybrid controller gains: Table 2, plus the choices the paper leaves open."""
+
+    lambda1: float = param(1.0, "1/s", lo=0.0, lo_open=True)
+    lambda2: float = param(1.0, "1/s", lo=0.0, lo_open=True)
+    lambda3: float = param(1.0, "1/s", lo=0.0, lo_open=True)
+    M1: float = param(3.0, "m/s^2", lo=0.0)
+    M2: float = param(1.0, "m/s^2", lo=0.0)
+    M3: float = param(4.0, "m/s^2", lo=0.0)
+    gamma: float = param(1.0, "1/s", lo=0.0)  # used for x and y (paper-notes 6)
+    # paper-notes 9: "sign" is the paper's form; "sat" is sat(sigma / boundary_layer).
+    switching: str = param("sign", choices=("sign", "sat"))
+    boundary_layer: float = param(0.1, "m/s", lo=0.0, lo_open=True)
+    # paper-notes 8: Eqs. 27, 30, 31 leave e_ddot + kd e_dot + kp e = 0; the paper's gains are 1.
+    kp_phi: float = param(1.0, "1/s^2", lo=0.0, lo_open=True)
+    kd_phi: float = param(1.0, "1/s", lo=0.0, lo_open=True)
+    kp_theta: float = param(1.0, "1/s^2", lo=0.0, lo_open=True)
+    kd_theta: float = param(1.0, "1/s", lo=0.0, lo_open=True)
+    kp_psi: float = param(1.0, "1/s^2", lo=0.0, lo_open=True)
+    kd_psi: float = param(1.0, "1/s", lo=0.0, lo_open=True)
+    # paper-notes 7: tilt limit (horizontal demand scaled, direction kept) and a floor on a_z.
+    tilt_max_deg: float = param(70.0, "deg", lo=0.0, lo_open=True, hi=89.0)
+    a_z_min: float = param(1.0, "m/s^2", lo=0.0, lo_open=True)
+    # paper-notes 7: phi_d, theta_d = flatness feedforward from the reference (jerk, snap) plus
+    # the feedback remainder through a critically damped third-order filter of bandwidth wn.
+    attitude_filter_wn: float = param(20.0, "rad/s", lo=0.0, lo_open=True)
+    attitude_feedforward: bool = param(True)
+
+
+@dataclass(frozen=True, slots=True)
+class PidGains:
+    """Cascaded PID baseline (controller/pid.py): PX4's multicopter defaults where they apply."""
+
+    kp_pos_xy: float = param(0.95, "1/s", lo=0.0)  # MPC_XY_P
+    kp_pos_z: float = param(1.0, "1/s", lo=0.0)  # MPC_Z_P
+    kp_vel_xy: float = param(1.8, "1/s", lo=0.0)  # MPC_XY_VEL_P_ACC
+    ki_vel_xy: float = param(0.4, "1/s^2", lo=0.0)  # MPC_XY_VEL_I_ACC
+    kp_vel_z: float = param(4.0, "1/s", lo=0.0)  # MPC_Z_VEL_P_ACC
+    ki_vel_z: float = param(2.0, "1/s^2", lo=0.0)  # MPC_Z_VEL_I_ACC
+    vel_max_xy: float = param(12.0, "m/s", lo=0.0, lo_open=True)  # MPC_XY_VEL_MAX
+    vel_max_up: float = param(3.0, "m/s", lo=0.0, lo_open=True)  # MPC_Z_VEL_MAX_UP
+    vel_max_down: float = param(1.5, "m/s", lo=0.0, lo_open=True)  # MPC_Z_VEL_MAX_DN
+    k_att: float = param(6.5, "1/s", lo=0.0)  # MC_ROLL_P = MC_PITCH_P
+    k_rate: float = param(20.0, "1/s", lo=0.0)  # rate loop bandwidth (PX4's rate PID, as P)
+    k_yaw: float = param(2.8, "1/s", lo=0.0)  # MC_YAW_P
+    k_rate_yaw: float = param(10.0, "1/s", lo=0.0)
+    integral_limit: float = param(2.0, "m/s^2", lo=0.0)
+    tilt_max_deg: float = param(70.0, "deg", lo=0.0, lo_open=True, hi=89.0)
+    a_z_min: float = param(1.0, "m/s^2", lo=0.0, lo_open=True)

@@ -1,0 +1,152 @@
+"""`quadlink` command line: simulate, report. I/O shell only.
+
+Every error a user can cause (an unknown scenario, a bad duration, a bad config file) ends in one
+line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NoReturn
+
+from sitl.config import SCENARIOS, load_config
+from sitl.disturbances import KINDS
+from sitl.params import ConfigError
+from sitl.simulate import CONTROLLERS
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line (the usage stays in --help)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def positive_seconds(text: str) -> float:
+    """A duration in s: finite and > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (math.isfinite(v) and v > 0.0):
+        raise argparse.ArgumentTypeError(f"{text} s: must be a finite number > 0")
+    return v
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """Fly one scenario in process; write the time series, metrics and figures."""
+    from sitl.output import metrics_table, write_run
+    from sitl.simulate import simulate
+
+    cfg = load_config(args.config)
+    _, _, t_end = cfg.scenario(args.scenario)
+    t_end = args.duration or t_end
+    bar = None
+    progress = None
+    if t_end >= 5.0 and not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=round(t_end, 3),
+            unit="sim s",
+            desc=args.scenario,
+            leave=False,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
+            "[{elapsed}<{remaining}]",
+        )
+
+        def progress(t: float) -> None:
+            bar.n = round(t, 3)
+            bar.refresh()
+
+    try:
+        run = simulate(
+            cfg, args.scenario, args.controller, args.disturbance, args.duration, progress
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    out = Path(args.out)
+    m = write_run(run, out, cfg.rotor.omega_max, figures=not args.no_figures)
+    print(
+        f"{args.scenario} / {args.controller} / disturbance {run.disturbance}: "
+        f"{t_end:g} s simulated, written to {out}/"
+    )
+    print(metrics_table(m))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    """Regenerate the reproduction report (Markdown) from fresh runs."""
+    from sitl.report import write_report
+
+    cfg = load_config(args.config)
+    path = write_report(
+        cfg,
+        Path(args.out),
+        figures_dir=Path(args.figures) if args.figures else None,
+        config_name=args.config or "defaults (config/paper.toml)",
+    )
+    print(f"report written to {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `quadlink` argument parser."""
+    parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+
+    sim = sub.add_parser("simulate", help="fly a paper scenario in process (plant + controller)")
+    sim.add_argument("--scenario", choices=SCENARIOS, default="spiral")
+    sim.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default="hybrid",
+        help="hybrid (sign), hybrid-bl (boundary layer), pid (baseline)",
+    )
+    sim.add_argument(
+        "--disturbance",
+        choices=KINDS,
+        default=None,
+        help="default: the config's [disturbance] kind",
+    )
+    sim.add_argument(
+        "--duration",
+        type=positive_seconds,
+        default=None,
+        help="s (default: the scenario's duration_s)",
+    )
+    sim.add_argument("--config", default=None, help="TOML file (default: the paper's values)")
+    sim.add_argument("--out", default="out/simulate", help="output directory")
+    sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.set_defaults(func=cmd_simulate)
+
+    rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
+    rep.add_argument("--config", default=None)
+    rep.add_argument("--out", default="docs/reproduction.md")
+    rep.add_argument("--figures", default=None, help="also write each run's figures here")
+    rep.set_defaults(func=cmd_report)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `quadlink` command."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ConfigError as e:
+        print(f"quadlink {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"quadlink {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,119 @@
+"""The plant step: Eq. 2 mixing, Eq. 1 integrated by RK4, motor lag and ground contact. Pure.
+
+Composition only; each equation lives in its own module (dynamics, mixing, integrate).
+Ground model (not in the paper, whose runs start in the air at z = 0): a plane at z = 0 with
+inelastic, high-friction contact. A vehicle on the ground (z <= 0, z_dot <= 0) rests, every
+rate zero, while its vertical thrust acceleration U1/m cos(phi) cos(theta) + d3 does not exceed
+g; when a step would take it below z = 0 it touches down: z = 0 and every rate zero.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from math import cos, exp
+
+from sitl.dynamics import State, eq1_rhs
+from sitl.integrate import rk4_step
+from sitl.mixing import inputs_from_rotor_speeds, w_r_of
+from sitl.params import Rotors, Table1
+
+Disturbance = Callable[[float], tuple[float, float, float]]
+Rotor4 = tuple[float, float, float, float]
+
+
+def clip_rotors(w_cmd: Sequence[float], r: Rotors) -> Rotor4:
+    """The command clipped to [omega_min, omega_max]: a rotor cannot do more."""
+    lo, hi = r.omega_min, r.omega_max
+    return tuple(min(hi, max(lo, wc)) for wc in w_cmd)  # type: ignore[return-value]
+
+
+def rotor_step(w: Rotor4, w_cmd: Rotor4, h: float, r: Rotors) -> Rotor4:
+    """Rotor speeds after h [s] under the clipped command through the first-order lag tau (exact
+    for a command held over h); tau = 0 follows at once (the paper's model)."""
+    c = clip_rotors(w_cmd, r)
+    if r.tau <= 0.0:
+        return c
+    a = exp(-h / r.tau)
+    return tuple(ci + (wi - ci) * a for wi, ci in zip(w, c, strict=True))  # type: ignore[return-value]
+
+
+def on_ground(s: Sequence[float]) -> bool:
+    """z <= 0 and not rising."""
+    return s[2] <= 0.0 and s[8] <= 0.0
+
+
+def rests(s: Sequence[float], U1: float, d3: float, p: Table1) -> bool:
+    """On the ground, with vertical thrust acceleration not above g: the ground carries it."""
+    return on_ground(s) and U1 / p.m * cos(s[3]) * cos(s[4]) + d3 <= p.g
+
+
+def _stopped(s: Sequence[float]) -> State:
+    """s on the ground plane with every rate zero."""
+    return State(s[0], s[1], 0.0, s[3], s[4], s[5])
+
+
+def plant_step(
+    s: Sequence[float],
+    w: Rotor4,
+    t: float,
+    h: float,
+    p: Table1,
+    d: Disturbance,
+    ground: bool = True,
+) -> State:
+    """State after one RK4 step of h [s] from time t [s], rotor speeds w [rad/s] held (ZOH)."""
+    return State(*_steps(s, w, t, h, 1, p, d, ground))
+
+
+def _steps(
+    s: Sequence[float],
+    w: Rotor4,
+    t: float,
+    h: float,
+    n: int,
+    p: Table1,
+    d: Disturbance,
+    ground: bool,
+) -> Sequence[float]:
+    """n RK4 steps of h with w held: the inner loop, on plain sequences."""
+    U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p)
+    w_r = w_r_of(w)
+
+    def f(tau: float, y: Sequence[float]) -> tuple[float, ...]:
+        return eq1_rhs(y, U1, U2, U3, U4, w_r, d(tau), p)
+
+    for j in range(n):
+        tj = t + j * h
+        if ground and s[2] <= 0.0 and rests(s, U1, d(tj)[2], p):  # s[2] first: cheap in flight
+            s = _stopped(s)
+            continue
+        s = rk4_step(f, tj, s, h)
+        if ground and s[2] < 0.0:
+            s = _stopped(s)
+    return s
+
+
+def plant_advance(
+    s: Sequence[float],
+    w: Rotor4,
+    w_cmd: Rotor4,
+    t_us: int,
+    h_us: int,
+    n: int,
+    p: Table1,
+    r: Rotors,
+    d: Disturbance,
+) -> tuple[State, Rotor4]:
+    """(state, rotor speeds) after n physics steps of h_us [us] from t_us with w_cmd held.
+
+    With tau = 0 the rotors take the clipped command at once and the n steps share one Eq. 2
+    evaluation; with a motor lag the rotor speeds advance exactly each step and are held over it.
+    """
+    h = h_us * 1e-6
+    if r.tau <= 0.0:
+        w = clip_rotors(w_cmd, r)
+        return State(*_steps(s, w, t_us * 1e-6, h, n, p, d, r.ground)), w
+    for j in range(n):
+        w = rotor_step(w, w_cmd, h, r)
+        s = _steps(s, w, (t_us + j * h_us) * 1e-6, h, 1, p, d, r.ground)
+    return State(*s), w

@@ -1,0 +1,202 @@
+"""The reproduction report: the paper's three scenarios x {hybrid, hybrid with boundary layer,
+PID} x {no disturbance, Table 3}, with the metrics set beside the paper's claims. I/O shell.
+
+`quadlink report` regenerates docs/reproduction.md. Every number in it comes from the runs made
+while writing it; the prose around the numbers states the definitions and the reasons.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from controller.metrics import Metrics
+from sitl.config import SCENARIOS, Config
+from sitl.output import fmt, metrics_of, write_figures
+from sitl.simulate import simulate
+
+CONTROLLER_NAMES = {
+    "hybrid": "hybrid, sign()",
+    "hybrid-bl": "hybrid, boundary layer",
+    "pid": "cascaded PID",
+}
+DISTURBANCES = ("none", "table3")
+
+# The paper's claims (Discussion): fixed point settles in 3.5 s with zero overshoot; the PID of
+# Bayisa and Li (2019) in 5.5 s with 3-5 % overshoot.
+PAPER_SETTLING_S = 3.5
+PID_SETTLING_S = 5.5
+PID_OVERSHOOT_PCT = (3.0, 5.0)
+
+
+@dataclass(frozen=True)
+class Row:
+    """One run of the matrix."""
+
+    scenario: str
+    controller: str
+    disturbance: str
+    metrics: Metrics
+
+
+def run_matrix(cfg: Config, figures_dir: Path | None = None) -> list[Row]:
+    """Fly every (scenario, controller, disturbance) of the report."""
+    rows = []
+    for scenario in SCENARIOS:
+        for controller in CONTROLLER_NAMES:
+            for dist in DISTURBANCES:
+                run = simulate(cfg, scenario, controller, dist)
+                rows.append(Row(scenario, controller, dist, metrics_of(run)))
+                if figures_dir is not None:
+                    out = figures_dir / f"{scenario}_{controller}_{dist}"
+                    out.mkdir(parents=True, exist_ok=True)
+                    write_figures(run, out, cfg.rotor.omega_max)
+    return rows
+
+
+def _pos_max(m: Metrics, attr: str) -> float:
+    """Max over the position axes that have a value (NaN if none; inf, not settled, wins)."""
+    vals = [getattr(m.axes[a], attr) for a in ("x", "y", "z")]
+    defined = [v for v in vals if not math.isnan(v)]
+    return max(defined) if defined else math.nan
+
+
+def _table(rows: list[Row], scenario: str) -> list[str]:
+    out = [
+        "| controller | disturbance | ts 2 % x / y / z [s] | ts 5 % x / y / z [s] | overshoot "
+        "x / y / z [%] | RMSE after 5 s x / y / z [m] | psi ts 2 % [s] | max deviation in "
+        "5-15 s [m] | max tilt [deg] | saturated [%] | chattering U1 [N/s] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        if r.scenario != scenario:
+            continue
+        m = r.metrics
+        ax = m.axes
+        xyz = ("x", "y", "z")
+        dev = max((ax[a].max_disturbed_deviation for a in xyz), default=math.nan)
+        out.append(
+            f"| {CONTROLLER_NAMES[r.controller]} | {r.disturbance} | "
+            + " / ".join(fmt(ax[a].settling_2) for a in xyz)
+            + " | "
+            + " / ".join(fmt(ax[a].settling_5) for a in xyz)
+            + " | "
+            + " / ".join(fmt(ax[a].overshoot_pct, ".1f") for a in xyz)
+            + " | "
+            + " / ".join(fmt(ax[a].rmse_after_transient, ".3f") for a in xyz)
+            + " | "
+            + f"{fmt(ax['psi'].settling_2)} | {fmt(dev, '.3f') if r.disturbance != 'none' else '-'}"
+            f" | {m.max_tilt_deg:.1f} | {100 * m.saturated_fraction:.1f} | "
+            f"{m.chattering[0]:.1f} |"
+        )
+    return out
+
+
+def _get(rows: list[Row], scenario: str, controller: str, dist: str) -> Metrics:
+    return next(
+        r.metrics
+        for r in rows
+        if (r.scenario, r.controller, r.disturbance) == (scenario, controller, dist)
+    )
+
+
+def render(cfg: Config, rows: list[Row], config_name: str) -> str:
+    """The report's Markdown."""
+    hy = _get(rows, "fixed-point", "hybrid", "none")
+    bl = _get(rows, "fixed-point", "hybrid-bl", "none")
+    pid = _get(rows, "fixed-point", "pid", "none")
+    hy2, hy5 = _pos_max(hy, "settling_2"), _pos_max(hy, "settling_5")
+    bl2, bl5 = _pos_max(bl, "settling_2"), _pos_max(bl, "settling_5")
+    pid2, pid5 = _pos_max(pid, "settling_2"), _pos_max(pid, "settling_5")
+    hy_os, bl_os, pid_os = (_pos_max(m, "overshoot_pct") for m in (hy, bl, pid))
+    sp = _get(rows, "spiral", "hybrid", "none")
+    sp_bl = _get(rows, "spiral", "hybrid-bl", "none")
+    k, t = cfg.gains, cfg.takeoff
+    lam3 = k.lambda3
+    bound2 = math.log(50.0) / lam3
+
+    def verdict(ok: bool) -> str:
+        return "reproduces" if ok else "does not reproduce"
+
+    lines = [
+        "# Reproduction report",
+        "",
+        "Regenerate with `quadlink report` (this page is its output; every number below comes from",
+        "the runs it made). Configuration: " + config_name + ". Plant: Eq. 1 with paper-notes 1-4,",
+        f"RK4 at {cfg.sim.physics_rate_hz:g} Hz, controller at {cfg.sim.control_rate_hz:g} Hz with",
+        f"zero-order hold, rotor speeds limited to [{cfg.rotor.omega_min:g}, "
+        f"{cfg.rotor.omega_max:g}] rad/s, ground contact at z = 0. Every flight starts at rest on",
+        "the ground at the origin. Take-off staircase: "
+        f"h = {t.h:g} m, T = {t.T:g} s, {t.steps} steps (the paper gives neither h nor T).",
+        "",
+        "Definitions (controller/metrics.py): settling time to a band of 2 % (or 5 %) of the",
+        "distance to go, measured per reference step and before any disturbance acts; overshoot in",
+        "% of that distance; RMSE of the tracking error over t >= 5 s; max deviation is the",
+        "largest tracking error from the onset of Table 3's window (5 s) to 5 s after its end;",
+        "saturated is the share of control periods in which the allocation could not deliver",
+        "U1..U4 as asked;",
+        "chattering is the total variation of the delivered U1 per second. n/s: not settled within",
+        "its segment; -: nothing to measure (no distance to go on that axis).",
+        "",
+        "## The paper's claims, checked",
+        "",
+        f"- **Fixed point, 3.5 s settling, zero overshoot.** The hybrid controller with sign() "
+        f"settles x, y, z within 2 % in {fmt(hy2)} s and within 5 % in {fmt(hy5)} s, with at most "
+        f"{fmt(hy_os, '.1f')} % overshoot; with the boundary layer {fmt(bl2)} s and {fmt(bl5)} s, "
+        f"{fmt(bl_os, '.1f')} %. The 3.5 s claim "
+        f"{verdict(hy2 <= PAPER_SETTLING_S)} in the 2 % band and "
+        f"{verdict(hy5 <= PAPER_SETTLING_S)} in the 5 % band. It cannot hold at 2 % with Table "
+        f"2's gains: while sigma3 keeps the sign of e5, |e5(t)| >= |e5(0)| exp(-lambda3 t), so "
+        f"the altitude needs at least ln(50)/lambda3 = {bound2:.2f} s to reach 2 % (paper-notes, "
+        f"claims); the same bound holds for x and y with lambda1 = lambda2 = 1. Zero overshoot "
+        f"{verdict(hy_os < 0.5)} to within 0.5 %.",
+        f"- **PID baseline, 5.5 s and 3-5 %.** Our cascaded PID (controller/pid.py, gains in "
+        f"[pid]) settles in {fmt(pid2)} s (2 %) and {fmt(pid5)} s (5 %) with "
+        f"{fmt(pid_os, '.1f')} % "
+        f"overshoot. It is not Bayisa and Li's PID (their gains are not in the paper), so this "
+        f"row says what a reasonably tuned cascade does on this plant, not what theirs did.",
+        f"- **Spiral, 'minimal deviation'.** After the 5 s transient the hybrid controller's RMSE "
+        f"is {fmt(_pos_max(sp, 'rmse_after_transient'), '.3f')} m (worst axis) with sign() and "
+        f"{fmt(_pos_max(sp_bl, 'rmse_after_transient'), '.3f')} m with the boundary layer; the "
+        f"rotors are saturated {100 * sp.saturated_fraction:.1f} % and "
+        f"{100 * sp_bl.saturated_fraction:.1f} % of the flight and the tilt peaks at "
+        f"{sp.max_tilt_deg:.0f} and {sp_bl.max_tilt_deg:.0f} degrees: the spiral asks for 20 m/s^2 "
+        f"of horizontal acceleration, about 64 degrees of tilt and 2.3 times hover thrust, close "
+        f"to this airframe's 2.6 thrust-to-weight ratio (rotor.omega_max).",
+        "- **Table 3 disturbances rejected.** See the 'max deviation' column: the switching gains",
+        f"  M1 = {k.M1:g}, M2 = {k.M2:g}, M3 = {k.M3:g} exceed d1 = 2, d2 = 0.8, d3 = 3 m/s^2, as",
+        "  Theorems 1-3 require (M > D; the paper's claim that no bound is needed contradicts its",
+        "  own theorems, paper-notes 6).",
+        "",
+        "## Why the numbers differ from the paper's figures",
+        "",
+        "- sign() switches U1 by 2 m M3 every control period (the chattering column); through the",
+        "  slow attitude loop (unit gains: natural frequency 1 rad/s) the position loop settles",
+        "  into a small limit cycle instead of converging (paper-notes 9). The boundary layer",
+        f"  (width {k.boundary_layer:g} m/s) removes it and leaves a steady offset of about",
+        "  width d / M",
+        "  while a constant disturbance acts.",
+        "- The paper never says how phi_d, theta_d and their derivatives are formed. Here they are",
+        "  the reference's own attitude (differential flatness, with jerk and snap) plus the",
+        f"  feedback remainder through a third-order filter at {k.attitude_filter_wn:g} rad/s",
+        "  (paper-notes 7, controller/laws.py). Other choices give other transients.",
+        "- The yaw loop (e'' + e' + e = 0) overshoots 16 % and settles in about 8 s whatever the",
+        "  position loop does (psi column), slower than the position loop it serves.",
+        "- Rotor speeds are limited here (the paper has no limit); on the spiral the allocation",
+        "  keeps roll and pitch first, then thrust, then yaw (controller/allocation.py).",
+        "",
+    ]
+    for scenario in SCENARIOS:
+        lines += [f"## {scenario}", "", *_table(rows, scenario), ""]
+    return "\n".join(lines)
+
+
+def write_report(
+    cfg: Config, path: Path, figures_dir: Path | None = None, config_name: str = "defaults"
+) -> Path:
+    """Run the matrix and write the Markdown report to `path`."""
+    rows = run_matrix(cfg, figures_dir)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(render(cfg, rows, config_name))
+    return path

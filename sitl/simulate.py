@@ -1,0 +1,120 @@
+"""The in-process closed loop: plant (sitl) and controller in one process, no I/O. Pure.
+
+Deterministic: the same configuration gives the same trajectory, bit for bit. Time is counted in
+integer microseconds; the controller runs every control period on the state sampled at its start
+and its rotor commands are held over the period's physics steps (zero-order hold).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from controller.allocation import allocate
+from controller.laws import HybridState, hybrid_init, hybrid_step
+from controller.pid import PidState, pid_step
+from controller.references import Trajectory
+from sitl.config import Config
+from sitl.disturbances import make_disturbance
+from sitl.dynamics import State
+from sitl.mixing import inputs_from_rotor_speeds, w_r_of
+from sitl.params import ConfigError
+from sitl.plant import plant_advance
+
+CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
+
+# Columns of Run.log, one row per control period (state at its start, what was applied over it).
+COLUMNS = (
+    "t", "x", "y", "z", "phi", "theta", "psi", "x_dot", "y_dot", "z_dot",
+    "phi_dot", "theta_dot", "psi_dot",
+    "x_d", "y_d", "z_d", "psi_d", "phi_d", "theta_d",
+    "U1", "U2", "U3", "U4", "U1_cmd", "U2_cmd", "U3_cmd", "U4_cmd",
+    "w1", "w2", "w3", "w4",
+    "sigma1", "sigma2", "sigma3", "xi1", "xi2",
+    "d1", "d2", "d3", "thrust_scale", "rp_scale", "yaw_scale",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Run:
+    """A simulated flight: the log (one row per control period) and how it was made."""
+
+    scenario: str
+    controller: str
+    disturbance: str
+    trajectory: Trajectory
+    dt: float
+    log: np.ndarray  # shape (N, len(COLUMNS))
+    t_disturbance: tuple[float, float] | None  # window in which a disturbance acts, if any
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.log[:, COLUMNS.index(name)]
+
+
+def simulate(
+    cfg: Config,
+    scenario: str,
+    controller: str = "hybrid",
+    disturbance: str | None = None,
+    duration_s: float | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> Run:
+    """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid")."""
+    if controller not in CONTROLLERS:
+        raise ConfigError(f"unknown controller {controller!r}; expected one of {list(CONTROLLERS)}")
+    traj, initial, t_end = cfg.scenario(scenario)
+    if duration_s is not None:
+        if not (duration_s > 0.0 and duration_s < float("inf")):
+            raise ConfigError(f"duration = {duration_s} s: must be > 0")
+        t_end = duration_s
+    kind = cfg.disturbance.kind if disturbance is None else disturbance
+    p, p_ctrl, rotors = cfg.plant, cfg.nominal, cfg.rotor
+    d = make_disturbance(cfg.disturbance, p, kind)
+    gains = cfg.gains
+    if controller == "hybrid-bl":
+        gains = replace(gains, switching="sat")
+
+    h_us = cfg.sim.physics_dt_us
+    n_sub = cfg.sim.substeps
+    dt_us = h_us * n_sub
+    dt = dt_us * 1e-6
+    n_steps = round(t_end * 1e6 / dt_us)
+
+    s = State(x=initial[0], y=initial[1], z=initial[2], psi=initial[3])
+    w = (0.0, 0.0, 0.0, 0.0)
+    hybrid = controller != "pid"
+    c: HybridState | PidState = hybrid_init(s, traj.r(0.0), p_ctrl, gains) if hybrid else PidState()
+    rows = []
+    every = max(1, n_steps // 100)
+    for k in range(n_steps):
+        t_us = k * dt_us
+        t = t_us * 1e-6
+        ref = traj.r(t)
+        if hybrid:
+            out, c = hybrid_step(s, ref, c, dt, p_ctrl, gains)  # type: ignore[arg-type]
+            internals = (out.sigma1, out.sigma2, out.sigma3, out.xi1, out.xi2)
+        else:
+            out, c = pid_step(s, ref, c, dt, p_ctrl, cfg.pid)  # type: ignore[arg-type]
+            internals = (0.0, 0.0, 0.0, 0.0, 0.0)
+        a = allocate(out.U1, out.U2, out.U3, out.U4, p_ctrl, rotors)
+        if hybrid:
+            c = c._replace(w_r=w_r_of(a.w))  # type: ignore[union-attr]
+        w_cmd = a.w
+        s0 = s
+        s, w = plant_advance(s, w, w_cmd, t_us, h_us, n_sub, p, rotors, d)
+        U = inputs_from_rotor_speeds(w_cmd, p)
+        rows.append((
+            t, *s0, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], out.phi_d, out.theta_d,
+            *U, out.U1, out.U2, out.U3, out.U4, *w_cmd, *internals, *d(t),
+            a.thrust_scale, a.rp_scale, a.yaw_scale,
+        ))  # fmt: skip
+        if progress is not None and k % every == 0:
+            progress(t)
+    window = None
+    if kind == "table3":
+        window = (cfg.disturbance.t_on, cfg.disturbance.t_off)
+    elif kind != "none":
+        window = (0.0, t_end)
+    return Run(scenario, controller, kind, traj, dt, np.array(rows), window)

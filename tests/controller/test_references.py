@@ -1,0 +1,93 @@
+"""Each derivative a reference returns is the derivative (central differences), and the
+attitude feedforward's derivatives are those of the attitude it gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.laws import attitude_feedforward, hybrid_init
+from controller.params import Table2
+from controller.references import Ref, fixed_point, septic, spiral, takeoff, waypoints
+from sitl.dynamics import State
+from sitl.params import Table1
+
+H = 1e-4
+
+
+def check_derivatives(r, t: float, tol: float = 1e-5) -> None:
+    a, b, c = r(t - H), r(t), r(t + H)
+    for axis in range(3):
+        for n in range(4):
+            fd = (c[axis][n] - a[axis][n]) / (2 * H)
+            assert fd == pytest.approx(b[axis][n + 1], rel=tol, abs=tol * 100)
+    for n in range(2):
+        assert (c.psi[n] - a.psi[n]) / (2 * H) == pytest.approx(b.psi[n + 1], abs=1e-4)
+
+
+@pytest.mark.parametrize("t", [0.3, 1.7, 4.2])
+def test_spiral_derivatives(t):
+    check_derivatives(spiral(5.0, 3.0, 2.0, 0.4, 0.2).r, t)
+
+
+def test_spiral_is_the_papers():
+    r = spiral(5.0, 3.0, 2.0, 0.4, 0.2).r(1.0)
+    assert r.x[0] == pytest.approx(5 * np.cos(2.0)) and r.y[0] == pytest.approx(3 * np.sin(2.0))
+    assert r.z[0] == pytest.approx(0.4) and r.psi[0] == 0.2
+
+
+@pytest.mark.parametrize("t", [0.4, 2.5, 3.9, 6.1, 9.3])
+def test_waypoint_derivatives(t):
+    traj = waypoints([(0, 0, 0, 0), (3, 4, 2, 1.0), (3, -1, 5, -2.5)], speed=2.0, hold_s=1.0)
+    check_derivatives(traj.r, t, tol=1e-4)
+
+
+def test_waypoints_rest_at_each_point_and_keep_their_peak_speed():
+    traj = waypoints([(0, 0, 0, 0), (10, 0, 0, 0)], speed=2.0)
+    ts = np.linspace(0, 12, 2401)
+    speed = np.array([traj.r(t).x[1] for t in ts])
+    assert np.max(speed) == pytest.approx(2.0, rel=1e-3)
+    assert traj.r(0.0).x[:4] == (0.0, 0.0, 0.0, 0.0) and traj.r(20.0).x[0] == 10.0
+
+
+def test_waypoint_yaw_turns_the_short_way():
+    traj = waypoints([(0, 0, 0, 3.0), (0, 0, 1, -3.0)], speed=1.0)
+    assert traj.r(100.0).psi[0] == pytest.approx(3.0 + (2 * np.pi - 6.0))
+
+
+def test_septic_is_rest_to_rest_through_jerk():
+    assert septic(0.0) == [0.0] * 5 and septic(1.0) == [1.0, 0, 0, 0, 0]
+    assert septic(1e-9)[1:4] == pytest.approx([0, 0, 0], abs=1e-6)
+    assert septic(1 - 1e-9)[1:4] == pytest.approx([0, 0, 0], abs=1e-6)
+
+
+def test_takeoff_staircase():
+    traj = takeoff(1.0, 5.0, 4)
+    assert [traj.r(t).z[0] for t in (0.0, 4.99, 5.0, 12.0, 30.0)] == [0, 0, 1, 2, 4]
+    assert traj.jumps == (0.0, 5.0, 10.0, 15.0, 20.0)
+
+
+def test_fixed_point_is_the_papers():
+    r = fixed_point(15, 8, 5, 1).r(3.0)
+    assert (r.x[0], r.y[0], r.z[0], r.psi[0]) == (15, 8, 5, 1)
+
+
+@pytest.mark.parametrize("t", [0.2, 1.1, 2.9])
+def test_attitude_feedforward_derivatives_are_exact(t):
+    p = Table1()
+    r = spiral(5.0, 3.0, 2.0, 0.4, 0.2).r
+    a, b, c = (attitude_feedforward(r(t + dt), p) for dt in (-H, 0.0, H))
+    for i in range(2):  # phi, theta
+        assert (c[i][0] - a[i][0]) / (2 * H) == pytest.approx(b[i][1], rel=1e-5, abs=1e-7)
+        assert (c[i][1] - a[i][1]) / (2 * H) == pytest.approx(b[i][2], rel=1e-5, abs=1e-5)
+
+
+def test_bumpless_start_puts_the_attitude_reference_on_the_vehicle():
+    p, k = Table1(), Table2()
+    ref: Ref = spiral(5.0, 3.0, 2.0, 0.4, 0.2).r(0.0)
+    s = State(phi=0.1, theta=-0.2, phi_dot=0.3)
+    c = hybrid_init(s, ref, p, k)
+    phi_ff, theta_ff = attitude_feedforward(ref, p)
+    assert phi_ff[0] + c.f_phi[0] == pytest.approx(0.1)
+    assert theta_ff[0] + c.f_theta[0] == pytest.approx(-0.2)
+    assert phi_ff[1] + c.f_phi[1] == pytest.approx(0.3)

@@ -1,0 +1,101 @@
+"""Hover is a fixed point; free fall; resting on and touching the ground."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from math import exp, sqrt
+
+import pytest
+
+from sitl.disturbances import no_disturbance
+from sitl.dynamics import State, eq1_rhs
+from sitl.mixing import inputs_from_rotor_speeds, rotor_speeds_squared, w_r_of
+from sitl.plant import plant_advance, plant_step
+
+
+def hover_speeds(p):
+    """Inverse of Eq. 2 for U = (m g, 0, 0, 0)."""
+    return tuple(sqrt(v) for v in rotor_speeds_squared(p.m * p.g, 0.0, 0.0, 0.0, p))
+
+
+def test_hover_speed_is_620_rad_s(table1):
+    """paper-notes 11: hover is sqrt(m g / (4 kt)), about 620 rad/s with Table 1."""
+    w = hover_speeds(table1)
+    assert w == pytest.approx((620.3,) * 4, abs=0.1)
+
+
+def test_hover_is_a_fixed_point(table1):
+    w = hover_speeds(table1)
+    U1, U2, U3, U4 = inputs_from_rotor_speeds(w, table1)
+    assert (U2, U3, U4) == (0.0, 0.0, 0.0)
+    assert w_r_of(w) == 0.0
+    s_dot = eq1_rhs(State(z=5.0), U1, U2, U3, U4, 0.0, (0.0, 0.0, 0.0), table1)
+    assert s_dot == pytest.approx((0.0,) * 12, abs=1e-12)
+
+
+def test_hover_holds_position_to_1e9_m_for_10_s(table1, rotors):
+    """The inverse-mixing rotor speeds, held 10 s at 1 kHz with no disturbance."""
+    w = hover_speeds(table1)
+    s0 = State(x=1.0, y=-2.0, z=5.0, psi=0.3)
+    s, w_act = s0, w
+    for k in range(2500):  # 250 Hz periods of 4 physics steps
+        s, w_act = plant_advance(s, w_act, w, k * 4000, 1000, 4, table1, rotors, no_disturbance)
+    assert max(abs(a - b) for a, b in zip(s, s0, strict=True)) < 1e-9
+
+
+def test_free_fall_at_g_without_drag(table1_no_drag):
+    """Motors off, no drag: z = z0 - g t^2 / 2 exactly (RK4 is exact on a quadratic)."""
+    p = table1_no_drag
+    s = State(z=100.0)
+    for k in range(3000):
+        s = plant_step(s, (0.0,) * 4, k * 1e-3, 1e-3, p, no_disturbance)
+    t = 3.0
+    assert s.z == pytest.approx(100.0 - p.g * t * t / 2, abs=1e-9)
+    assert s.z_dot == pytest.approx(-p.g * t, abs=1e-9)
+
+
+def test_free_fall_with_drag_follows_the_analytic_solution(table1):
+    """z_ddot = -g - c z_dot, c = k3 / m: z = z0 - g t / c + g (1 - exp(-c t)) / c^2."""
+    p = table1
+    c = p.k3 / p.m
+    s = State(z=100.0)
+    for k in range(3000):
+        s = plant_step(s, (0.0,) * 4, k * 1e-3, 1e-3, p, no_disturbance)
+    t = 3.0
+    assert s.z == pytest.approx(100.0 - p.g * t / c + p.g * (1 - exp(-c * t)) / c**2, abs=1e-9)
+
+
+def test_a_falling_vehicle_stops_on_the_ground_and_never_passes_through(table1):
+    s = State(x=1.0, z=2.0, x_dot=0.5)
+    zs = []
+    for k in range(2000):
+        s = plant_step(s, (0.0,) * 4, k * 1e-3, 1e-3, table1, no_disturbance)
+        zs.append(s.z)
+    assert min(zs) == 0.0
+    assert s.z == 0.0 and s[6:] == (0.0,) * 6  # touched down: every rate zero
+
+
+@pytest.mark.parametrize("thrust_ratio", [0.0, 0.5, 0.999])
+def test_resting_on_the_ground_while_thrust_does_not_exceed_weight(table1, rotors, thrust_ratio):
+    w = tuple(v * sqrt(thrust_ratio) for v in hover_speeds(table1))
+    s0 = State(x=3.0, y=4.0, psi=0.5)
+    s, w_act = s0, w
+    for k in range(250):
+        s, w_act = plant_advance(s, w_act, w, k * 4000, 1000, 4, table1, rotors, no_disturbance)
+    assert s == s0
+
+
+def test_lifts_off_once_thrust_exceeds_weight(table1, rotors):
+    w = tuple(v * sqrt(1.05) for v in hover_speeds(table1))
+    s, w_act = State(), w
+    for k in range(250):
+        s, w_act = plant_advance(s, w_act, w, k * 4000, 1000, 4, table1, rotors, no_disturbance)
+    # z_ddot = 0.05 g - drag: about 0.05 * 9.8 / 2 = 0.245 m after 1 s
+    assert 0.2 < s.z < 0.25
+
+
+def test_ground_can_be_switched_off(table1, rotors):
+    r = replace(rotors, ground=False)
+    s, w = State(), (0.0,) * 4
+    s, _ = plant_advance(s, w, w, 0, 1000, 100, table1, r, no_disturbance)
+    assert s.z < 0.0
