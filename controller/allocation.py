@@ -57,13 +57,17 @@ def allocate(U1: float, U2: float, U3: float, U4: float, p: Table1, r: Rotors) -
     spread = 2.0 * max(abs(ru), abs(qu))
     rp_scale = 1.0 if spread <= hi - lo else (hi - lo) / spread
     ru, qu = rp_scale * ru, rp_scale * qu
-    rp = (ru, -qu, -ru, qu)
     # The thrust range that keeps every rotor in range with the roll/pitch part.
     m = max(abs(ru), abs(qu))
     T = min(hi - m, max(lo + m, T_asked))
     thrust_scale = 1.0 if T_asked == T else (T / T_asked if T_asked > 0.0 else 0.0)
-    base = (T + rp[0], T + rp[1], T + rp[2], T + rp[3])
+    base = (T + ru, T - qu, T - ru, T + qu)
     yaw = (-yu, yu, -yu, yu)
-    yaw_scale = _max_scale(base, yaw, lo, hi)
-    w = tuple(sqrt(min(hi, max(lo, b + yaw_scale * q))) for b, q in zip(base, yaw, strict=True))
-    return Allocation(w, thrust_scale, rp_scale, yaw_scale)  # type: ignore[arg-type]
+    ys = _max_scale(base, yaw, lo, hi) * yu
+    w = (
+        sqrt(min(hi, max(lo, base[0] - ys))),
+        sqrt(min(hi, max(lo, base[1] + ys))),
+        sqrt(min(hi, max(lo, base[2] - ys))),
+        sqrt(min(hi, max(lo, base[3] + ys))),
+    )
+    return Allocation(w, thrust_scale, rp_scale, ys / yu if yu != 0.0 else 1.0)

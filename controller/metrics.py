@@ -16,6 +16,8 @@ Definitions (the paper gives none):
   the segment ends; +inf if it is outside the band at the segment's end (reported as "n/s").
 - Overshoot: the largest excursion past the reference, in the direction of travel, in % of S.
 - Steady-state error: mean |y - r| over the last second of the run.
+- Max disturbed deviation: the largest |y - r| from the disturbance's onset to 5 s after it
+  ends; NaN on an axis whose reference steps in that interval (the step is not a deviation).
 - RMSE after the transient: over t >= transient_s (default 5 s).
 - Control effort: integral of |U_i| dt (N s, N m s). Chattering index: the total variation of U_i
   per second of flight, sum |U_i(k+1) - U_i(k)| / T (N/s, N m/s).
@@ -116,8 +118,10 @@ def axis_metrics(
     after = t >= transient_s
     dev = nan
     if t_disturbance is not None:
-        inside = (t >= t_disturbance[0]) & (t <= t_disturbance[1] + 5.0)
-        if inside.any():
+        t0, t1 = t_disturbance[0], t_disturbance[1] + 5.0
+        inside = (t >= t0) & (t <= t1)
+        steps = [i for i in np.searchsorted(t, [j for j in jumps if t0 < j <= t1]) if i > 0]
+        if inside.any() and not any(r[i] != r[i - 1] for i in steps if i < len(r)):
             dev = float(np.max(np.abs(e[inside])))
     return AxisMetrics(
         settling_2=max(settle2) if settle2 else nan,

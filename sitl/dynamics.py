@@ -62,27 +62,28 @@ def eq1_rhs(
     c_theta, s_theta = cos(theta), sin(theta)
     c_psi, s_psi = cos(psi), sin(psi)
 
-    x_ddot = U1 / m * (c_phi * s_theta * c_psi + s_phi * s_psi) - p.k1 / m * x_dot + d[0]
-    y_ddot = U1 / m * (c_phi * s_theta * s_psi - s_phi * c_psi) - p.k2 / m * y_dot + d[1]  # note 1
-    z_ddot = U1 / m * (c_phi * c_theta) - p.g - p.k3 / m * z_dot + d[2]
+    T = U1 / m  # thrust acceleration [m/s^2]
+    x_ddot = T * (c_phi * s_theta * c_psi + s_phi * s_psi) - p.k1 / m * x_dot + d[0]
+    y_ddot = T * (c_phi * s_theta * s_psi - s_phi * c_psi) - p.k2 / m * y_dot + d[1]  # note 1
+    z_ddot = T * (c_phi * c_theta) - p.g - p.k3 / m * z_dot + d[2]
 
+    # The rotational rows as moment balances, I * angle_ddot = sum of moments: each term is the
+    # paper's term times that axis' inertia (one division per row instead of four).
     phi_ddot = (
-        theta_dot * psi_dot * (Iy - Iz) / Ix
-        + GYRO_SIGN * Jr / Ix * theta_dot * w_r  # paper-notes 2
-        + l * U2 / Ix
-        - l * p.k4 / Ix * phi_dot
-    )
+        theta_dot * psi_dot * (Iy - Iz)
+        + GYRO_SIGN * Jr * theta_dot * w_r  # paper-notes 2: theta_dot was missing
+        + l * U2
+        - l * p.k4 * phi_dot
+    ) / Ix
     theta_ddot = (
-        phi_dot * psi_dot * (Iz - Ix) / Iy  # paper-notes 3
-        - GYRO_SIGN * Jr / Iy * phi_dot * w_r  # paper-notes 2
-        + l * U3 / Iy
-        - l * p.k5 / Iy * theta_dot  # paper-notes 4
-    )
+        phi_dot * psi_dot * (Iz - Ix)  # paper-notes 3: phi_dot psi_dot, not theta_dot psi_dot
+        - GYRO_SIGN * Jr * phi_dot * w_r  # paper-notes 2: over Iy, not Ix
+        + l * U3
+        - l * p.k5 * theta_dot
+    ) / Iy  # paper-notes 4: the drag term over Iy, not Ix
     psi_ddot = (
-        phi_dot * theta_dot * (Ix - Iy) / Iz
-        + p.C * U4 / Iz
-        - l * p.k6 / Iz * psi_dot  # paper-notes 4
-    )
+        phi_dot * theta_dot * (Ix - Iy) + p.C * U4 - l * p.k6 * psi_dot
+    ) / Iz  # paper-notes 4: the drag term over Iz, not Ix
     return (
         x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot,
         x_ddot, y_ddot, z_ddot, phi_ddot, theta_ddot, psi_ddot,
@@ -93,9 +94,3 @@ def rotational_energy(s: State, p: Table1) -> float:
     """(Ix phi_dot^2 + Iy theta_dot^2 + Iz psi_dot^2) / 2  [J]; Eq. 1's coupling does no work."""
     return 0.5 * (p.Ix * s.phi_dot**2 + p.Iy * s.theta_dot**2 + p.Iz * s.psi_dot**2)
 
-
-def tilt(phi: float, theta: float) -> float:
-    """Angle between body z and inertial z  [rad]: acos(cos phi cos theta)."""
-    from math import acos
-
-    return acos(max(-1.0, min(1.0, cos(phi) * cos(theta))))

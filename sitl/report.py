@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from controller.metrics import Metrics
-from sitl.config import SCENARIOS, Config
+from sitl.config import SCENARIOS, Config, with_overrides
 from sitl.output import fmt, metrics_of, write_figures
 from sitl.simulate import simulate
 
@@ -28,6 +28,7 @@ DISTURBANCES = ("none", "table3")
 PAPER_SETTLING_S = 3.5
 PID_SETTLING_S = 5.5
 PID_OVERSHOOT_PCT = (3.0, 5.0)
+SWEEP_WN = (10.0, 15.0, 20.0, 25.0, 30.0)
 
 
 @dataclass(frozen=True)
@@ -101,7 +102,19 @@ def _get(rows: list[Row], scenario: str, controller: str, dist: str) -> Metrics:
     )
 
 
-def render(cfg: Config, rows: list[Row], config_name: str) -> str:
+def run_sweep(cfg: Config, wns: tuple[float, ...] = SWEEP_WN) -> list[tuple]:
+    """(wn, switching, fixed-point metrics, spiral metrics) for each filter bandwidth."""
+    out = []
+    for wn in wns:
+        c = with_overrides(cfg, gains={"attitude_filter_wn": wn})
+        for controller, name in (("hybrid", "sign"), ("hybrid-bl", "sat")):
+            fp = metrics_of(simulate(c, "fixed-point", controller, "none"))
+            spm = metrics_of(simulate(c, "spiral", controller, "none"))
+            out.append((wn, name, fp, spm))
+    return out
+
+
+def render(cfg: Config, rows: list[Row], config_name: str, sweep: list[tuple] | None = None) -> str:
     """The report's Markdown."""
     hy = _get(rows, "fixed-point", "hybrid", "none")
     bl = _get(rows, "fixed-point", "hybrid-bl", "none")
@@ -119,76 +132,110 @@ def render(cfg: Config, rows: list[Row], config_name: str) -> str:
     def verdict(ok: bool) -> str:
         return "reproduces" if ok else "does not reproduce"
 
-    lines = [
+    pid_faster = pid2 < hy2
+    paragraphs = [
         "# Reproduction report",
-        "",
-        "Regenerate with `quadlink report` (this page is its output; every number below comes from",
-        "the runs it made). Configuration: " + config_name + ". Plant: Eq. 1 with paper-notes 1-4,",
-        f"RK4 at {cfg.sim.physics_rate_hz:g} Hz, controller at {cfg.sim.control_rate_hz:g} Hz with",
-        f"zero-order hold, rotor speeds limited to [{cfg.rotor.omega_min:g}, "
-        f"{cfg.rotor.omega_max:g}] rad/s, ground contact at z = 0. Every flight starts at rest on",
-        "the ground at the origin. Take-off staircase: "
+        "Regenerate with `quadlink report` (this page is its output; every number below comes "
+        "from the runs it made). Configuration: " + config_name + ". Plant: Eq. 1 with "
+        f"paper-notes 1-4, RK4 at {cfg.sim.physics_rate_hz:g} Hz, controller at "
+        f"{cfg.sim.control_rate_hz:g} Hz with zero-order hold, rotor speeds limited to "
+        f"[{cfg.rotor.omega_min:g}, {cfg.rotor.omega_max:g}] rad/s, ground contact at z = 0. "
+        "Every flight starts at rest on the ground at the origin. Take-off staircase: "
         f"h = {t.h:g} m, T = {t.T:g} s, {t.steps} steps (the paper gives neither h nor T).",
-        "",
-        "Definitions (controller/metrics.py): settling time to a band of 2 % (or 5 %) of the",
-        "distance to go, measured per reference step and before any disturbance acts; overshoot in",
-        "% of that distance; RMSE of the tracking error over t >= 5 s; max deviation is the",
-        "largest tracking error from the onset of Table 3's window (5 s) to 5 s after its end;",
-        "saturated is the share of control periods in which the allocation could not deliver",
-        "U1..U4 as asked;",
-        "chattering is the total variation of the delivered U1 per second. n/s: not settled within",
-        "its segment; -: nothing to measure (no distance to go on that axis).",
-        "",
+        "Definitions (controller/metrics.py): settling time to a band of 2 % (or 5 %) of the "
+        "distance to go, measured per reference step and before any disturbance acts; "
+        "overshoot in % of that distance; RMSE of the tracking error over t >= 5 s; max "
+        "deviation is the largest tracking error from the onset of Table 3's window (5 s) to "
+        "5 s after its end, on the axes whose reference does not step meanwhile; saturated is "
+        "the share of control periods in which the allocation could not deliver U1..U4 as "
+        "asked; chattering is the total variation of the delivered U1 per second. n/s: not "
+        "settled within its segment; -: nothing to measure on that axis.",
         "## The paper's claims, checked",
-        "",
         f"- **Fixed point, 3.5 s settling, zero overshoot.** The hybrid controller with sign() "
-        f"settles x, y, z within 2 % in {fmt(hy2)} s and within 5 % in {fmt(hy5)} s, with at most "
-        f"{fmt(hy_os, '.1f')} % overshoot; with the boundary layer {fmt(bl2)} s and {fmt(bl5)} s, "
-        f"{fmt(bl_os, '.1f')} %. The 3.5 s claim "
+        f"settles x, y, z within 2 % in {fmt(hy2)} s and within 5 % in {fmt(hy5)} s, with at "
+        f"most {fmt(hy_os, '.1f')} % overshoot; with the boundary layer in {fmt(bl2)} s and "
+        f"{fmt(bl5)} s, {fmt(bl_os, '.1f')} %. The 3.5 s claim "
         f"{verdict(hy2 <= PAPER_SETTLING_S)} in the 2 % band and "
-        f"{verdict(hy5 <= PAPER_SETTLING_S)} in the 5 % band. It cannot hold at 2 % with Table "
-        f"2's gains: while sigma3 keeps the sign of e5, |e5(t)| >= |e5(0)| exp(-lambda3 t), so "
-        f"the altitude needs at least ln(50)/lambda3 = {bound2:.2f} s to reach 2 % (paper-notes, "
-        f"claims); the same bound holds for x and y with lambda1 = lambda2 = 1. Zero overshoot "
-        f"{verdict(hy_os < 0.5)} to within 0.5 %.",
-        f"- **PID baseline, 5.5 s and 3-5 %.** Our cascaded PID (controller/pid.py, gains in "
-        f"[pid]) settles in {fmt(pid2)} s (2 %) and {fmt(pid5)} s (5 %) with "
-        f"{fmt(pid_os, '.1f')} % "
-        f"overshoot. It is not Bayisa and Li's PID (their gains are not in the paper), so this "
-        f"row says what a reasonably tuned cascade does on this plant, not what theirs did.",
-        f"- **Spiral, 'minimal deviation'.** After the 5 s transient the hybrid controller's RMSE "
-        f"is {fmt(_pos_max(sp, 'rmse_after_transient'), '.3f')} m (worst axis) with sign() and "
-        f"{fmt(_pos_max(sp_bl, 'rmse_after_transient'), '.3f')} m with the boundary layer; the "
-        f"rotors are saturated {100 * sp.saturated_fraction:.1f} % and "
+        f"{verdict(hy5 <= PAPER_SETTLING_S)} in the 5 % band. It cannot hold at 2 % with "
+        f"Table 2's gains: while sigma3 keeps the sign of e5, |e5(t)| >= |e5(0)| "
+        f"exp(-lambda3 t), so the altitude needs at least ln(50)/lambda3 = {bound2:.2f} s to "
+        f"reach 2 % (paper-notes, claims); the same bound holds for x and y with lambda1 = "
+        f"lambda2 = 1. Zero overshoot {verdict(hy_os < 0.5)} to within 0.5 %.",
+        f"- **Faster than a PID (5.5 s, 3-5 %).** Our cascaded PID (controller/pid.py: PX4's "
+        f"multicopter cascade with PX4's default gains) settles in {fmt(pid2)} s (2 %) and "
+        f"{fmt(pid5)} s (5 %) with {fmt(pid_os, '.1f')} % overshoot. "
+        + (
+            "So against this baseline the claim that the hybrid controller settles faster than "
+            "a PID does not reproduce: the PID settles sooner, the hybrid without overshoot. "
+            if pid_faster
+            else "The hybrid controller settles sooner. "
+        )
+        + "Bayisa and Li's gains are not in the paper, so this row says what a standard cascade "
+        "does on this plant, not what theirs did. The PID's yaw settles in "
+        f"{fmt(pid.axes['psi'].settling_2)} s against the hybrid's "
+        f"{fmt(hy.axes['psi'].settling_2)} s (unit attitude gains).",
+        f"- **Spiral, 'minimal deviation'.** After the 5 s transient the hybrid controller's "
+        f"RMSE is {fmt(_pos_max(sp, 'rmse_after_transient'), '.3f')} m (worst axis) with sign() "
+        f"and {fmt(_pos_max(sp_bl, 'rmse_after_transient'), '.3f')} m with the boundary layer; "
+        f"the rotors are saturated {100 * sp.saturated_fraction:.1f} % and "
         f"{100 * sp_bl.saturated_fraction:.1f} % of the flight and the tilt peaks at "
-        f"{sp.max_tilt_deg:.0f} and {sp_bl.max_tilt_deg:.0f} degrees: the spiral asks for 20 m/s^2 "
-        f"of horizontal acceleration, about 64 degrees of tilt and 2.3 times hover thrust, close "
-        f"to this airframe's 2.6 thrust-to-weight ratio (rotor.omega_max).",
-        "- **Table 3 disturbances rejected.** See the 'max deviation' column: the switching gains",
-        f"  M1 = {k.M1:g}, M2 = {k.M2:g}, M3 = {k.M3:g} exceed d1 = 2, d2 = 0.8, d3 = 3 m/s^2, as",
-        "  Theorems 1-3 require (M > D; the paper's claim that no bound is needed contradicts its",
-        "  own theorems, paper-notes 6).",
-        "",
+        f"{sp.max_tilt_deg:.0f} and {sp_bl.max_tilt_deg:.0f} degrees: the spiral asks for "
+        "20 m/s^2 of horizontal acceleration, about 64 degrees of tilt and 2.3 times hover "
+        "thrust, close to this airframe's 2.6 thrust-to-weight ratio (rotor.omega_max). With "
+        "sign() the switching of v1 and v2 reaches the rotors through the attitude reference "
+        "and keeps them at their limits; with the boundary layer the claim reproduces.",
+        f"- **Table 3 disturbances rejected.** See the 'max deviation' column: the switching "
+        f"gains M1 = {k.M1:g}, M2 = {k.M2:g}, M3 = {k.M3:g} exceed d1 = 2, d2 = 0.8, d3 = 3 "
+        "m/s^2, as Theorems 1-3 require (M > D; the paper's claim that no bound is needed "
+        "contradicts its own theorems, paper-notes 6). The boundary layer trades this for a "
+        "steady offset of about width d / M while the disturbance acts (n/s in its disturbed "
+        "take-off steps).",
         "## Why the numbers differ from the paper's figures",
-        "",
-        "- sign() switches U1 by 2 m M3 every control period (the chattering column); through the",
-        "  slow attitude loop (unit gains: natural frequency 1 rad/s) the position loop settles",
-        "  into a small limit cycle instead of converging (paper-notes 9). The boundary layer",
-        f"  (width {k.boundary_layer:g} m/s) removes it and leaves a steady offset of about",
-        "  width d / M",
-        "  while a constant disturbance acts.",
-        "- The paper never says how phi_d, theta_d and their derivatives are formed. Here they are",
-        "  the reference's own attitude (differential flatness, with jerk and snap) plus the",
-        f"  feedback remainder through a third-order filter at {k.attitude_filter_wn:g} rad/s",
-        "  (paper-notes 7, controller/laws.py). Other choices give other transients.",
-        "- The yaw loop (e'' + e' + e = 0) overshoots 16 % and settles in about 8 s whatever the",
-        "  position loop does (psi column), slower than the position loop it serves.",
-        "- Rotor speeds are limited here (the paper has no limit); on the spiral the allocation",
-        "  keeps roll and pitch first, then thrust, then yaw (controller/allocation.py).",
-        "",
+        "- sign() switches U1 by 2 m M3 every control period (the chattering column); through "
+        "the slow attitude loop (unit gains: natural frequency 1 rad/s) the position loop "
+        "settles into a small limit cycle instead of converging (paper-notes 9). The boundary "
+        f"layer (width {k.boundary_layer:g} m/s) removes it.",
+        "- The paper never says how phi_d, theta_d and their derivatives are formed. Here they "
+        "are the reference's own attitude (differential flatness, with jerk and snap) plus the "
+        f"feedback remainder through a third-order filter at {k.attitude_filter_wn:g} rad/s "
+        "(paper-notes 7, controller/laws.py). The sweep below shows how much the results "
+        "depend on that bandwidth.",
+        "- The yaw loop (e'' + e' + e = 0) overshoots 16 % and settles in about 8 s whatever "
+        "the position loop does (psi column), slower than the position loop it serves.",
+        "- Rotor speeds are limited here (the paper has no limit); the allocation keeps roll "
+        "and pitch first, then thrust, then yaw (controller/allocation.py).",
     ]
+    lines = []
+    for para in paragraphs:
+        if (
+            para.startswith("#")
+            or not lines
+            or not lines[-1].startswith("- ")
+            or not (para.startswith("- "))
+        ):
+            lines.append("")
+        lines.append(para)
+    lines.append("")
     for scenario in SCENARIOS:
         lines += [f"## {scenario}", "", *_table(rows, scenario), ""]
+    if sweep:
+        lines += [
+            "## Sensitivity to the attitude-reference filter (gains.attitude_filter_wn)",
+            "",
+            "No disturbance; worst position axis.",
+            "",
+            "| wn [rad/s] | switching | fixed point ts 2 % [s] | fixed point RMSE after 5 s [m] "
+            "| spiral RMSE after 5 s [m] | spiral saturated [%] |",
+            "|---|---|---|---|---|---|",
+        ]
+        for wn, switching, fp, spm in sweep:
+            lines.append(
+                f"| {wn:g} | {switching} | {fmt(_pos_max(fp, 'settling_2'))} | "
+                f"{fmt(_pos_max(fp, 'rmse_after_transient'), '.3f')} | "
+                f"{fmt(_pos_max(spm, 'rmse_after_transient'), '.3f')} | "
+                f"{100 * spm.saturated_fraction:.1f} |"
+            )
+        lines.append("")
     return "\n".join(lines)
 
 
@@ -197,6 +244,7 @@ def write_report(
 ) -> Path:
     """Run the matrix and write the Markdown report to `path`."""
     rows = run_matrix(cfg, figures_dir)
+    sweep = run_sweep(cfg)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(render(cfg, rows, config_name))
+    path.write_text(render(cfg, rows, config_name, sweep))
     return path

@@ -100,7 +100,7 @@ def simulate(
             internals = (0.0, 0.0, 0.0, 0.0, 0.0)
         a = allocate(out.U1, out.U2, out.U3, out.U4, p_ctrl, rotors)
         if hybrid:
-            c = c._replace(w_r=w_r_of(a.w))  # type: ignore[union-attr]
+            c = HybridState(c[0], c[1], c[2], c[3], w_r_of(a.w))  # _replace costs twice this
         w_cmd = a.w
         s0 = s
         s, w = plant_advance(s, w, w_cmd, t_us, h_us, n_sub, p, rotors, d)
