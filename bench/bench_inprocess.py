@@ -97,17 +97,25 @@ def main() -> None:
 
     t_plant = best_of(n, lambda: plant_only(cfg, T))
     t_numpy = best_of(n, lambda: numpy_plant(cfg, min(T, 2.0))) * T / min(T, 2.0)
-    print(f"plant alone (Eq. 1 + RK4, 1 kHz):      {T / t_plant:7.1f}x real time "
-          f"({t_plant / T * 1e3:.2f} us per simulated ms)")
-    print(f"  numpy-array RK4 of the same Eq. 1:    {T / t_numpy:7.1f}x real time; "
-          f"quadlink's plant is {t_numpy / t_plant:.1f}x faster")
+    print(
+        f"plant alone (Eq. 1 + RK4, 1 kHz):      {T / t_plant:7.1f}x real time "
+        f"({t_plant / T * 1e3:.2f} us per simulated ms)"
+    )
+    print(
+        f"  numpy-array RK4 of the same Eq. 1:    {T / t_numpy:7.1f}x real time; "
+        f"quadlink's plant is {t_numpy / t_plant:.1f}x faster"
+    )
     for controller in ("hybrid", "pid"):
         t = best_of(n, lambda c=controller: simulate(cfg, "spiral", c, "none", duration_s=T))
-        print(f"whole loop, spiral, {controller:6}:           {T / t:7.1f}x real time "
-              f"(target >= 50x, aim 100x)")
+        print(
+            f"whole loop, spiral, {controller:6}:           {T / t:7.1f}x real time "
+            f"(target >= 50x, aim 100x)"
+        )
     p50, p99 = controller_percentiles(cfg)
-    print(f"hybrid controller compute per period:  p50 {p50:.1f} us, p99 {p99:.1f} us "
-          f"(target p99 <= 50 us)")
+    print(
+        f"hybrid controller compute per period:  p50 {p50:.1f} us, p99 {p99:.1f} us "
+        f"(target p99 <= 50 us)"
+    )
 
 
 if __name__ == "__main__":

@@ -93,4 +93,3 @@ def eq1_rhs(
 def rotational_energy(s: State, p: Table1) -> float:
     """(Ix phi_dot^2 + Iy theta_dot^2 + Iz psi_dot^2) / 2  [J]; Eq. 1's coupling does no work."""
     return 0.5 * (p.Ix * s.phi_dot**2 + p.Iy * s.theta_dot**2 + p.Iz * s.psi_dot**2)
-

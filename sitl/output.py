@@ -48,7 +48,7 @@ def metrics_table(m: Metrics) -> str:
     for a, am in m.axes.items():
         lines.append(
             f"{a:5} {fmt(am.settling_2):>10} {fmt(am.settling_5):>10} "
-            f"{fmt(am.overshoot_pct, '.1f') + ' %':>10} {am.steady_state_error:>10.4f} "
+            f"{fmt(am.overshoot_pct, '.1f'):>8} % {am.steady_state_error:>10.4f} "
             f"{am.rmse:>9.4f} {fmt(am.rmse_after_transient, '.4f'):>9} "
             f"{fmt(am.max_disturbed_deviation, '.3f'):>9}"
         )
@@ -119,27 +119,20 @@ def write_figures(run: Run, out: Path, rotor_max: float | None = None) -> list[P
         if run.t_disturbance is not None and run.disturbance == "table3":
             ax.axvspan(*run.t_disturbance, color="0.9", label="disturbance")
 
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for ax, a in zip(axes, ("x", "y", "z"), strict=True):
-        shade(ax)
-        ax.plot(t, run[f"{a}_d"], "--", label=f"{a}_d")
-        ax.plot(t, run[a], label=a)
-        ax.set_ylabel(f"{a} [m]")
-        ax.legend(loc="best")
-        ax.grid(True)
-    axes[-1].set_xlabel("t [s]")
-    save(fig, "positions.png")
+    def tracking(names: tuple[str, ...], unit: str, name: str) -> None:
+        fig, axes = plt.subplots(len(names), 1, figsize=(8, 8), sharex=True)
+        for ax, a in zip(axes, names, strict=True):
+            shade(ax)
+            ax.plot(t, run[f"{a}_d"], "--", label=f"{a}_d")
+            ax.plot(t, run[a], label=a)
+            ax.set_ylabel(f"{a} [{unit}]")
+            ax.legend(loc="best")
+            ax.grid(True)
+        axes[-1].set_xlabel("t [s]")
+        save(fig, name)
 
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for ax, a in zip(axes, ("phi", "theta", "psi"), strict=True):
-        shade(ax)
-        ax.plot(t, run[f"{a}_d"], "--", label=f"{a}_d")
-        ax.plot(t, run[a], label=a)
-        ax.set_ylabel(f"{a} [rad]")
-        ax.legend(loc="best")
-        ax.grid(True)
-    axes[-1].set_xlabel("t [s]")
-    save(fig, "euler_angles.png")
+    tracking(("x", "y", "z"), "m", "positions.png")
+    tracking(("phi", "theta", "psi"), "rad", "euler_angles.png")
 
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for ax, i in zip(axes, (1, 2, 3), strict=True):
