@@ -60,11 +60,18 @@ def simulate(
     disturbance: str | None = None,
     duration_s: float | None = None,
     progress: Callable[[float], None] | None = None,
+    trajectory: Trajectory | None = None,
 ) -> Run:
-    """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid")."""
+    """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid").
+
+    `trajectory` replaces the scenario's reference (the scenario still gives the initial state
+    and, without duration_s, the duration), for example a `controller.references.waypoints`.
+    """
     if controller not in CONTROLLERS:
         raise ConfigError(f"unknown controller {controller!r}; expected one of {list(CONTROLLERS)}")
     traj, initial, t_end = cfg.scenario(scenario)
+    if trajectory is not None:
+        traj = trajectory
     if duration_s is not None:
         if not (duration_s > 0.0 and duration_s < float("inf")):
             raise ConfigError(f"duration = {duration_s} s: must be > 0")

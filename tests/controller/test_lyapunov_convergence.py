@@ -132,3 +132,44 @@ def test_model_mismatch_is_flown(cfg):
     cfg = replace(cfg, controller_model=replace(cfg.plant, m=1.2 * cfg.plant.m))
     m = metrics_of(simulate(cfg, "fixed-point", "hybrid-bl", "none"))
     assert max(m.axes[a].steady_state_error for a in ("x", "y", "z")) < 0.1
+
+
+def test_V1_never_increases_outside_the_switching_band():
+    """Proof 2 (paper-notes 6) along a flight: x_ddot = v1 - k1/m x_dot + d1 with v1 held over
+    each control period (the attitude delivering v1 exactly, as the proof assumes), d1 = 2 m/s^2
+    as in Table 3. V1 = (sigma1^2 + xi1^2)/2 must fall whenever |sigma1| is outside the band
+    (M1 + D1 + |xi1|) dt that one held period can cross."""
+    from controller.laws import V1, position_law
+    from controller.references import spiral
+
+    p, k = Table1(), Table2()
+    r = spiral(5.0, 3.0, 2.0, 0.4, 0.2).r
+    d1, k1m = 2.0, p.k1 / p.m
+    x, x_dot, xi = 0.0, 0.0, 0.0
+    V, sig, xis = [], [], []
+    for n in range(2500):
+        v1, sigma1, xi_next = position_law(x, x_dot, r(n * DT).x, xi, k1m, k.lambda1, k.M1,
+                                           k.gamma, DT, k)  # fmt: skip
+        V.append(V1(sigma1, xi))
+        sig.append(sigma1)
+        xis.append(xi)
+        state = rk4_step(lambda t, y, v1=v1: (y[1], v1 - k1m * y[1] + d1), 0.0, (x, x_dot), DT)
+        x, x_dot, xi = state[0], state[1], xi_next
+    sig, xis, dV = np.array(sig), np.array(xis), np.diff(V)
+    outside = np.abs(sig[:-1]) > (k.M1 + d1 + np.abs(xis[:-1])) * DT
+    assert outside.sum() > 50
+    assert np.all(dV[outside] < 0.0)
+    assert np.max(np.abs(sig[-250:])) < (k.M1 + d1 + 1.0) * DT * 2  # it reached the surface
+
+
+def test_a_waypoint_mission_is_flown():
+    """Septic segments between waypoints: the hybrid laws follow them to within 10 cm."""
+    from controller.references import waypoints
+
+    traj = waypoints([(0, 0, 0, 0), (0, 0, 3, 0), (6, 4, 3, 0.5), (6, 4, 1, 0.5)], speed=2.0,
+                     hold_s=2.0)  # fmt: skip
+    run = simulate(Config(), "fixed-point", "hybrid-bl", "none", duration_s=25.0,
+                   trajectory=traj)  # fmt: skip
+    err = np.sqrt(sum((run[a] - run[f"{a}_d"]) ** 2 for a in ("x", "y", "z")))
+    assert np.max(err[run["t"] > 3.0]) < 0.1
+    assert np.hypot(run["x"][-1] - 6.0, run["y"][-1] - 4.0) < 0.02

@@ -10,6 +10,7 @@ import pytest
 from sitl.disturbances import no_disturbance
 from sitl.dynamics import State, eq1_rhs
 from sitl.mixing import inputs_from_rotor_speeds, rotor_speeds_squared, w_r_of
+from sitl.params import Rotors
 from sitl.plant import plant_advance, plant_step
 
 
@@ -99,3 +100,21 @@ def test_ground_can_be_switched_off(table1, rotors):
     s, w = State(), (0.0,) * 4
     s, _ = plant_advance(s, w, w, 0, 1000, 100, table1, r, no_disturbance)
     assert s.z < 0.0
+
+
+def test_motor_lag_is_first_order_with_time_constant_tau(table1):
+    """rotor.tau = 20 ms: after a step of the command, w reaches 1 - 1/e of the step at t = tau."""
+    from sitl.plant import rotor_step
+
+    r = replace(Rotors(), tau=0.02)
+    w = (0.0,) * 4
+    for _ in range(20):  # 20 steps of 1 ms
+        w = rotor_step(w, (500.0,) * 4, 1e-3, r)
+    assert w[0] == pytest.approx(500.0 * (1 - exp(-1.0)), rel=1e-12)
+
+
+def test_rotor_commands_are_clipped_to_the_limits(table1):
+    from sitl.plant import rotor_step
+
+    assert rotor_step((0.0,) * 4, (-5.0, 2000.0, 300.0, 1000.0), 1e-3, Rotors()) == (
+        0.0, 1000.0, 300.0, 1000.0)  # fmt: skip
