@@ -149,27 +149,14 @@ def attitude_from_acceleration(
     return phi_d, theta_d
 
 
-def _add(a: Jet, b: Jet, sign: float = 1.0) -> Jet:
-    return (a[0] + sign * b[0], a[1] + sign * b[1], a[2] + sign * b[2])
-
-
-def _mul(a: Jet, b: Jet) -> Jet:
-    return (a[0] * b[0], a[1] * b[0] + a[0] * b[1], a[2] * b[0] + 2.0 * a[1] * b[1] + a[0] * b[2])
-
-
-def _cos(a: Jet) -> Jet:
-    c, s = cos(a[0]), sin(a[0])
-    return (c, -s * a[1], -c * a[1] * a[1] - s * a[2])
-
-
-def _sin(a: Jet) -> Jet:
-    c, s = cos(a[0]), sin(a[0])
-    return (s, c * a[1], -s * a[1] * a[1] + c * a[2])
+def _add(a: Jet, b: Jet) -> Jet:
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
 def _atan2(n: Jet, d: Jet) -> Jet:
+    """atan2 of two jets (f, f_dot, f_ddot): (atan2)' = (d n' - n d') / (n^2 + d^2)."""
     r2 = n[0] * n[0] + d[0] * d[0]
-    num = d[0] * n[1] - n[0] * d[1]  # (atan2)' = (d n' - n d') / r2
+    num = d[0] * n[1] - n[0] * d[1]
     num_dot = d[0] * n[2] - n[0] * d[2]
     r2_dot = 2.0 * (n[0] * n[1] + d[0] * d[1])
     return (atan2(n[0], d[0]), num / r2, (num_dot * r2 - num * r2_dot) / (r2 * r2))
@@ -178,18 +165,33 @@ def _atan2(n: Jet, d: Jet) -> Jet:
 def attitude_feedforward(ref: Ref, p: Table1) -> tuple[Jet, Jet]:
     """(phi_ff, theta_ff) with two exact derivatives: paper-notes 7 applied to the reference.
 
-    a = (x1d_ddot + k1/m x1d_dot, y1d_ddot + k2/m y1d_dot, z1d_ddot + g + k3/m z1d_dot), the
+    a = (x1d_ddot + k1/m x1d_dot, y1d_ddot + k2/m y1d_dot, z1d_ddot + g + k3/m z1d_dot) is the
     thrust acceleration the model needs to fly the reference; its derivatives use jerk and snap.
+    theta_ff = atan2(a_x cos psi + a_y sin psi, a_z) and phi_ff = atan2((a_x sin psi -
+    a_y cos psi) cos theta_ff, a_z), differentiated twice by the product rule, written out
+    (this runs every control period).
     """
-    rx, ry, rz, rpsi = ref
+    rx, ry, rz, (p0, p1, p2) = ref
     k1, k2, k3 = p.k1 / p.m, p.k2 / p.m, p.k3 / p.m
-    ax = (rx[2] + k1 * rx[1], rx[3] + k1 * rx[2], rx[4] + k1 * rx[3])
-    ay = (ry[2] + k2 * ry[1], ry[3] + k2 * ry[2], ry[4] + k2 * ry[3])
+    a0, a1, a2 = rx[2] + k1 * rx[1], rx[3] + k1 * rx[2], rx[4] + k1 * rx[3]
+    b0, b1, b2 = ry[2] + k2 * ry[1], ry[3] + k2 * ry[2], ry[4] + k2 * ry[3]
     az = (rz[2] + p.g + k3 * rz[1], rz[3] + k3 * rz[2], rz[4] + k3 * rz[3])
-    cpsi, spsi = _cos(rpsi), _sin(rpsi)
-    theta = _atan2(_add(_mul(ax, cpsi), _mul(ay, spsi)), az)
-    phi = _atan2(_mul(_add(_mul(ax, spsi), _mul(ay, cpsi), -1.0), _cos(theta)), az)
-    return phi, theta
+    cp, sp = cos(p0), sin(p0)
+    C0, C1, C2 = cp, -sp * p1, -cp * p1 * p1 - sp * p2  # cos(psi) and its derivatives
+    S0, S1, S2 = sp, cp * p1, -sp * p1 * p1 + cp * p2  # sin(psi)
+    n = (  # a_x cos psi + a_y sin psi
+        a0 * C0 + b0 * S0,
+        a1 * C0 + a0 * C1 + b1 * S0 + b0 * S1,
+        a2 * C0 + 2.0 * a1 * C1 + a0 * C2 + b2 * S0 + 2.0 * b1 * S1 + b0 * S2,
+    )
+    theta = _atan2(n, az)
+    h0 = a0 * S0 - b0 * C0  # a_x sin psi - a_y cos psi
+    h1 = a1 * S0 + a0 * S1 - b1 * C0 - b0 * C1
+    h2 = a2 * S0 + 2.0 * a1 * S1 + a0 * S2 - b2 * C0 - 2.0 * b1 * C1 - b0 * C2
+    ct, st, t1 = cos(theta[0]), sin(theta[0]), theta[1]
+    T0, T1, T2 = ct, -st * t1, -ct * t1 * t1 - st * theta[2]  # cos(theta_ff)
+    m = (h0 * T0, h1 * T0 + h0 * T1, h2 * T0 + 2.0 * h1 * T1 + h0 * T2)
+    return _atan2(m, az), theta
 
 
 @lru_cache(maxsize=16)
