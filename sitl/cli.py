@@ -55,6 +55,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             unit="sim s",
             desc=args.scenario,
             leave=False,
+            disable=None,  # no bar when stderr is not a terminal (logs, CI)
             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
             "[{elapsed}<{remaining}]",
         )
