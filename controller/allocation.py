@@ -11,7 +11,8 @@ This is the order of PX4's sequential desaturation (ControlAllocationSequentialD
 roll/pitch, then thrust, then yaw). Thrust before roll/pitch was tried and rejected: when the
 thrust demand reaches the limit it leaves no differential thrust, attitude control is lost and
 the paper's spiral crashes within 3 s (measured with this project's runner). Yaw goes last: its
-authority is the weakest (kb << kt) and losing it does not tip the vehicle.
+authority is the weakest (kb = 3.4e-7 N m against l kt = 6.7e-7 N m per (rad/s)^2 of rotor
+speed squared) and losing it does not tip the vehicle.
 """
 
 from __future__ import annotations

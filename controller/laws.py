@@ -35,6 +35,7 @@ from scipy.linalg import expm
 
 from controller.params import Table2
 from controller.references import Ref
+from sitl.dynamics import GYRO_SIGN
 from sitl.params import Table1
 
 Jet = tuple[float, float, float]  # (f, f_dot, f_ddot)
@@ -59,7 +60,8 @@ def altitude_law(
     sigma3 = lambda3 e5 + e6                                              (Eq. 6)
     a_z = g + k3/m z2 - lambda3 e6 + z1d_ddot - M3 sign(sigma3)          (note 5: z1d_ddot)
     U1 = m a_z / (cos phi cos theta), the cosine product floored at cos(tilt_max)
-    Closed loop: sigma3_dot = -M3 sign(sigma3) + d3. a_z is floored at a_z_min (note 7).
+    Closed loop: sigma3_dot = -M3 sign(sigma3) + d3, while neither floor (a_z >= a_z_min,
+    note 7; the cosine product) nor the rotor limits act.
     """
     e5 = z1 - rz[0]
     e6 = z2 - rz[1]
@@ -98,9 +100,10 @@ def position_law(
     Returns (v [m/s^2], sigma [m/s], xi at t + dt [m/s^2]).
         e = q1 - q1d, e_dot = q2 - q1d_dot, sigma = lam e + e_dot           (Eqs. 11, 12)
         v = q1d_ddot - lam e_dot + k/m q2 - xi - M sign(sigma)            (note 6)
-        xi_dot = sigma - gamma xi                                          (note 6)
-    If the thrust delivers v, sigma_dot = -M sign(sigma) + d - xi and V = (sigma^2 + xi^2)/2 has
-    V_dot = -M|sigma| + d sigma - gamma xi^2. xi is integrated exactly for sigma held over dt.
+        xi_dot = sigma - gamma xi           (note 6; the paper's form: sigma carries 1/s^2 implied)
+    If the thrust delivers v (no tilt limit, no rotor limit), sigma_dot = -M sign(sigma) + d - xi
+    and V = (sigma^2 + xi^2)/2 has V_dot = -M|sigma| + d sigma - gamma xi^2. xi is integrated
+    exactly for sigma held over dt.
     """
     e = q1 - rq[0]
     e_dot = q2 - rq[1]
@@ -227,7 +230,7 @@ def wrap_pi(a: float) -> float:
 def attitude_laws(
     s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_d: Jet, w_r: float, p: Table1, k: Table2
 ) -> tuple[float, float, float, float, float, float]:
-    """Eqs. 27, 30, 31, corrected per paper-notes 2-4 and 8: returns (U2, U3, U4 [N m],
+    """Eqs. 27, 30, 31, corrected per paper-notes 2-4 and 8: returns (U2 [N], U3 [N], U4 [N m],
     e7, e9, e11 [rad]).
 
     e7 = phi - phi_d, e8 = phi_dot - phi_d_dot (Eq. 23); e9, e10 and e11, e12 likewise (Eqs. 28,
@@ -245,7 +248,7 @@ def attitude_laws(
         * (
             -k.kp_phi * e7
             - theta2 * psi2 * (Iy - Iz) / Ix
-            - Jr / Ix * theta2 * w_r  # paper-notes 2
+            - GYRO_SIGN * Jr / Ix * theta2 * w_r  # paper-notes 2, the plant's own form
             + l * p.k4 / Ix * phi2
             - k.kd_phi * e8
             + phi_d[2]
@@ -257,7 +260,7 @@ def attitude_laws(
         * (  # paper-notes 8: Iy / l, not l_y / l
             -k.kp_theta * e9
             - phi2 * psi2 * (Iz - Ix) / Iy  # paper-notes 3
-            + Jr / Iy * phi2 * w_r  # paper-notes 2
+            + GYRO_SIGN * Jr / Iy * phi2 * w_r  # paper-notes 2
             + l * p.k5 / Iy * theta2  # paper-notes 4
             - k.kd_theta * e10
             + theta_d[2]
@@ -290,7 +293,10 @@ class HybridState(NamedTuple):
     xi2: float = 0.0  # m/s^2, Theorem 3's
     f_phi: Jet = (0.0, 0.0, 0.0)  # command filter of the roll feedback remainder
     f_theta: Jet = (0.0, 0.0, 0.0)  # and of pitch
-    w_r: float = 0.0  # rad/s, Eq. 3 of the last commanded rotor speeds
+    # rad/s, Eq. 3 of the last commanded rotor speeds: the controller cannot know the speeds of the
+    # period it is computing (they depend on U2..U4), so the gyroscopic cancellation is one
+    # control period stale.
+    w_r: float = 0.0
 
 
 class HybridOutput(NamedTuple):

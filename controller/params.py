@@ -3,7 +3,7 @@ function, tilt limit, attitude-reference filter), and the PID baseline's gains. 
 
 Symbol     Code         Meaning                                              Unit
 lambda1..3 lambda1..3   sliding-surface slopes (sigma = lambda e + e_dot)    1/s
-M1..M3     M1..M3       switching gains; Theorems 1-3 need M > D             m/s^2
+M1..M3     M1..M3       switching gains; M > D suffices (Theorems 1-3)       m/s^2
 gamma      gamma        adaptive-estimate decay, xi_dot = sigma - gamma xi   1/s (paper-notes 6)
 """
 

@@ -107,13 +107,16 @@ def plant_advance(
     """(state, rotor speeds) after n physics steps of h_us [us] from t_us with w_cmd held.
 
     With tau = 0 the rotors take the clipped command at once and the n steps share one Eq. 2
-    evaluation; with a motor lag the rotor speeds advance exactly each step and are held over it.
+    evaluation; with a motor lag each step integrates at the rotor speeds of its midpoint (exact
+    first-order response; holding them is then an O((h / tau)^2) error) and ends at the exact
+    end-of-step speeds.
     """
     h = h_us * 1e-6
     if r.tau <= 0.0:
         w = clip_rotors(w_cmd, r)
         return State(*_steps(s, w, t_us * 1e-6, h, n, p, d, r.ground)), w
     for j in range(n):
+        w_mid = rotor_step(w, w_cmd, 0.5 * h, r)
+        s = _steps(s, w_mid, (t_us + j * h_us) * 1e-6, h, 1, p, d, r.ground)
         w = rotor_step(w, w_cmd, h, r)
-        s = _steps(s, w, (t_us + j * h_us) * 1e-6, h, 1, p, d, r.ground)
     return State(*s), w
