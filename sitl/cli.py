@@ -96,6 +96,43 @@ def cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sitl(args: argparse.Namespace) -> int:
+    """Run the MAVLink simulator until SIGINT or SIGTERM."""
+    import logging
+    import signal
+
+    from sitl.config import with_overrides
+    from sitl.server import Simulator, speed_factor_from_env
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
+    cfg = load_config(args.config)
+    changes: dict = {}
+    for key in ("instance", "bind", "port_base", "on_reconnect"):
+        if getattr(args, key) is not None:
+            changes[key] = getattr(args, key)
+    if args.realtime:
+        changes["lockstep"] = False
+    try:
+        speed = speed_factor_from_env(cfg.sitl.speed_factor)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    changes["speed_factor"] = args.speed_factor or speed
+    cfg = with_overrides(cfg, sitl=changes)
+    sim = Simulator(cfg)
+    try:
+        sim.bind()
+    except OSError as e:
+        raise ConfigError(
+            f"cannot listen on {cfg.sitl.bind}:{cfg.sitl.port}: {e.strerror}"
+        ) from None
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: sim.stop())
+    sim.serve_forever()
+    logging.getLogger("quadlink.sitl").info("stopped; faults: %s", sim.faults.counts or "none")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `quadlink` argument parser."""
     parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
@@ -126,6 +163,21 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)
+
+    sitl = sub.add_parser("sitl", help="the MAVLink simulator (PX4's simulator interface)")
+    sitl.add_argument("--config", default=None, help="TOML file (default: the paper's values)")
+    sitl.add_argument("--instance", type=int, default=None, help="port 4560 + i, sysid 1 + i")
+    sitl.add_argument("--bind", default=None, help="listen address (default 127.0.0.1)")
+    sitl.add_argument("--port-base", type=int, default=None, help="default 4560; 0: any free")
+    sitl.add_argument("--realtime", action="store_true", help="wall-clock pacing, no lockstep")
+    sitl.add_argument(
+        "--speed-factor",
+        type=positive_seconds,
+        default=None,
+        help="x real time (default: PX4_SIM_SPEED_FACTOR or the config)",
+    )
+    sitl.add_argument("--on-reconnect", choices=("fresh", "resume"), default=None)
+    sitl.set_defaults(func=cmd_sitl)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
     rep.add_argument("--config", default=None)

@@ -19,6 +19,7 @@ from controller.params import PidGains, Table2
 from controller.references import Trajectory, fixed_point, spiral, takeoff
 from sitl.disturbances import DisturbanceConfig
 from sitl.params import ConfigError, Rotors, Table1, as_table, from_table, param
+from sitl.sensors import SensorNoise
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +87,46 @@ SCENARIOS = ("fixed-point", "takeoff", "spiral")
 
 
 @dataclass(frozen=True, slots=True)
+class SitlConfig:
+    """[sitl]: the simulator process (`quadlink sitl`), PX4's simulator MAVLink interface.
+
+    Port 4560 + instance and system id 1 + instance, as PX4 SITL numbers its instances.
+    state_interval_us: HIL_STATE_QUATERNION period, 0 = every step, -1 = off (a peer changes it
+    with MAV_CMD_SET_MESSAGE_INTERVAL; PX4 asks for 5000 us).
+    """
+
+    instance: int = param(0, lo=0, hi=99)
+    bind: str = param("127.0.0.1", doc="listen address (0.0.0.0 in containers)")
+    port_base: int = param(4560, lo=0, hi=65435, doc="0: any free port (tests)")
+    lockstep: bool = param(True, doc="one plant step per HIL_ACTUATOR_CONTROLS")
+    speed_factor: float = param(1.0, "x real time", lo=0.0, lo_open=True)
+    actuator_timeout_s: float = param(0.5, "s", lo=0.0, lo_open=True, doc="real-time failsafe")
+    lockstep_log_s: float = param(2.0, "s", lo=0.0, lo_open=True, doc="log a stalled wait")
+    lockstep_timeout_s: float = param(0.0, "s", lo=0.0, doc="drop a stalled peer; 0 = never")
+    on_reconnect: str = param("fresh", choices=("fresh", "resume"))
+    initial: tuple[float, float, float, float] = param(
+        (0.0, 0.0, 0.0, 0.0), "m, m, m, rad", doc="x, y, z, psi of a fresh flight"
+    )
+    gps_rate_hz: float = param(10.0, "Hz", lo=0.0, lo_open=True)
+    state_interval_us: int = param(0, "us", lo=-1)
+    home_lat_deg: float = param(47.397742, "deg", lo=-90.0, hi=90.0)  # PX4 SITL's home
+    home_lon_deg: float = param(8.545594, "deg", lo=-180.0, hi=180.0)
+    home_alt_m: float = param(488.0, "m")
+    # The Earth's field at the default home (WMM: declination 3 deg, inclination 64 deg).
+    mag_field_ned_gauss: tuple[float, float, float] = param((0.2097, 0.0110, 0.4300), "gauss")
+
+    @property
+    def port(self) -> int:
+        """TCP port of this instance."""
+        return self.port_base + self.instance
+
+    @property
+    def sysid(self) -> int:
+        """MAVLink system id of this instance."""
+        return 1 + self.instance
+
+
+@dataclass(frozen=True, slots=True)
 class Config:
     """Everything a quadlink process reads from its configuration file."""
 
@@ -98,6 +139,8 @@ class Config:
     fixed_point: FixedPointScenario = field(default_factory=FixedPointScenario)
     takeoff: TakeoffScenario = field(default_factory=TakeoffScenario)
     spiral: SpiralScenario = field(default_factory=SpiralScenario)
+    sitl: SitlConfig = field(default_factory=SitlConfig)
+    sensor_noise: SensorNoise = field(default_factory=SensorNoise)
     controller_model: Table1 | None = None
 
     @property
@@ -121,7 +164,7 @@ class Config:
 
 _TABLES = {
     "plant": Table1, "rotor": Rotors, "gains": Table2, "pid": PidGains, "sim": SimConfig,
-    "disturbance": DisturbanceConfig,
+    "disturbance": DisturbanceConfig, "sitl": SitlConfig, "sensor_noise": SensorNoise,
 }  # fmt: skip
 _SCENARIO_TABLES = {
     "fixed_point": FixedPointScenario, "takeoff": TakeoffScenario, "spiral": SpiralScenario,

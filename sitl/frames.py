@@ -87,6 +87,17 @@ def rotate_to_body(v: Vec3, roll: float, pitch: float, yaw: float) -> Vec3:
     )
 
 
+def rotate_to_world(v: Vec3, roll: float, pitch: float, yaw: float) -> Vec3:
+    """R v: a body vector in world axes for the Z-Y-X attitude (roll, pitch, yaw)."""
+    cr, sr, cp, sp, cy, sy = cos(roll), sin(roll), cos(pitch), sin(pitch), cos(yaw), sin(yaw)
+    x, y, z = v
+    return (
+        cp * cy * x + (sr * sp * cy - cr * sy) * y + (cr * sp * cy + sr * sy) * z,
+        cp * sy * x + (sr * sp * sy + cr * cy) * y + (cr * sp * sy - sr * cy) * z,
+        -sp * x + sr * cp * y + cr * cp * z,
+    )
+
+
 def body_rates(phi: float, theta: float, phi_dot: float, theta_dot: float, psi_dot: float) -> Vec3:
     """Body rates (p, q, r) in FLU [rad/s] from Z-Y-X Euler-angle rates."""
     return (

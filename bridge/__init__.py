@@ -1,0 +1,1 @@
+"""quadlink wire formats and, later, the MAVLink router and Zenoh gateway."""

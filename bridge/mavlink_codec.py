@@ -1,0 +1,170 @@
+"""MAVLink message fields from wire-frame state, in each message's own units, and back. Pure.
+
+Field lists and units from MAVLink common.xml; where PX4 reads a field differently from the
+spec, PX4 wins (it is the peer the simulator must satisfy) and the docstring says so. This module
+never imports pymavlink: the shells (sitl.server, controller) hand these dicts to it.
+
+Units on the wire: degE7 (lat, lon), mm (alt), cm/s (HIL velocities), hPa (pressure), gauss
+(magnetic field), cdeg (course), cm (GPS accuracy, as PX4 reads eph/epv).
+"""
+
+from __future__ import annotations
+
+from math import atan2, degrees, hypot, isfinite
+from typing import Any, NamedTuple
+
+from sitl.frames import Home, WireState, ned_to_geodetic, rotate_to_body
+
+INT16_MAX = 32767
+UINT16_MAX = 65535
+
+# HIL_SENSOR.fields_updated groups (common.xml HIL_SENSOR_UPDATED_FLAGS). PX4 takes a group only
+# if every bit of it is set (SimulatorMavlink::update_sensors).
+ACCEL = 0x7
+GYRO = 0x38
+MAG = 0x1C0
+BARO = 0x1A00  # abs_pressure (bit 9), pressure_alt (bit 11), temperature (bit 12)
+DIFF_PRESSURE = 0x400
+RESET = 1 << 31
+
+HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP = 1
+MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+
+def clip_int16(v: int) -> tuple[int, bool]:
+    """v clipped to int16, and whether it had to be."""
+    c = max(-INT16_MAX - 1, min(INT16_MAX, v))
+    return c, c != v
+
+
+def hil_sensor(
+    t_us: int,
+    w: WireState,
+    mag_frd_gauss: tuple[float, float, float],
+    abs_pressure_hpa: float,
+    pressure_alt_m: float,
+    temperature_c: float,
+    reset: bool = False,
+) -> dict[str, Any]:
+    """HIL_SENSOR (#107): specific force [m/s^2] and body rates [rad/s] in FRD, magnetic field
+    [gauss] in FRD, barometer; id 0 (the instance PX4's lockstep clock follows)."""
+    flags = ACCEL | GYRO | MAG | BARO | (RESET if reset else 0)
+    f, o = w.specific_force_frd, w.omega_frd
+    return dict(
+        time_usec=t_us, xacc=f[0], yacc=f[1], zacc=f[2], xgyro=o[0], ygyro=o[1], zgyro=o[2],
+        xmag=mag_frd_gauss[0], ymag=mag_frd_gauss[1], zmag=mag_frd_gauss[2],
+        abs_pressure=abs_pressure_hpa, diff_pressure=0.0, pressure_alt=pressure_alt_m,
+        temperature=temperature_c, fields_updated=flags, id=0,
+    )  # fmt: skip
+
+
+def hil_gps(
+    t_us: int,
+    w: WireState,
+    home: Home,
+    eph_m: float = 0.3,
+    epv_m: float = 0.4,
+    satellites: int = 10,
+    p_ned: tuple[float, float, float] | None = None,
+    v_ned: tuple[float, float, float] | None = None,
+) -> tuple[dict[str, Any], int]:
+    """HIL_GPS (#113) with a 3D fix; returns (fields, number of int16 velocity clips).
+
+    eph/epv carry the accuracy in cm, as PX4 reads them (the spec calls them DOP x 100) and as
+    every simulator sends them. p_ned / v_ned default to the true ones (pass noisy ones to
+    model a receiver).
+    """
+    p = w.p_ned if p_ned is None else p_ned
+    v = w.v_ned if v_ned is None else v_ned
+    lat, lon, alt = ned_to_geodetic(p, home)
+    vn, c1 = clip_int16(round(v[0] * 100))
+    ve, c2 = clip_int16(round(v[1] * 100))
+    vd, c3 = clip_int16(round(v[2] * 100))
+    ground_speed = hypot(v[0], v[1])
+    cog = round(degrees(atan2(v[1], v[0])) % 360.0 * 100) % 36000 if ground_speed > 0.05 else (
+        UINT16_MAX)  # fmt: skip
+    fields = dict(
+        time_usec=t_us, fix_type=3, lat=round(lat * 1e7), lon=round(lon * 1e7),
+        alt=round(alt * 1e3), eph=min(UINT16_MAX - 1, round(eph_m * 100)),
+        epv=min(UINT16_MAX - 1, round(epv_m * 100)),
+        vel=min(UINT16_MAX - 1, round(ground_speed * 100)), vn=vn, ve=ve, vd=vd, cog=cog,
+        satellites_visible=satellites, id=0, yaw=0,
+    )  # fmt: skip
+    return fields, int(c1) + int(c2) + int(c3)
+
+
+def hil_state_quaternion(t_us: int, w: WireState, home: Home) -> tuple[dict[str, Any], int]:
+    """HIL_STATE_QUATERNION (#115), ground truth; returns (fields, number of int16 clips).
+
+    xacc/yacc/zacc: the spec says mG; PX4 divides by 1000 and stores m/s^2, and Gazebo classic
+    and jMAVSim send NED acceleration in mm/s^2. This sends mm/s^2, as PX4 reads it.
+    """
+    lat, lon, alt = ned_to_geodetic(w.p_ned, home)
+    clips = 0
+    ints = []
+    for v in (*(round(c * 100) for c in w.v_ned), *(round(c * 1000) for c in w.a_ned)):
+        c, clipped = clip_int16(v)
+        ints.append(c)
+        clips += clipped
+    return dict(
+        time_usec=t_us, attitude_quaternion=list(w.q_frd_to_ned),
+        rollspeed=w.omega_frd[0], pitchspeed=w.omega_frd[1], yawspeed=w.omega_frd[2],
+        lat=round(lat * 1e7), lon=round(lon * 1e7), alt=round(alt * 1e3),
+        vx=ints[0], vy=ints[1], vz=ints[2], ind_airspeed=0, true_airspeed=0,
+        xacc=ints[3], yacc=ints[4], zacc=ints[5],
+    ), clips  # fmt: skip
+
+
+MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_BODY_FRD = 12
+MAV_ESTIMATOR_TYPE_NAIVE = 1
+
+
+def odometry(t_us: int, w: WireState) -> dict[str, Any]:
+    """ODOMETRY (#331): full-precision local NED pose, body-FRD velocity and rates.
+
+    Only for peers that ask (never to PX4, which would fuse it as vision): velocity in the
+    child frame BODY_FRD, as Gazebo classic sends it; covariances unknown (NaN first element).
+    """
+    v_body = rotate_to_body(w.v_ned, *w.euler_frd_ned)
+    nan_cov = [float("nan")] + [0.0] * 20
+    return dict(
+        time_usec=t_us, frame_id=MAV_FRAME_LOCAL_NED, child_frame_id=MAV_FRAME_BODY_FRD,
+        x=w.p_ned[0], y=w.p_ned[1], z=w.p_ned[2], q=list(w.q_frd_to_ned),
+        vx=v_body[0], vy=v_body[1], vz=v_body[2],
+        rollspeed=w.omega_frd[0], pitchspeed=w.omega_frd[1], yawspeed=w.omega_frd[2],
+        pose_covariance=nan_cov, velocity_covariance=nan_cov, reset_counter=0,
+        estimator_type=MAV_ESTIMATOR_TYPE_NAIVE, quality=100,
+    )  # fmt: skip
+
+
+class MotorCommands(NamedTuple):
+    """HIL_ACTUATOR_CONTROLS decoded: motor commands in [0, 1] and what was wrong with them."""
+
+    u: tuple[float, ...] | None  # None: rejected, hold the last good command
+    clamped: int  # how many values were outside [0, 1] and clamped
+    nonfinite: int  # how many values were NaN or inf (any: the message is rejected)
+    armed: bool
+
+
+def decode_actuator_controls(controls: list[float], mode: int, n_motors: int = 4) -> MotorCommands:
+    """controls[0..n-1] as motor commands in [0, 1] (PX4's pwm_out_sim range for motors).
+
+    A NaN or an infinity anywhere in the motor channels rejects the whole message (no safe value
+    exists for it); values outside [0, 1] are clamped and counted.
+    """
+    motors = controls[:n_motors]
+    nonfinite = sum(1 for c in motors if not isfinite(c))
+    if nonfinite or len(motors) < n_motors:
+        return MotorCommands(None, 0, nonfinite or n_motors - len(motors), False)
+    u = tuple(min(1.0, max(0.0, c)) for c in motors)
+    clamped = sum(1 for a, b in zip(u, motors, strict=True) if a != b)
+    return MotorCommands(u, clamped, 0, bool(mode & MAV_MODE_FLAG_SAFETY_ARMED))
+
+
+def actuator_controls(t_us: int, u: tuple[float, ...], armed: bool) -> dict[str, Any]:
+    """HIL_ACTUATOR_CONTROLS (#93) as PX4 sends it: mode 1 (| 128 armed), flags 1 (lockstep)."""
+    controls = [*u, *([0.0] * (16 - len(u)))]
+    return dict(time_usec=t_us, controls=controls,
+                mode=1 | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0),
+                flags=HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)  # fmt: skip

@@ -1,0 +1,71 @@
+"""Sensor models for the simulator's HIL messages: barometer (ISA), magnetometer, noise. Pure.
+
+Noise and bias are off by default, so the default run is deterministic; when on, they are drawn
+from a numpy Generator seeded by the configuration, in a fixed order per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl.frames import Vec3, rotate_to_body
+from sitl.params import param
+
+# ICAO standard atmosphere, troposphere (h < 11 km).
+P0_HPA = 1013.25  # sea-level pressure
+T0_K = 288.15  # sea-level temperature
+LAPSE_K_M = 0.0065  # temperature lapse rate
+ISA_EXPONENT = 5.25588  # g0 M / (R L)
+
+
+def isa_pressure_hpa(alt_m: float) -> float:
+    """Static pressure [hPa] at altitude alt_m AMSL: p0 (1 - L h / T0)^(g0 M / (R L))."""
+    return P0_HPA * (1.0 - LAPSE_K_M * alt_m / T0_K) ** ISA_EXPONENT
+
+
+def isa_temperature_c(alt_m: float) -> float:
+    """Static temperature [degC] at altitude alt_m AMSL."""
+    return T0_K - LAPSE_K_M * alt_m - 273.15
+
+
+def isa_altitude_m(p_hpa: float) -> float:
+    """Inverse of isa_pressure_hpa: pressure altitude [m]."""
+    return T0_K / LAPSE_K_M * (1.0 - (p_hpa / P0_HPA) ** (1.0 / ISA_EXPONENT))
+
+
+def magnetometer(field_ned_gauss: Vec3, roll: float, pitch: float, yaw: float) -> Vec3:
+    """The Earth's field [gauss] in body FRD axes."""
+    return rotate_to_body(field_ned_gauss, roll, pitch, yaw)
+
+
+@dataclass(frozen=True, slots=True)
+class SensorNoise:
+    """[sitl.noise]: white noise (standard deviations) and constant biases; all 0 = off."""
+
+    accel_std: float = param(0.0, "m/s^2", lo=0.0)
+    gyro_std: float = param(0.0, "rad/s", lo=0.0)
+    mag_std: float = param(0.0, "gauss", lo=0.0)
+    baro_std: float = param(0.0, "hPa", lo=0.0)
+    gps_pos_std: float = param(0.0, "m", lo=0.0)
+    gps_vel_std: float = param(0.0, "m/s", lo=0.0)
+    accel_bias: tuple[float, float, float] = param((0.0, 0.0, 0.0), "m/s^2")
+    gyro_bias: tuple[float, float, float] = param((0.0, 0.0, 0.0), "rad/s")
+    seed: int = param(0, lo=0)
+
+    @property
+    def off(self) -> bool:
+        """No noise and no bias: the sensors read the truth."""
+        return not any((self.accel_std, self.gyro_std, self.mag_std, self.baro_std,
+                        self.gps_pos_std, self.gps_vel_std, *self.accel_bias,
+                        *self.gyro_bias))  # fmt: skip
+
+
+def noisy(v: Vec3, std: float, bias: Vec3, rng: np.random.Generator | None) -> Vec3:
+    """v + bias + N(0, std^2) per axis (v itself when rng is None or std and bias are 0)."""
+    if rng is None or (std == 0.0 and bias == (0.0, 0.0, 0.0)):
+        return v
+    n = rng.standard_normal(3) * std if std > 0.0 else (0.0, 0.0, 0.0)
+    return (v[0] + bias[0] + float(n[0]), v[1] + bias[1] + float(n[1]),
+            v[2] + bias[2] + float(n[2]))  # fmt: skip

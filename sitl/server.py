@@ -1,0 +1,504 @@
+"""`quadlink sitl`: the simulator side of PX4's simulator MAVLink interface. I/O shell.
+
+The peer it must satisfy is PX4-Autopilot's simulator_mavlink (SimulatorMavlink.cpp): the
+autopilot connects as a TCP client to port 4560 + instance, sends one HEARTBEAT and a
+MAV_CMD_SET_MESSAGE_INTERVAL for HIL_STATE_QUATERNION, and answers each HIL_SENSOR with one
+HIL_ACTUATOR_CONTROLS stamped with that sensor message's time_usec.
+
+States (DESIGN.md): LISTEN -> CONNECTED -> FREEWHEEL -> LOCKSTEP.
+- FREEWHEEL: the sensors of the current time go out and the simulator waits one period of wall
+  time (scaled by the speed factor) for the first HIL_ACTUATOR_CONTROLS; without one, the plant
+  advances one control period under the held command (motors off at first) and repeats. PX4
+  needs these sensors to boot; a peer that answers at once never sees a freewheel step.
+- LOCKSTEP: each HIL_ACTUATOR_CONTROLS is applied, the plant advances exactly one control period
+  (its physics substeps inside), and the sensors for the new time go out. The plant never
+  advances without a command; the wait is bounded, and logged every lockstep_log_s with who is
+  waiting for what. From the first command on, a run is deterministic bit for bit.
+- Real time (lockstep off): wall-clock pacing at speed_factor, the last command held; after
+  actuator_timeout_s without a command the motors stop (STATUSTEXT, counted) and the vehicle
+  falls to the ground.
+When the peer closes or vanishes the simulator returns to LISTEN; the next connection starts a
+fresh flight (on_reconnect = "fresh") or resumes this one ("resume").
+Bad input (garbage, CRC errors, unknown messages, NaN/inf or out-of-range controls, stale
+commands) is counted, logged once per kind and then at most every 5 s, reported to the peer by
+STATUSTEXT, and never stops the simulator.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import select
+import socket
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+# pymavlink sends MAVLink 1 unless told otherwise at import (DESIGN.md pitfalls); importing the
+# v20 dialect directly gives MAVLink 2 framing (0xFD) regardless of the environment.
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from bridge import mavlink_codec as codec
+from sitl.config import Config
+from sitl.disturbances import make_disturbance
+from sitl.dynamics import State
+from sitl.frames import Home, to_wire
+from sitl.plant import acceleration, plant_advance
+from sitl.sensors import isa_pressure_hpa, isa_temperature_c, magnetometer, noisy
+
+log = logging.getLogger("quadlink.sitl")
+
+MAV_AUTOPILOT_PX4 = 12
+MAV_TYPE_GENERIC = 0
+SIM_COMPONENT = 51
+MSG_HIL_STATE_QUATERNION = 115
+MSG_ODOMETRY = 331
+MSG_HIL_GPS = 113
+MSG_SYSTEM_TIME = 2
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3
+MAV_SEVERITY_WARNING, MAV_SEVERITY_CRITICAL, MAV_SEVERITY_INFO = 4, 2, 6
+FIRST_ANSWER_WAIT_S = 1.0
+RESEND_AFTER_S = 0.05
+
+
+class FaultLog:
+    """Counts faults by kind; logs the first of a kind at once, then at most every period_s."""
+
+    def __init__(self, period_s: float = 5.0, clock: Callable[[], float] = time.monotonic
+                 ) -> None:  # fmt: skip
+        self.counts: dict[str, int] = {}
+        self._last: dict[str, float] = {}
+        self.period_s, self.clock = period_s, clock
+
+    def __call__(self, kind: str, detail: str) -> bool:
+        """Count one `kind` fault; True when it was logged (and should be reported)."""
+        n = self.counts[kind] = self.counts.get(kind, 0) + 1
+        now = self.clock()
+        if n == 1 or now - self._last.get(kind, -math.inf) >= self.period_s:
+            self._last[kind] = now
+            log.warning("%s: %s (count %d)", kind, detail, n)
+            return True
+        return False
+
+
+@dataclass
+class Flight:
+    """The simulated vehicle between sessions: plant state, rotors, time."""
+
+    t_us: int = 0
+    s: State = field(default_factory=State)
+    w: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # actual rotor speeds
+    u: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # held motor commands in [0, 1]
+    steps: int = 0
+
+
+class Session:
+    """One connected autopilot. Owns the socket; the flight outlives it."""
+
+    def __init__(self, sock: socket.socket, flight: Flight, cfg: Config, faults: FaultLog,
+                 stop: Callable[[], bool]) -> None:  # fmt: skip
+        self.sock, self.flight, self.cfg, self.faults, self.stop = sock, flight, cfg, faults, stop
+        sc = cfg.sitl
+        self.mav = mavlink2.MAVLink(None, srcSystem=sc.sysid, srcComponent=SIM_COMPONENT)
+        self.mav.robust_parsing = True
+        self.home = Home(sc.home_lat_deg, sc.home_lon_deg, sc.home_alt_m)
+        self.dt_us = cfg.sim.physics_dt_us * cfg.sim.substeps
+        self.d = make_disturbance(cfg.disturbance, cfg.plant)
+        self.peer_autopilot: int | None = None
+        self.intervals_us = {MSG_HIL_STATE_QUATERNION: sc.state_interval_us,
+                             MSG_ODOMETRY: -1, MSG_SYSTEM_TIME: 1_000_000,
+                             MSG_HIL_GPS: round(1e6 / sc.gps_rate_hz)}  # fmt: skip
+        self.next_us: dict[int, int] = {}
+        self.inbox: list = []
+        self.out = bytearray()
+        self.lost_frame = False  # bad bytes seen: the answer we wait for may have gone with them
+        self.commands = 0
+        self.noise = cfg.sensor_noise
+        self.rng = None if self.noise.off else np.random.default_rng(self.noise.seed)
+        self.last_command_wall = time.monotonic()
+        self.failsafe = False
+        self.open = True
+
+    # ------------------------------------------------------------ wire
+    def send(self, name: str, fields: dict) -> None:
+        """Encode one message into the outgoing buffer (flush() sends it)."""
+        msg = getattr(mavlink2, f"MAVLink_{name}_message")(**fields)
+        self.out += msg.pack(self.mav)
+
+    def flush(self) -> None:
+        """Send the buffered messages in one write; a failed send ends the session."""
+        if not self.out or not self.open:
+            self.out.clear()
+            return
+        try:
+            self.sock.sendall(self.out)
+        except OSError as e:
+            self._close(f"send failed: {e}")
+        self.out.clear()
+
+    def statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT to the peer (50 characters, as MAVLink allows)."""
+        self.send("statustext", dict(severity=severity, text=text[:50].encode(), id=0,
+                                     chunk_seq=0))  # fmt: skip
+        self.flush()
+
+    def fault(self, kind: str, detail: str) -> None:
+        """Count, log (rate-limited) and report a fault to the peer."""
+        if self.faults(kind, detail):
+            self.statustext(MAV_SEVERITY_WARNING, f"sitl: {kind}")
+
+    def _close(self, reason: str) -> None:
+        if self.open:
+            self.open = False
+            log.info("peer gone (%s); back to listening", reason)
+
+    def receive(self, timeout_s: float) -> None:
+        """Read what the peer sent within timeout_s and handle it (HIL_ACTUATOR_CONTROLS queue
+        up in self.inbox)."""
+        try:
+            ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+            if not ready:
+                return
+            data = self.sock.recv(65536)
+        except OSError as e:
+            self._close(f"receive failed: {e}")
+            return
+        if not data:
+            self._close("closed by peer")
+            return
+        try:
+            msgs = self.mav.parse_buffer(data) or []
+        except Exception as e:  # pymavlink raises on some malformed frames even when robust
+            self.fault("malformed frame", str(e))
+            return
+        for m in msgs:
+            self.handle(m)
+        self.flush()
+
+    def handle(self, m) -> None:
+        """One incoming message."""
+        name = m.get_type()
+        if name == "BAD_DATA":
+            reason = getattr(m, "reason", "")
+            kind = "CRC error" if "crc" in reason.lower() else "garbage bytes"
+            self.fault(kind, f"{reason or 'unparseable'}; {len(m.get_msgbuf())} bytes dropped")
+            self.lost_frame = True
+        elif name == "HIL_ACTUATOR_CONTROLS":
+            self.inbox.append(m)
+        elif name == "HEARTBEAT":
+            if self.peer_autopilot is None:
+                log.info("peer heartbeat: autopilot %d, type %d, sysid %d", m.autopilot, m.type,
+                         m.get_srcSystem())  # fmt: skip
+            self.peer_autopilot = m.autopilot
+            if m.autopilot == MAV_AUTOPILOT_PX4 and self.intervals_us[MSG_ODOMETRY] >= 0:
+                self.intervals_us[MSG_ODOMETRY] = -1
+                log.info("peer is PX4: ODOMETRY stopped (PX4 would fuse it as vision)")
+        elif name == "COMMAND_LONG":
+            self.on_command_long(m)
+        else:
+            self.fault("unhandled message", name)
+
+    def on_command_long(self, m) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL; anything else is answered UNSUPPORTED."""
+        result = MAV_RESULT_UNSUPPORTED
+        if m.command == MAV_CMD_SET_MESSAGE_INTERVAL:
+            msg_id, interval = m.param1, m.param2
+            if not (math.isfinite(msg_id) and math.isfinite(interval)):
+                result = MAV_RESULT_DENIED
+            elif int(msg_id) not in self.intervals_us:
+                result = MAV_RESULT_UNSUPPORTED
+            elif int(msg_id) == MSG_ODOMETRY and self.peer_autopilot == MAV_AUTOPILOT_PX4:
+                result = MAV_RESULT_DENIED
+            else:
+                msg_id, interval = int(msg_id), int(interval)
+                default = {MSG_HIL_STATE_QUATERNION: self.cfg.sitl.state_interval_us,
+                           MSG_ODOMETRY: -1, MSG_SYSTEM_TIME: 1_000_000,
+                           MSG_HIL_GPS: round(1e6 / self.cfg.sitl.gps_rate_hz)}  # fmt: skip
+                self.intervals_us[msg_id] = default[msg_id] if interval == 0 else max(-1, interval)
+                self.next_us.pop(msg_id, None)
+                result = MAV_RESULT_ACCEPTED
+                log.info("message %d interval set to %d us", msg_id, self.intervals_us[msg_id])
+        self.send("command_ack", dict(command=m.command, result=result, progress=0,
+                                      result_param2=0, target_system=m.get_srcSystem(),
+                                      target_component=m.get_srcComponent()))  # fmt: skip
+
+    # ------------------------------------------------------------ plant
+    def apply(self, m) -> bool:
+        """Take a HIL_ACTUATOR_CONTROLS as the held command; False if rejected."""
+        cmd = codec.decode_actuator_controls(list(m.controls), m.mode)
+        self.last_command_wall = time.monotonic()
+        if self.failsafe:
+            self.failsafe = False
+            log.info("actuator commands are back: failsafe cleared")
+        if cmd.u is None:
+            self.fault("non-finite controls",
+                       f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {list(m.controls)[:4]}: "
+                       "rejected, holding last command")  # fmt: skip
+            return False
+        if cmd.clamped:
+            self.fault(
+                "controls out of [0, 1]",
+                f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {list(m.controls)[:4]}: clamped",
+            )
+        self.flight.u = cmd.u
+        return True
+
+    def step(self) -> None:
+        """Advance the plant one control period under the held command (ZOH)."""
+        f, c = self.flight, self.cfg
+        w_max = c.rotor.omega_max
+        w_cmd = tuple(ui * w_max for ui in f.u)
+        f.s, f.w = plant_advance(
+            f.s, f.w, w_cmd, f.t_us, c.sim.physics_dt_us, c.sim.substeps, c.plant, c.rotor, self.d
+        )  # type: ignore[arg-type]
+        f.t_us += self.dt_us
+        f.steps += 1
+
+    def due(self, msg_id: int) -> bool:
+        """Whether the message with this id is due at the current time (its interval)."""
+        interval = self.intervals_us[msg_id]
+        if interval < 0:
+            return False
+        t = self.flight.t_us
+        nxt = self.next_us.get(msg_id, t)
+        if t >= nxt:
+            self.next_us[msg_id] = t + max(interval, 1)
+            return True
+        return False
+
+    def send_sensors(self) -> None:
+        """HIL_GPS, HIL_STATE_QUATERNION, ODOMETRY, SYSTEM_TIME when due, then HIL_SENSOR."""
+        f, c = self.flight, self.cfg
+        t = f.t_us * 1e-6
+        a = acceleration(f.s, f.w, t, c.plant, self.d, c.rotor.ground)
+        w = to_wire(f.s, a, c.plant.g)
+        n, rng = self.noise, self.rng
+        if rng is not None:
+            w = w._replace(
+                specific_force_frd=noisy(w.specific_force_frd, n.accel_std, n.accel_bias, rng),
+                omega_frd=noisy(w.omega_frd, n.gyro_std, n.gyro_bias, rng),
+            )
+        mag = noisy(magnetometer(c.sitl.mag_field_ned_gauss, *w.euler_frd_ned), n.mag_std,
+                    (0.0, 0.0, 0.0), rng)  # fmt: skip
+        alt = self.home.alt_m - w.p_ned[2]
+        baro = isa_pressure_hpa(alt)
+        if rng is not None and n.baro_std > 0.0:
+            baro += float(rng.standard_normal()) * n.baro_std
+        if self.due(MSG_HIL_GPS):
+            p_ned = noisy(w.p_ned, n.gps_pos_std, (0.0, 0.0, 0.0), rng)
+            v_ned = noisy(w.v_ned, n.gps_vel_std, (0.0, 0.0, 0.0), rng)
+            fields, clips = codec.hil_gps(f.t_us, w, self.home, p_ned=p_ned, v_ned=v_ned)
+            if clips:
+                self.fault("int16 clipped", "HIL_GPS velocity beyond 327 m/s")
+            self.send("hil_gps", fields)
+        if self.due(MSG_HIL_STATE_QUATERNION):
+            fields, clips = codec.hil_state_quaternion(f.t_us, w, self.home)
+            if clips:
+                self.fault("int16 clipped", "HIL_STATE_QUATERNION velocity or acceleration")
+            self.send("hil_state_quaternion", fields)
+        if self.due(MSG_ODOMETRY):
+            self.send("odometry", codec.odometry(f.t_us, w))
+        if self.due(MSG_SYSTEM_TIME):
+            self.send("system_time", dict(time_unix_usec=0, time_boot_ms=f.t_us // 1000))
+        # HIL_SENSOR last: it is the autopilot's lockstep trigger, so everything of this time step
+        # (ground truth included) has arrived when the autopilot computes its answer.
+        self.send("hil_sensor", codec.hil_sensor(f.t_us, w, mag, baro, alt, isa_temperature_c(alt)))
+        self.flush()
+
+    def heartbeat(self) -> None:
+        """HEARTBEAT of the simulator: MAV_TYPE_GENERIC, MAV_AUTOPILOT_INVALID (not a vehicle)."""
+        self.send("heartbeat", dict(type=MAV_TYPE_GENERIC, autopilot=8, base_mode=0,
+                                    custom_mode=0, system_status=4, mavlink_version=3))  # fmt: skip
+        self.flush()
+
+    # ------------------------------------------------------------ state machine
+    def period_wall_s(self) -> float:
+        """One control period of wall time at the speed factor."""
+        return self.dt_us * 1e-6 / self.cfg.sitl.speed_factor
+
+    def run(self) -> None:
+        """CONNECTED -> FREEWHEEL -> LOCKSTEP (or real time) until the peer goes away."""
+        sc = self.cfg.sitl
+        log.info("peer connected; freewheeling at t = %.3f s until the first "
+                 "HIL_ACTUATOR_CONTROLS", self.flight.t_us * 1e-6)  # fmt: skip
+        self.heartbeat()
+        next_heartbeat = time.monotonic() + 1.0
+        # FREEWHEEL: the sensors of the current time, then one period for an answer, else a step.
+        self.send_sensors()
+        # The first sensors wait longer (FIRST_ANSWER_WAIT_S) for their answer: a controller that
+        # answers at once then always enters lockstep on them, whatever its start-up time, and a
+        # PX4 boots a moment later without noticing.
+        wait = max(self.period_wall_s(), FIRST_ANSWER_WAIT_S)
+        while self.open and not self.stop():
+            deadline = time.monotonic() + wait
+            wait = self.period_wall_s()
+            while self.open and not self.inbox and time.monotonic() < deadline:
+                self.receive(deadline - time.monotonic())
+            if self.inbox:
+                break
+            self.step()
+            self.send_sensors()
+            if time.monotonic() >= next_heartbeat:
+                self.heartbeat()
+                next_heartbeat += 1.0
+        if not self.open or self.stop():
+            return
+        log.info(
+            "first HIL_ACTUATOR_CONTROLS at t = %.3f s: %s",
+            self.flight.t_us * 1e-6,
+            "lockstep" if sc.lockstep else f"real time x{sc.speed_factor:g}",
+        )
+        if sc.lockstep:
+            self.lockstep()
+        else:
+            self.real_time()
+
+    def lockstep(self) -> None:
+        """One plant step per HIL_ACTUATOR_CONTROLS; a bounded, logged wait between them."""
+        sc = self.cfg.sitl
+        next_heartbeat = time.monotonic() + 1.0
+        while self.open and not self.stop():
+            if not self.inbox:
+                waited, t0 = 0.0, time.monotonic()
+                next_log = sc.lockstep_log_s
+                while self.open and not self.inbox and not self.stop():
+                    self.receive(min(0.1, next_log - waited))
+                    waited = time.monotonic() - t0
+                    if self.lost_frame and not self.inbox and waited >= RESEND_AFTER_S:
+                        # A truncated frame swallows the start of the next one: the autopilot's
+                        # answer may be lost. Send this step's sensors again; a duplicate answer
+                        # is stale once the plant has stepped, so it cannot step it twice.
+                        self.lost_frame = False
+                        self.fault("sensors resent", f"after bad bytes, t = {self.flight.t_us} us")
+                        self.send_sensors()
+                    if not self.inbox and waited >= next_log:
+                        log.warning("lockstep: simulator waiting %.1f s for HIL_ACTUATOR_CONTROLS"
+                                    " answering HIL_SENSOR t = %d us from the autopilot",
+                                    waited, self.flight.t_us)  # fmt: skip
+                        next_log += sc.lockstep_log_s
+                    if sc.lockstep_timeout_s > 0.0 and waited >= sc.lockstep_timeout_s:
+                        self.statustext(MAV_SEVERITY_CRITICAL, "sitl: lockstep peer stalled")
+                        self._close(f"no HIL_ACTUATOR_CONTROLS for {waited:.1f} s")
+                        return
+                if not self.inbox:
+                    continue
+            m = self.inbox.pop(0)
+            self.apply(m)
+            if m.time_usec and m.time_usec < self.flight.t_us:
+                # An answer to an older HIL_SENSOR (a flood, or replies queued in freewheel):
+                # its command is held, but only an answer to the newest sensors steps the plant.
+                self.fault(
+                    "stale HIL_ACTUATOR_CONTROLS",
+                    f"time_usec {m.time_usec} < sim time {self.flight.t_us}: not stepped",
+                )
+                continue
+            self.step()
+            self.commands += 1
+            self.send_sensors()
+            if time.monotonic() >= next_heartbeat:
+                self.heartbeat()
+                next_heartbeat = time.monotonic() + 1.0
+
+    def real_time(self) -> None:
+        """Wall-clock pacing at the speed factor, last command held, actuator-timeout failsafe."""
+        sc = self.cfg.sitl
+        period = self.period_wall_s()
+        next_tick = time.monotonic()
+        next_heartbeat = next_tick + 1.0
+        while self.open and not self.stop():
+            while self.inbox:
+                self.apply(self.inbox.pop(0))
+                self.commands += 1
+            now = time.monotonic()
+            if not self.failsafe and now - self.last_command_wall > sc.actuator_timeout_s:
+                self.failsafe = True
+                self.flight.u = (0.0, 0.0, 0.0, 0.0)
+                self.faults("actuator timeout", f"no HIL_ACTUATOR_CONTROLS for "
+                            f"{sc.actuator_timeout_s:g} s: motors off")  # fmt: skip
+                self.statustext(MAV_SEVERITY_CRITICAL, "sitl: actuator timeout, motors off")
+            self.step()
+            self.send_sensors()
+            if now >= next_heartbeat:
+                self.heartbeat()
+                next_heartbeat += 1.0
+            next_tick += period
+            if next_tick < now - 10 * period:  # fell far behind (a slow machine): do not burst
+                next_tick = now
+            while self.open and time.monotonic() < next_tick:
+                self.receive(next_tick - time.monotonic())
+
+
+class Simulator:
+    """LISTEN: accept one autopilot at a time on 4560 + instance; serve until stopped."""
+
+    def __init__(self, cfg: Config) -> None:
+        self.cfg = cfg
+        self.faults = FaultLog()
+        self.flight = Flight()
+        self.sessions = 0
+        self._stop = False
+        self.listener: socket.socket | None = None
+        self.on_session_end: Callable[[Session], None] | None = None
+
+    def stop(self) -> None:
+        """Ask serve_forever to return (from a signal handler or another thread)."""
+        self._stop = True
+
+    def bind(self) -> int:
+        """Open the listening socket; returns the port (useful with port_base 0 in tests)."""
+        sc = self.cfg.sitl
+        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((sc.bind, sc.port))
+        s.listen(1)
+        self.listener = s
+        return s.getsockname()[1]
+
+    def serve_forever(self) -> None:
+        """Accept, run the session, return to listening; until stop()."""
+        if self.listener is None:
+            self.bind()
+        assert self.listener is not None
+        sc = self.cfg.sitl
+        log.info("sitl instance %d listening on tcp://%s:%d (sysid %d, %s)", sc.instance, sc.bind,
+                 self.listener.getsockname()[1], sc.sysid,
+                 "lockstep" if sc.lockstep else f"real time x{sc.speed_factor:g}")  # fmt: skip
+        try:
+            while not self._stop:
+                ready, _, _ = select.select([self.listener], [], [], 0.2)
+                if not ready:
+                    continue
+                conn, addr = self.listener.accept()
+                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+                if sc.on_reconnect == "fresh" or self.sessions == 0:
+                    x, y, z, psi = sc.initial
+                    # Time starts one period after zero: PX4 treats time_usec = 0 as "no time
+                    # yet" and falls back to wall-clock sleeps.
+                    self.flight = Flight(t_us=self.cfg.sim.physics_dt_us * self.cfg.sim.substeps,
+                                         s=State(x=x, y=y, z=z, psi=psi))  # fmt: skip
+                self.sessions += 1
+                log.info("connection %d from %s:%d", self.sessions, *addr)
+                session = Session(conn, self.flight, self.cfg, self.faults, lambda: self._stop)
+                try:
+                    session.run()
+                finally:
+                    conn.close()
+                    if self.on_session_end is not None:
+                        self.on_session_end(session)
+        finally:
+            self.listener.close()
+            self.listener = None
+
+
+def speed_factor_from_env(default: float) -> float:
+    """PX4_SIM_SPEED_FACTOR, as PX4's scripts and simulators honour it; default if unset."""
+    text = os.environ.get("PX4_SIM_SPEED_FACTOR")
+    if not text:
+        return default
+    v = float(text)
+    if not (math.isfinite(v) and v > 0.0):
+        raise ValueError(f"PX4_SIM_SPEED_FACTOR = {text!r}: must be a number > 0")
+    return v

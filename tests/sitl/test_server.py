@@ -1,0 +1,315 @@
+"""`quadlink sitl` over real TCP on 127.0.0.1 against a client that behaves as PX4 does."""
+
+from __future__ import annotations
+
+import math
+import random
+from math import sqrt
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from bridge.mavlink_codec import ACCEL, BARO, GYRO, MAG
+from controller.allocation import allocate
+from controller.laws import hybrid_init, hybrid_step
+from sitl.config import Config, with_overrides
+from sitl.frames import euler_from_quaternion, from_wire, rotate_to_world
+from sitl.mixing import w_r_of
+from sitl.simulate import simulate
+from tests.sitl.px4_client import MAV_AUTOPILOT_GENERIC, Px4LikeClient, SitlProcess
+
+P = Config().plant
+W_MAX = Config().rotor.omega_max
+U_HOVER = sqrt(P.m * P.g / (4 * P.kt)) / W_MAX
+HOME_ALT_MM = 488_000
+
+
+@pytest.fixture
+def sitl(tmp_path):
+    procs = []
+
+    def start(config: str = "", args: tuple[str, ...] = ()) -> SitlProcess:
+        p = SitlProcess(tmp_path, config, args)
+        procs.append(p)
+        return p
+
+    yield start
+    for p in procs:
+        p.close()
+
+
+def hover(_sensor, _latest):
+    return (U_HOVER,) * 4
+
+
+def test_px4_like_client_hovers_without_drift(sitl):
+    """10 s at the inverse-mixing command from z = 5 m. The command crosses the wire as float32,
+    so thrust/weight is 1 within 2 * 2^-24 and z may drift by g 2^-23 t^2 / 2 = 6e-5 m in 10 s,
+    below the 1 mm resolution of HIL_STATE_QUATERNION's altitude."""
+    proc = sitl("[sitl]\ninitial = [0.0, 0.0, 5.0, 0.0]\n")
+    c = Px4LikeClient(proc.port)
+    sensors = c.fly(2500, hover)
+    times = [s.time_usec for s in sensors]
+    assert times[0] == 4000 and np.all(np.diff(times) == 4000)
+    last = c.received["HIL_STATE_QUATERNION"][-1]
+    assert last.alt == HOME_ALT_MM + 5000 and (last.vx, last.vy, last.vz) == (0, 0, 0)
+    assert sensors[-1].fields_updated == ACCEL | GYRO | MAG | BARO == 0x1BFF
+    assert sensors[-1].zacc == pytest.approx(-P.g, abs=1e-5)
+    # PX4 asked for HIL_STATE_QUATERNION every 5000 us: with 4 ms steps, every other step.
+    assert len(c.received["HIL_STATE_QUATERNION"]) == pytest.approx(2500 / 2, abs=2)
+    assert "ODOMETRY" not in c.received
+    c.close()
+
+
+def odometry_state(m) -> tuple[float, ...]:
+    """The paper-frame state from ODOMETRY (LOCAL_NED pose, BODY_FRD velocity and rates)."""
+    roll, pitch, yaw = euler_from_quaternion(tuple(m.q))
+    v_ned = rotate_to_world((m.vx, m.vy, m.vz), roll, pitch, yaw)
+    return from_wire((m.x, m.y, m.z), v_ned, tuple(m.q), (m.rollspeed, m.pitchspeed, m.yawspeed))
+
+
+def generic_client(port: int) -> Px4LikeClient:
+    c = Px4LikeClient(port, autopilot=MAV_AUTOPILOT_GENERIC, state_interval_us=None)
+    c.set_interval(331, 4000)  # ODOMETRY every step: full-precision (float32) state
+    ack = c.next("COMMAND_ACK")
+    assert (ack.command, ack.result) == (511, 0)
+    return c
+
+
+def hybrid_policy(cfg: Config, scenario: str):
+    """The paper's laws (boundary layer) on the state from ODOMETRY, as a controller would."""
+    traj, _, _ = cfg.scenario(scenario)
+    gains = with_overrides(cfg, gains={"switching": "sat"}).gains
+    ctx: dict = {}
+
+    def policy(sensor, latest):
+        s = odometry_state(latest["ODOMETRY"])
+        t0 = ctx.setdefault("t0", sensor.time_usec)
+        t = (sensor.time_usec - t0) * 1e-6
+        ref = traj.r(t)
+        if "c" not in ctx:
+            ctx["c"] = hybrid_init(s, ref, cfg.plant, gains)
+        out, c = hybrid_step(s, ref, ctx["c"], 0.004, cfg.plant, gains)
+        a = allocate(out.U1, out.U2, out.U3, out.U4, cfg.plant, cfg.rotor)
+        ctx["c"] = c._replace(w_r=w_r_of(a.w))
+        ctx.setdefault("states", []).append(s)
+        return tuple(w / cfg.rotor.omega_max for w in a.w)
+
+    return policy, ctx
+
+
+def test_flying_the_paper_controller_through_the_socket_reproduces_in_process(sitl):
+    """Fixed point, boundary layer, 8 s. Over the wire the state (ODOMETRY) and the motor
+    commands (HIL_ACTUATOR_CONTROLS) are float32: relative error 6e-8, about 1e-6 m at 15 m.
+    The boundary-layer loop is stable and smooth, so that error stays small: the bound 1e-3 m
+    leaves three orders of magnitude for its amplification over the flight."""
+    cfg = Config()
+    proc = sitl()
+    c = generic_client(proc.port)
+    policy, ctx = hybrid_policy(cfg, "fixed-point")
+    c.fly(2000, policy)
+    wire = np.array(ctx["states"])
+    run = simulate(cfg, "fixed-point", "hybrid-bl", "none", duration_s=8.0)
+    local = run.log[:, 1:13]
+    assert np.max(np.abs(wire[:, :3] - local[:, :3])) < 1e-3
+    assert np.max(np.abs(wire[-1, :3] - (15.0, 8.0, 5.0))) < 0.5  # it is really flying there
+    c.close()
+
+
+def flight_record(port: int, sleep) -> list[tuple]:
+    c = generic_client(port)
+    rec: list[tuple] = []
+
+    def policy(sensor, latest):
+        o = latest["ODOMETRY"]
+        rec.append((sensor.time_usec, o.x, o.y, o.z, *o.q, o.vx, o.vy, o.vz, sensor.xacc,
+                    sensor.zacc, sensor.xgyro))  # fmt: skip
+        # A state-dependent command: climb to 2 m while turning (a yaw torque keeps it level).
+        u = U_HOVER * (1.0 + 0.2 * (2.0 + o.z) + 0.3 * o.vz)
+        return (u - 0.005, u + 0.005, u - 0.005, u + 0.005)
+
+    c.fly(750, policy, sleep)
+    c.close()
+    return rec
+
+
+def test_two_lockstep_runs_are_identical_bit_for_bit_whatever_the_timing(sitl):
+    proc = sitl()
+    calm = flight_record(proc.port, None)
+    rng = random.Random(7)
+    jittery = flight_record(proc.port, lambda: rng.choice((0.0, 0.0, 0.0005, 0.003)))
+    assert calm == jittery
+    assert calm[-1][3] < -1.0  # it climbed
+
+
+def test_a_climb_and_a_positive_roll_on_the_wire(sitl):
+    proc = sitl()
+    c = Px4LikeClient(proc.port, state_interval_us=4000)
+    c.fly(250, lambda s, latest: (1.1 * U_HOVER,) * 4)
+    climb = c.received["HIL_STATE_QUATERNION"][-1]
+    assert climb.alt > HOME_ALT_MM + 100 and climb.vz < 0
+    # Rotor 1 (+y, left) faster than rotor 3 (right): U2 > 0, the left side up, roll right.
+    c.fly(50, lambda s, latest: (1.12 * U_HOVER, 1.1 * U_HOVER, 1.08 * U_HOVER, 1.1 * U_HOVER))
+    st = c.received["HIL_STATE_QUATERNION"][-1]
+    roll, pitch, _ = euler_from_quaternion(tuple(st.attitude_quaternion))
+    assert roll > 0.01 and st.rollspeed > 0
+    assert abs(pitch) < 1e-3  # only the gyroscopic coupling: w_r != 0 when w1 != w3
+    c.close()
+
+
+def test_set_message_interval_and_other_commands_are_acknowledged(sitl):
+    proc = sitl()
+    c = Px4LikeClient(proc.port)  # PX4: asks for HIL_STATE_QUATERNION at 5000 us
+    assert c.next("COMMAND_ACK").result == 0
+    c.set_interval(331, 4000)  # ODOMETRY to a PX4 peer: refused
+    assert c.next("COMMAND_ACK").result == 2
+    c.send(mavlink2.MAVLink_command_long_message(0, 0, 400, 0, 1, 0, 0, 0, 0, 0, 0))
+    ack = c.next("COMMAND_ACK")
+    assert (ack.command, ack.result) == (400, 3)  # MAV_RESULT_UNSUPPORTED
+    c.fly(10, hover)
+    c.close()
+
+
+def still_serving(c: Px4LikeClient, proc: SitlProcess) -> int:
+    """A few more lockstep steps go through; returns the last sensor time."""
+    sensors = c.fly(5, hover)
+    assert proc.alive()
+    return sensors[-1].time_usec
+
+
+def test_bad_input_is_counted_reported_and_survived(sitl):
+    proc = sitl()
+    c = Px4LikeClient(proc.port)
+    still_serving(c, proc)
+    # Garbage, ending in the start of a frame that will swallow the next real one.
+    c.send_raw(b"\x00\xffnot mavlink at all\xfd\x03")
+    still_serving(c, proc)
+    frame = bytearray(mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(c.mav))
+    frame[-2] ^= 0x55  # CRC error
+    c.send_raw(bytes(frame))
+    still_serving(c, proc)
+    c.send(mavlink2.MAVLink_param_request_list_message(1, 1))  # a message it does not handle
+    still_serving(c, proc)
+    # NaN in the motor channels: rejected, last command held, STATUSTEXT to the peer.
+    s = c.next("HIL_SENSOR")
+    c.actuators(s.time_usec, (math.nan, U_HOVER, U_HOVER, U_HOVER))
+    while "non-finite" not in c.next("STATUSTEXT").text:
+        pass
+    c.fly(3, hover)
+    s = c.next("HIL_SENSOR")
+    c.actuators(s.time_usec, (1.5, -0.2, U_HOVER, math.inf))
+    still_serving(c, proc)
+    s = c.next("HIL_SENSOR")
+    c.actuators(s.time_usec, (1.5, -0.2, U_HOVER, U_HOVER))  # out of range: clamped
+    t_before = c.next("HIL_SENSOR").time_usec
+    # A flood: 200 answers to the same sensor step the plant once.
+    for _ in range(200):
+        c.actuators(t_before, (U_HOVER,) * 4)
+    t_after = c.next("HIL_SENSOR").time_usec
+    assert t_after == t_before + 4000
+    still_serving(c, proc)
+    log = proc.text()
+    for kind in (
+        "garbage bytes",
+        "CRC error",
+        "unhandled message",
+        "non-finite controls",
+        "controls out of [0, 1]",
+        "stale HIL_ACTUATOR_CONTROLS",
+        "sensors resent",
+    ):
+        assert kind in log, kind
+    assert log.count("stale HIL_ACTUATOR_CONTROLS") == 1  # logged once per kind (rate-limited)
+    c.close()
+
+
+def test_a_peer_that_vanishes_mid_flight_and_the_next_connection(sitl):
+    proc = sitl("[sitl]\ninitial = [0.0, 0.0, 3.0, 0.0]\n")
+    c = Px4LikeClient(proc.port)
+    c.fly(100, hover)
+    c.sock.close()  # vanishes without a word
+    c2 = Px4LikeClient(proc.port)
+    first = c2.fly(1, hover)[0]
+    assert first.time_usec == 4000  # a fresh flight (on_reconnect = "fresh")
+    c2.close()
+
+
+def test_resume_keeps_the_flight(sitl):
+    proc = sitl('[sitl]\non_reconnect = "resume"\n')
+    c = Px4LikeClient(proc.port)
+    last = c.fly(100, hover)[-1].time_usec
+    c.close()
+    c2 = Px4LikeClient(proc.port)
+    assert c2.fly(1, hover)[0].time_usec > last
+    c2.close()
+
+
+def test_a_stalled_peer_is_logged_and_dropped(sitl):
+    proc = sitl("[sitl]\nlockstep_log_s = 0.2\nlockstep_timeout_s = 1.0\n")
+    c = Px4LikeClient(proc.port)
+    c.fly(3, hover)
+    c.next("HIL_SENSOR")  # and never answer it
+    with pytest.raises(ConnectionError):
+        while True:
+            c.next(timeout_s=5.0)
+    assert "lockstep: simulator waiting" in proc.text()
+    assert "HIL_SENSOR t = " in proc.text()
+    c2 = Px4LikeClient(proc.port)  # and it serves the next one
+    c2.fly(2, hover)
+    c2.close()
+
+
+def test_real_time_failsafe_stops_the_motors_and_the_vehicle_lands(sitl):
+    proc = sitl(
+        "[sitl]\ninitial = [0.0, 0.0, 2.0, 0.0]\nactuator_timeout_s = 0.3\n"
+        "state_interval_us = 20000\n",
+        ("--realtime", "--speed-factor", "4"),
+    )
+    c = Px4LikeClient(proc.port, state_interval_us=None)
+    c.fly(50, hover)  # then silence
+    text = None
+    while text is None:
+        m = c.next()
+        if m.get_type() == "STATUSTEXT" and "actuator timeout" in m.text:
+            text = m
+    alts = []
+    while not alts or alts[-1] > HOME_ALT_MM:
+        alts.append(c.next("HIL_STATE_QUATERNION", timeout_s=10.0).alt)
+    assert alts[-1] == HOME_ALT_MM  # on the ground, not below it
+    assert "real time x4" in proc.text() and "actuator timeout" in proc.text()
+    c.close()
+
+
+def test_px4_sim_speed_factor_is_honoured(tmp_path, monkeypatch):
+    monkeypatch.setenv("PX4_SIM_SPEED_FACTOR", "3")
+    proc = SitlProcess(tmp_path, "", ("--realtime",))
+    try:
+        assert "real time x3" in proc.text()
+    finally:
+        proc.close()
+
+
+def test_two_instances_side_by_side(sitl):
+    import socket
+
+    for _ in range(20):  # find two free consecutive ports
+        with socket.socket() as a:
+            a.bind(("127.0.0.1", 0))
+            base = a.getsockname()[1]
+        try:
+            with socket.socket() as b:
+                b.bind(("127.0.0.1", base + 1))
+            break
+        except OSError:
+            continue
+    p0 = sitl("", ("--port-base", str(base), "--instance", "0"))
+    p1 = sitl("", ("--port-base", str(base), "--instance", "1"))
+    assert (p0.port, p1.port) == (base, base + 1)
+    c0, c1 = Px4LikeClient(p0.port), Px4LikeClient(p1.port)
+    h0, h1 = c0.next("HEARTBEAT"), c1.next("HEARTBEAT")
+    assert (h0.get_srcSystem(), h1.get_srcSystem()) == (1, 2)
+    c0.fly(20, hover)
+    c1.fly(20, hover)
+    c0.close()
+    c1.close()
