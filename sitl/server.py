@@ -115,6 +115,8 @@ class Session:
         self.inbox: list = []
         self.out = bytearray()
         self.lost_frame = False  # bad bytes seen: the answer we wait for may have gone with them
+        self.sent_at = 0.0  # perf_counter when this step's HIL_SENSOR went out
+        self.round_trips_us: list[float] = []  # sensor out -> its answer in, per lockstep step
         self.commands = 0
         self.noise = cfg.sensor_noise
         self.rng = None if self.noise.off else np.random.default_rng(self.noise.seed)
@@ -153,7 +155,14 @@ class Session:
     def _close(self, reason: str) -> None:
         if self.open:
             self.open = False
-            log.info("peer gone (%s); back to listening", reason)
+            rt = sorted(self.round_trips_us)
+            stats = ""
+            if rt:
+                stats = (
+                    f"; {self.commands} lockstep steps, round trip sensor out -> command in "
+                    f"p50 {rt[len(rt) // 2]:.0f} us, p99 {rt[int(len(rt) * 0.99)]:.0f} us"
+                )
+            log.info("peer gone (%s)%s; back to listening", reason, stats)
 
     def receive(self, timeout_s: float) -> None:
         """Read what the peer sent within timeout_s and handle it (HIL_ACTUATOR_CONTROLS queue
@@ -187,6 +196,8 @@ class Session:
             self.fault(kind, f"{reason or 'unparseable'}; {len(m.get_msgbuf())} bytes dropped")
             self.lost_frame = True
         elif name == "HIL_ACTUATOR_CONTROLS":
+            if m.time_usec == self.flight.t_us and self.sent_at:
+                self.round_trips_us.append((time.perf_counter() - self.sent_at) * 1e6)
             self.inbox.append(m)
         elif name == "HEARTBEAT":
             if self.peer_autopilot is None:
@@ -307,6 +318,7 @@ class Session:
         # (ground truth included) has arrived when the autopilot computes its answer.
         self.send("hil_sensor", codec.hil_sensor(f.t_us, w, mag, baro, alt, isa_temperature_c(alt)))
         self.flush()
+        self.sent_at = time.perf_counter()
 
     def heartbeat(self) -> None:
         """HEARTBEAT of the simulator: MAV_TYPE_GENERIC, MAV_AUTOPILOT_INVALID (not a vehicle)."""
