@@ -1,8 +1,9 @@
 """Allocation: U1..U4 to rotor speeds through the inverse of Eq. 2, with a saturation policy. Pure.
 
 Policy (stated once, here): rotor speeds must lie in [omega_min, omega_max]. Each rotor's w_i^2 is
-the sum of a thrust part (U1), a roll/pitch part (U2, U3) and a yaw part (U4), as in
-sitl.mixing.rotor_speeds_squared. Priority: roll/pitch first, then thrust, then yaw.
+the sum of a thrust part (U1), a roll/pitch part (U2, U3) and a yaw part (U4), as
+sitl.mixing.split_inverse gives them for the airframe in use ([rotor] airframe).
+Priority: roll/pitch first, then thrust, then yaw.
 1. Roll/pitch is kept whole if the rotor range can hold its spread at all; otherwise it is scaled
    down (direction kept) until it fits.
 2. Thrust is then moved, by as little as possible, so that thrust plus roll/pitch fits.
@@ -20,6 +21,7 @@ from __future__ import annotations
 from math import sqrt
 from typing import NamedTuple
 
+from sitl.mixing import AIRFRAMES, split_inverse
 from sitl.params import Rotors, Table1
 
 
@@ -51,24 +53,22 @@ def _max_scale(base: tuple[float, ...], part: tuple[float, ...], lo: float, hi: 
 def allocate(U1: float, U2: float, U3: float, U4: float, p: Table1, r: Rotors) -> Allocation:
     """Rotor speeds for (U1 [N], U2 [N], U3 [N], U4 [N m]) under the policy of the module."""
     lo, hi = r.omega_min**2, r.omega_max**2
-    T_asked = U1 / (4.0 * p.kt)
-    ru, qu, yu = U2 / (2.0 * p.kt), U3 / (2.0 * p.kt), U4 / (4.0 * p.kb)
-    # Roll/pitch part of w^2 is (ru, -qu, -ru, qu), yaw part (-yu, yu, -yu, yu): the inverse of
-    # Eq. 2 split as in sitl.mixing.rotor_speeds_squared. Written out: this runs every period.
-    spread = 2.0 * max(abs(ru), abs(qu))
+    T_asked, rp, yaw = split_inverse(U1, U2, U3, U4, p, AIRFRAMES[r.airframe])
+    rp_max, rp_min = max(rp), min(rp)
+    spread = rp_max - rp_min
     rp_scale = 1.0 if spread <= hi - lo else (hi - lo) / spread
-    ru, qu = rp_scale * ru, rp_scale * qu
+    if rp_scale != 1.0:
+        rp = (rp[0] * rp_scale, rp[1] * rp_scale, rp[2] * rp_scale, rp[3] * rp_scale)
+        rp_max, rp_min = rp_max * rp_scale, rp_min * rp_scale
     # The thrust range that keeps every rotor in range with the roll/pitch part.
-    m = max(abs(ru), abs(qu))
-    T = min(hi - m, max(lo + m, T_asked))
+    T = min(hi - rp_max, max(lo - rp_min, T_asked))
     thrust_scale = 1.0 if T_asked == T else (T / T_asked if T_asked > 0.0 else 0.0)
-    base = (T + ru, T - qu, T - ru, T + qu)
-    yaw = (-yu, yu, -yu, yu)
-    ys = _max_scale(base, yaw, lo, hi) * yu
+    base = (T + rp[0], T + rp[1], T + rp[2], T + rp[3])
+    ys = _max_scale(base, yaw, lo, hi)
     w = (
-        sqrt(min(hi, max(lo, base[0] - ys))),
-        sqrt(min(hi, max(lo, base[1] + ys))),
-        sqrt(min(hi, max(lo, base[2] - ys))),
-        sqrt(min(hi, max(lo, base[3] + ys))),
+        sqrt(min(hi, max(lo, base[0] + ys * yaw[0]))),
+        sqrt(min(hi, max(lo, base[1] + ys * yaw[1]))),
+        sqrt(min(hi, max(lo, base[2] + ys * yaw[2]))),
+        sqrt(min(hi, max(lo, base[3] + ys * yaw[3]))),
     )
-    return Allocation(w, thrust_scale, rp_scale, ys / yu if yu != 0.0 else 1.0)
+    return Allocation(w, thrust_scale, rp_scale, ys)

@@ -160,6 +160,11 @@ class Rotors:
     omega_min: float = param(0.0, "rad/s", lo=0.0)
     tau: float = param(0.0, "s", lo=0.0, doc="first-order motor lag; 0 = off (paper)")
     ground: bool = param(True, doc="ground plane at z = 0 (rest, touchdown)")
+    airframe: str = param(
+        "plus",
+        choices=("plus", "quad-x"),
+        doc="plus: the paper's Eq. 2; quad-x: PX4's numbering (sitl.mixing)",
+    )
 
     def check(self, where: str) -> None:
         """Cross-field checks, after each field has been validated on its own."""

@@ -14,7 +14,7 @@ from math import cos, exp
 
 from sitl.dynamics import State, eq1_rhs
 from sitl.integrate import rk4_step
-from sitl.mixing import inputs_from_rotor_speeds, w_r_of
+from sitl.mixing import AIRFRAMES, PLUS, Airframe, inputs_from_rotor_speeds, w_r_of
 from sitl.params import Rotors, Table1
 
 Disturbance = Callable[[float], tuple[float, float, float]]
@@ -60,9 +60,10 @@ def plant_step(
     p: Table1,
     d: Disturbance,
     ground: bool = True,
+    af: Airframe = PLUS,
 ) -> State:
     """State after one RK4 step of h [s] from time t [s], rotor speeds w [rad/s] held (ZOH)."""
-    return State(*_steps(s, w, t, h, 1, p, d, ground))
+    return State(*_steps(s, w, t, h, 1, p, d, ground, af))
 
 
 def _steps(
@@ -74,10 +75,11 @@ def _steps(
     p: Table1,
     d: Disturbance,
     ground: bool,
+    af: Airframe,
 ) -> Sequence[float]:
     """n RK4 steps of h with w held: the inner loop, on plain sequences."""
-    U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p)
-    w_r = w_r_of(w)
+    U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p, af)
+    w_r = w_r_of(w, af)
 
     def f(tau: float, y: Sequence[float]) -> tuple[float, ...]:
         return eq1_rhs(y, U1, U2, U3, U4, w_r, d(tau), p)
@@ -112,12 +114,13 @@ def plant_advance(
     end-of-step speeds.
     """
     h = h_us * 1e-6
+    af = AIRFRAMES[r.airframe]
     if r.tau <= 0.0:
         w = clip_rotors(w_cmd, r)
-        return State(*_steps(s, w, t_us * 1e-6, h, n, p, d, r.ground)), w
+        return State(*_steps(s, w, t_us * 1e-6, h, n, p, d, r.ground, af)), w
     for j in range(n):
         w_mid = rotor_step(w, w_cmd, 0.5 * h, r)
-        s = _steps(s, w_mid, (t_us + j * h_us) * 1e-6, h, 1, p, d, r.ground)
+        s = _steps(s, w_mid, (t_us + j * h_us) * 1e-6, h, 1, p, d, r.ground, af)
         w = rotor_step(w, w_cmd, h, r)
     return State(*s), w
 

@@ -284,7 +284,7 @@ class Session:
         """HIL_GPS, HIL_STATE_QUATERNION, ODOMETRY, SYSTEM_TIME when due, then HIL_SENSOR."""
         f, c = self.flight, self.cfg
         t = f.t_us * 1e-6
-        a = acceleration(f.s, f.w, t, c.plant, self.d, c.rotor.ground)
+        a = acceleration(f.s, f.w, t, c.plant, self.d, c.rotor)
         w = to_wire(f.s, a, c.plant.g)
         n, rng = self.noise, self.rng
         if rng is not None:

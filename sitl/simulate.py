@@ -19,7 +19,7 @@ from controller.references import Trajectory
 from sitl.config import Config
 from sitl.disturbances import make_disturbance
 from sitl.dynamics import State
-from sitl.mixing import inputs_from_rotor_speeds, w_r_of
+from sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds, w_r_of
 from sitl.params import ConfigError
 from sitl.plant import plant_advance
 
@@ -87,6 +87,7 @@ def simulate(
     n_sub = cfg.sim.substeps
     dt_us = h_us * n_sub
     dt = dt_us * 1e-6
+    af = AIRFRAMES[rotors.airframe]
     n_steps = round(t_end * 1e6 / dt_us)
 
     s = State(x=initial[0], y=initial[1], z=initial[2], psi=initial[3])
@@ -107,11 +108,11 @@ def simulate(
             internals = (0.0, 0.0, 0.0, 0.0, 0.0)
         a = allocate(out.U1, out.U2, out.U3, out.U4, p_ctrl, rotors)
         if hybrid:
-            c = HybridState(c[0], c[1], c[2], c[3], w_r_of(a.w))  # _replace costs twice this
+            c = HybridState(c[0], c[1], c[2], c[3], w_r_of(a.w, af))  # _replace costs 2x this
         w_cmd = a.w
         s0 = s
         s, w = plant_advance(s, w, w_cmd, t_us, h_us, n_sub, p, rotors, d)
-        U = inputs_from_rotor_speeds(w_cmd, p)
+        U = inputs_from_rotor_speeds(w_cmd, p, af)
         rows.append((
             t, *s0, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], out.phi_d, out.theta_d,
             *U, out.U1, out.U2, out.U3, out.U4, *w_cmd, *internals, *d(t),

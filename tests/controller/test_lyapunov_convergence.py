@@ -173,3 +173,10 @@ def test_a_waypoint_mission_is_flown():
     err = np.sqrt(sum((run[a] - run[f"{a}_d"]) ** 2 for a in ("x", "y", "z")))
     assert np.max(err[run["t"] > 3.0]) < 0.1
     assert np.hypot(run["x"][-1] - 6.0, run["y"][-1] - 4.0) < 0.02
+
+
+def test_the_quad_x_airframe_is_flown():
+    """The same laws through the quad-X allocation (PX4's numbering) fly the fixed point."""
+    cfg = with_overrides(Config(), rotor={"airframe": "quad-x"})
+    m = metrics_of(simulate(cfg, "fixed-point", "hybrid-bl", "none"))
+    assert max(m.axes[a].steady_state_error for a in ("x", "y", "z")) < 0.05
