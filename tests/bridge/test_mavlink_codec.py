@@ -45,7 +45,7 @@ def test_hil_state_quaternion_round_trips_within_quantisation(p, v, phi, theta, 
     n, e, d = geodetic_to_ned(m.lat * 1e-7, m.lon * 1e-7, m.alt * 1e-3, HOME)
     # 1e-7 deg of latitude is 1.1 cm; of longitude at 47.4 deg, 0.75 cm; altitude 1 mm.
     assert (n, e, d) == pytest.approx(w.p_ned, abs=0.012)
-    assert (m.vx / 100, m.vy / 100, m.vz / 100) == pytest.approx(w.v_ned, abs=0.005)
+    assert (m.vx / 100, m.vy / 100, m.vz / 100) == pytest.approx(w.v_ned, abs=0.0051)  # 1 cm/s
     assert euler_from_quaternion(tuple(m.attitude_quaternion)) == pytest.approx(
         w.euler_frd_ned, abs=1e-5
     )  # float32
