@@ -108,7 +108,7 @@ def cmd_sitl(args: argparse.Namespace) -> int:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
     cfg = load_config(args.config)
     changes: dict = {}
-    for key in ("instance", "bind", "port_base", "on_reconnect"):
+    for key in ("instance", "bind", "port_base", "on_reconnect", "transport"):
         if getattr(args, key) is not None:
             changes[key] = getattr(args, key)
     if args.realtime:
@@ -177,6 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="x real time (default: PX4_SIM_SPEED_FACTOR or the config)",
     )
     sitl.add_argument("--on-reconnect", choices=("fresh", "resume"), default=None)
+    sitl.add_argument("--transport", choices=("tcp", "udp"), default=None, help="default tcp")
     sitl.set_defaults(func=cmd_sitl)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")

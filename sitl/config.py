@@ -98,6 +98,8 @@ class SitlConfig:
     instance: int = param(0, lo=0, hi=99)
     bind: str = param("127.0.0.1", doc="listen address (0.0.0.0 in containers)")
     port_base: int = param(4560, lo=0, hi=65435, doc="0: any free port (tests)")
+    transport: str = param("tcp", choices=("tcp", "udp"), doc="udp: the first sender is the peer")
+    udp_idle_s: float = param(5.0, "s", lo=0.0, lo_open=True, doc="a silent UDP peer is gone")
     lockstep: bool = param(True, doc="one plant step per HIL_ACTUATOR_CONTROLS")
     speed_factor: float = param(1.0, "x real time", lo=0.0, lo_open=True)
     actuator_timeout_s: float = param(0.5, "s", lo=0.0, lo_open=True, doc="real-time failsafe")

@@ -84,6 +84,54 @@ class FaultLog:
         return False
 
 
+class TcpLink:
+    """The accepted TCP connection (TCP_NODELAY)."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def recv(self) -> bytes:
+        """What arrived; b"" when the peer closed."""
+        return self.sock.recv(65536)
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendall(data)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class UdpLink:
+    """UDP: the peer is the address of the first datagram; others are counted and dropped."""
+
+    def __init__(self, sock: socket.socket, peer: tuple[str, int], first: bytes,
+                 faults: FaultLog) -> None:  # fmt: skip
+        self.sock, self.peer, self.faults = sock, peer, faults
+        self.pending = [first]
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def recv(self) -> bytes:
+        """One datagram from the peer (never b"": UDP has no close; see idle_timeout)."""
+        if self.pending:
+            return self.pending.pop()
+        data, addr = self.sock.recvfrom(65536)
+        if addr != self.peer:
+            self.faults("foreign datagram", f"from {addr[0]}:{addr[1]}, serving {self.peer}")
+            return b""
+        return data
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendto(data, self.peer)
+
+    def close(self) -> None:
+        """The listening UDP socket outlives the session."""
+
+
 @dataclass
 class Flight:
     """The simulated vehicle between sessions: plant state, rotors, time."""
@@ -98,9 +146,11 @@ class Flight:
 class Session:
     """One connected autopilot. Owns the socket; the flight outlives it."""
 
-    def __init__(self, sock: socket.socket, flight: Flight, cfg: Config, faults: FaultLog,
+    def __init__(self, link: TcpLink | UdpLink, flight: Flight, cfg: Config, faults: FaultLog,
                  stop: Callable[[], bool]) -> None:  # fmt: skip
-        self.sock, self.flight, self.cfg, self.faults, self.stop = sock, flight, cfg, faults, stop
+        self.link, self.flight, self.cfg, self.faults, self.stop = link, flight, cfg, faults, stop
+        self.udp = isinstance(link, UdpLink)
+        self.last_rx = time.monotonic()
         sc = cfg.sitl
         self.mav = mavlink2.MAVLink(None, srcSystem=sc.sysid, srcComponent=SIM_COMPONENT)
         self.mav.robust_parsing = True
@@ -136,7 +186,7 @@ class Session:
             self.out.clear()
             return
         try:
-            self.sock.sendall(self.out)
+            self.link.send(bytes(self.out))
         except OSError as e:
             self._close(f"send failed: {e}")
         self.out.clear()
@@ -168,16 +218,23 @@ class Session:
         """Read what the peer sent within timeout_s and handle it (HIL_ACTUATOR_CONTROLS queue
         up in self.inbox)."""
         try:
-            ready, _, _ = select.select([self.sock], [], [], max(0.0, timeout_s))
+            pending = self.udp and bool(self.link.pending)  # type: ignore[union-attr]
+            ready, _, _ = (
+                ([1], 0, 0) if pending else select.select([self.link], [], [], max(0.0, timeout_s))
+            )
             if not ready:
+                if self.udp and time.monotonic() - self.last_rx > self.cfg.sitl.udp_idle_s:
+                    self._close(f"nothing from the UDP peer for {self.cfg.sitl.udp_idle_s:g} s")
                 return
-            data = self.sock.recv(65536)
+            data = self.link.recv()
         except OSError as e:
             self._close(f"receive failed: {e}")
             return
         if not data:
-            self._close("closed by peer")
+            if not self.udp:
+                self._close("closed by peer")
             return
+        self.last_rx = time.monotonic()
         try:
             msgs = self.mav.parse_buffer(data) or []
         except Exception as e:  # pymavlink raises on some malformed frames even when robust
@@ -462,12 +519,29 @@ class Simulator:
     def bind(self) -> int:
         """Open the listening socket; returns the port (useful with port_base 0 in tests)."""
         sc = self.cfg.sitl
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        udp = sc.transport == "udp"
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM if udp else socket.SOCK_STREAM)
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         s.bind((sc.bind, sc.port))
-        s.listen(1)
+        if not udp:
+            s.listen(1)
         self.listener = s
         return s.getsockname()[1]
+
+    def _next_link(self) -> TcpLink | UdpLink | None:
+        """The next peer: an accepted TCP connection, or the sender of the next UDP datagram."""
+        assert self.listener is not None
+        ready, _, _ = select.select([self.listener], [], [], 0.2)
+        if not ready:
+            return None
+        if self.cfg.sitl.transport == "udp":
+            data, addr = self.listener.recvfrom(65536)
+            log.info("UDP peer %s:%d", *addr)
+            return UdpLink(self.listener, addr, data, self.faults)
+        conn, addr = self.listener.accept()
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        log.info("connection %d from %s:%d", self.sessions + 1, *addr)
+        return TcpLink(conn)
 
     def serve_forever(self) -> None:
         """Accept, run the session, return to listening; until stop()."""
@@ -475,16 +549,14 @@ class Simulator:
             self.bind()
         assert self.listener is not None
         sc = self.cfg.sitl
-        log.info("sitl instance %d listening on tcp://%s:%d (sysid %d, %s)", sc.instance, sc.bind,
-                 self.listener.getsockname()[1], sc.sysid,
+        log.info("sitl instance %d listening on %s://%s:%d (sysid %d, %s)", sc.instance,
+                 sc.transport, sc.bind, self.listener.getsockname()[1], sc.sysid,
                  "lockstep" if sc.lockstep else f"real time x{sc.speed_factor:g}")  # fmt: skip
         try:
             while not self._stop:
-                ready, _, _ = select.select([self.listener], [], [], 0.2)
-                if not ready:
+                link = self._next_link()
+                if link is None:
                     continue
-                conn, addr = self.listener.accept()
-                conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
                 if sc.on_reconnect == "fresh" or self.sessions == 0:
                     x, y, z, psi = sc.initial
                     # Time starts one period after zero: PX4 treats time_usec = 0 as "no time
@@ -492,12 +564,11 @@ class Simulator:
                     self.flight = Flight(t_us=self.cfg.sim.physics_dt_us * self.cfg.sim.substeps,
                                          s=State(x=x, y=y, z=z, psi=psi))  # fmt: skip
                 self.sessions += 1
-                log.info("connection %d from %s:%d", self.sessions, *addr)
-                session = Session(conn, self.flight, self.cfg, self.faults, lambda: self._stop)
+                session = Session(link, self.flight, self.cfg, self.faults, lambda: self._stop)
                 try:
                     session.run()
                 finally:
-                    conn.close()
+                    link.close()
                     if self.on_session_end is not None:
                         self.on_session_end(session)
         finally:

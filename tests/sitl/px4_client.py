@@ -35,7 +35,7 @@ class SitlProcess:
         deadline = time.monotonic() + timeout_s
         self.port = None
         while time.monotonic() < deadline and self.port is None:
-            m = re.search(r"listening on tcp://[\d.]+:(\d+)", self.log.read_text())
+            m = re.search(r"listening on (?:tcp|udp)://[\d.]+:(\d+)", self.log.read_text())
             if m:
                 self.port = int(m.group(1))
             elif self.proc.poll() is not None:
@@ -75,9 +75,13 @@ class Px4LikeClient:
         autopilot: int = MAV_AUTOPILOT_PX4,
         state_interval_us: int | None = 5000,
         timeout_s: float = 10.0,
+        udp: bool = False,
     ) -> None:
         deadline = time.monotonic() + timeout_s
-        while True:
+        if udp:
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.connect(("127.0.0.1", port))
+        while not udp:
             try:
                 self.sock = socket.create_connection(("127.0.0.1", port), timeout=1.0)
                 break
@@ -85,7 +89,8 @@ class Px4LikeClient:
                 if time.monotonic() > deadline:
                     raise
                 time.sleep(0.05)
-        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        if not udp:
+            self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.sock.settimeout(timeout_s)
         self.mav = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
         self.mav.robust_parsing = True

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+import time
 from math import sqrt
 
 import numpy as np
@@ -313,3 +314,20 @@ def test_two_instances_side_by_side(sitl):
     c1.fly(20, hover)
     c0.close()
     c1.close()
+
+
+def test_udp_transport_serves_the_first_sender(sitl):
+    proc = sitl("[sitl]\ninitial = [0.0, 0.0, 5.0, 0.0]\nudp_idle_s = 0.5\n",
+                ("--transport", "udp"))  # fmt: skip
+    c = Px4LikeClient(proc.port, udp=True)
+    sensors = c.fly(250, hover)
+    assert np.all(np.diff([s.time_usec for s in sensors]) == 4000)
+    assert c.received["HIL_STATE_QUATERNION"][-1].alt == HOME_ALT_MM + 5000
+    c.close()
+    # Silent for longer than udp_idle_s: the session ends, the next sender is served afresh
+    # (while a session lives, datagrams from anyone else are counted and dropped).
+    time.sleep(1.0)
+    c2 = Px4LikeClient(proc.port, udp=True)
+    deadline_sensor = c2.fly(1, hover)[0]
+    assert proc.alive() and deadline_sensor.time_usec > 0
+    c2.close()
