@@ -210,6 +210,10 @@ def test_bad_input_is_counted_reported_and_survived(sitl):
     t_after = c.next("HIL_SENSOR").time_usec
     assert t_after == t_before + 4000
     still_serving(c, proc)
+    # A flood of other traffic: 5000 heartbeats in one burst.
+    hb = mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)
+    c.send_raw(b"".join(hb.pack(c.mav) for _ in range(5000)))
+    still_serving(c, proc)
     log = proc.text()
     for kind in (
         "garbage bytes",
