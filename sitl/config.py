@@ -100,6 +100,7 @@ class SitlConfig:
     port_base: int = param(4560, lo=0, hi=65435, doc="0: any free port (tests)")
     transport: str = param("tcp", choices=("tcp", "udp"), doc="udp: the first sender is the peer")
     udp_idle_s: float = param(5.0, "s", lo=0.0, lo_open=True, doc="a silent UDP peer is gone")
+    udp_peer: str = param("", doc="host:port to send to first (PX4 -u); empty: first sender")
     lockstep: bool = param(True, doc="one plant step per HIL_ACTUATOR_CONTROLS")
     speed_factor: float = param(1.0, "x real time", lo=0.0, lo_open=True)
     actuator_timeout_s: float = param(0.5, "s", lo=0.0, lo_open=True, doc="real-time failsafe")
@@ -116,6 +117,13 @@ class SitlConfig:
     home_alt_m: float = param(488.0, "m")
     # The Earth's field at the default home (WMM: declination 3 deg, inclination 64 deg).
     mag_field_ned_gauss: tuple[float, float, float] = param((0.2097, 0.0110, 0.4300), "gauss")
+
+    def check(self, where: str) -> None:
+        """udp_peer is empty or host:port."""
+        if self.udp_peer:
+            host, _, port = self.udp_peer.rpartition(":")
+            if not port.isdigit() or not 0 < int(port) < 65536:
+                raise ConfigError(f"{where}.udp_peer = {self.udp_peer!r}: must be host:port")
 
     @property
     def port(self) -> int:

@@ -21,8 +21,12 @@ ISA_EXPONENT = 5.25588  # g0 M / (R L)
 
 
 def isa_pressure_hpa(alt_m: float) -> float:
-    """Static pressure [hPa] at altitude alt_m AMSL: p0 (1 - L h / T0)^(g0 M / (R L))."""
-    return P0_HPA * (1.0 - LAPSE_K_M * alt_m / T0_K) ** ISA_EXPONENT
+    """Static pressure [hPa] at altitude alt_m AMSL: p0 (1 - L h / T0)^(g0 M / (R L)).
+
+    The troposphere's formula; clamped where its base would reach zero (44 km), so a runaway
+    climb reads a tiny pressure instead of a complex number.
+    """
+    return P0_HPA * max(1e-9, 1.0 - LAPSE_K_M * alt_m / T0_K) ** ISA_EXPONENT
 
 
 def isa_temperature_c(alt_m: float) -> float:

@@ -7,25 +7,30 @@ HIL_ACTUATOR_CONTROLS stamped with that sensor message's time_usec.
 
 States (DESIGN.md): LISTEN -> CONNECTED -> FREEWHEEL -> LOCKSTEP.
 - FREEWHEEL: the sensors of the current time go out and the simulator waits one period of wall
-  time (scaled by the speed factor) for the first HIL_ACTUATOR_CONTROLS; without one, the plant
-  advances one control period under the held command (motors off at first) and repeats. PX4
-  needs these sensors to boot; a peer that answers at once never sees a freewheel step.
-- LOCKSTEP: each HIL_ACTUATOR_CONTROLS is applied, the plant advances exactly one control period
-  (its physics substeps inside), and the sensors for the new time go out. The plant never
-  advances without a command; the wait is bounded, and logged every lockstep_log_s with who is
-  waiting for what. From the first command on, a run is deterministic bit for bit.
+  time (scaled by the speed factor; the very first sensors wait FIRST_ANSWER_WAIT_S) for an
+  answer; without one, the plant advances one control period under the held command (motors off)
+  and repeats. PX4 needs these sensors to boot; a peer that answers at once never sees a
+  freewheel step.
+- LOCKSTEP: a HIL_ACTUATOR_CONTROLS answering the current sensors (time_usec equal to theirs) is
+  applied, the plant advances exactly one control period (its physics substeps inside), and the
+  sensors for the new time go out. Answers stamped otherwise are held as the command but never
+  step the plant. The wait is bounded and logged every lockstep_log_s with what the simulator
+  waits for. At lockstep entry the noise generator is reseeded and the message schedules restart,
+  so a run is deterministic bit for bit from its first command, however long freewheel lasted.
 - Real time (lockstep off): wall-clock pacing at speed_factor, the last command held; after
-  actuator_timeout_s without a command the motors stop (STATUSTEXT, counted) and the vehicle
-  falls to the ground.
-When the peer closes or vanishes the simulator returns to LISTEN; the next connection starts a
-fresh flight (on_reconnect = "fresh") or resumes this one ("resume").
-Bad input (garbage, CRC errors, unknown messages, NaN/inf or out-of-range controls, stale
-commands) is counted, logged once per kind and then at most every 5 s, reported to the peer by
-STATUSTEXT, and never stops the simulator.
+  actuator_timeout_s without a good command the motors stop (STATUSTEXT, counted) and the
+  vehicle falls to the ground.
+When the peer closes, vanishes or stops reading (a send blocked for SEND_TIMEOUT_S), the
+simulator returns to LISTEN; the next connection starts a fresh flight (on_reconnect = "fresh")
+or resumes this one ("resume"); a second autopilot while one is served is told so and closed.
+Bad input (garbage, CRC errors, truncated frames, unknown messages, NaN/inf or out-of-range
+controls, stale answers, floods) is counted, logged once per kind and then at most every 5 s,
+reported to the peer by STATUSTEXT, and never stops the simulator.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
@@ -35,9 +40,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+
 # pymavlink sends MAVLink 1 unless told otherwise at import (DESIGN.md pitfalls); importing the
 # v20 dialect directly gives MAVLink 2 framing (0xFD) regardless of the environment.
-import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge import mavlink_codec as codec
@@ -51,17 +57,21 @@ from sitl.sensors import isa_pressure_hpa, isa_temperature_c, magnetometer, nois
 log = logging.getLogger("quadlink.sitl")
 
 MAV_AUTOPILOT_PX4 = 12
+MAV_AUTOPILOT_INVALID = 8
 MAV_TYPE_GENERIC = 0
 SIM_COMPONENT = 51
+MSG_SYSTEM_TIME = 2
+MSG_HIL_GPS = 113
 MSG_HIL_STATE_QUATERNION = 115
 MSG_ODOMETRY = 331
-MSG_HIL_GPS = 113
-MSG_SYSTEM_TIME = 2
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3
-MAV_SEVERITY_WARNING, MAV_SEVERITY_CRITICAL, MAV_SEVERITY_INFO = 4, 2, 6
-FIRST_ANSWER_WAIT_S = 1.0
-RESEND_AFTER_S = 0.05
+MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING = 2, 4
+
+FIRST_ANSWER_WAIT_S = 1.0  # the first sensors of a connection wait this long for an answer
+RESEND_AFTER_S = 0.05  # an overdue answer after bad bytes (TCP): resynchronise and resend
+UDP_RESEND_AFTER_S = 0.5  # an overdue answer over UDP (a datagram may be lost): resend
+SEND_TIMEOUT_S = 2.0  # a peer that does not read for this long is gone
 
 
 class FaultLog:
@@ -85,9 +95,11 @@ class FaultLog:
 
 
 class TcpLink:
-    """The accepted TCP connection (TCP_NODELAY)."""
+    """The accepted TCP connection: TCP_NODELAY, sends time out after SEND_TIMEOUT_S."""
 
     def __init__(self, sock: socket.socket) -> None:
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        sock.settimeout(SEND_TIMEOUT_S)  # recv only runs after select: this bounds sendall
         self.sock = sock
 
     def fileno(self) -> int:
@@ -105,18 +117,18 @@ class TcpLink:
 
 
 class UdpLink:
-    """UDP: the peer is the address of the first datagram; others are counted and dropped."""
+    """UDP with one peer: datagrams from anyone else are counted and dropped."""
 
     def __init__(self, sock: socket.socket, peer: tuple[str, int], first: bytes,
                  faults: FaultLog) -> None:  # fmt: skip
         self.sock, self.peer, self.faults = sock, peer, faults
-        self.pending = [first]
+        self.pending = [first] if first else []
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def recv(self) -> bytes:
-        """One datagram from the peer (never b"": UDP has no close; see idle_timeout)."""
+        """One datagram from the peer, or b"" (UDP has no close: see udp_idle_s)."""
         if self.pending:
             return self.pending.pop()
         data, addr = self.sock.recvfrom(65536)
@@ -129,7 +141,7 @@ class UdpLink:
         self.sock.sendto(data, self.peer)
 
     def close(self) -> None:
-        """The listening UDP socket outlives the session."""
+        """The UDP socket outlives the session."""
 
 
 @dataclass
@@ -144,13 +156,20 @@ class Flight:
 
 
 class Session:
-    """One connected autopilot. Owns the socket; the flight outlives it."""
+    """One connected autopilot. Owns the link; the flight outlives it."""
 
-    def __init__(self, link: TcpLink | UdpLink, flight: Flight, cfg: Config, faults: FaultLog,
-                 stop: Callable[[], bool]) -> None:  # fmt: skip
+    def __init__(
+        self,
+        link: TcpLink | UdpLink,
+        flight: Flight,
+        cfg: Config,
+        faults: FaultLog,
+        stop: Callable[[], bool],
+        listener: socket.socket | None = None,
+    ) -> None:
         self.link, self.flight, self.cfg, self.faults, self.stop = link, flight, cfg, faults, stop
+        self.listener = listener  # TCP: to turn a second autopilot away while this one flies
         self.udp = isinstance(link, UdpLink)
-        self.last_rx = time.monotonic()
         sc = cfg.sitl
         self.mav = mavlink2.MAVLink(None, srcSystem=sc.sysid, srcComponent=SIM_COMPONENT)
         self.mav.robust_parsing = True
@@ -158,38 +177,42 @@ class Session:
         self.dt_us = cfg.sim.physics_dt_us * cfg.sim.substeps
         self.d = make_disturbance(cfg.disturbance, cfg.plant)
         self.peer_autopilot: int | None = None
-        self.intervals_us = {MSG_HIL_STATE_QUATERNION: sc.state_interval_us,
-                             MSG_ODOMETRY: -1, MSG_SYSTEM_TIME: 1_000_000,
-                             MSG_HIL_GPS: round(1e6 / sc.gps_rate_hz)}  # fmt: skip
+        self.intervals_us = self.default_intervals()
         self.next_us: dict[int, int] = {}
         self.inbox: list = []
         self.out = bytearray()
-        self.lost_frame = False  # bad bytes seen: the answer we wait for may have gone with them
+        self.last_burst = b""  # the last step's sensor messages, for a resend
+        self.lost_frame = False  # bad bytes seen since the last step
         self.sent_at = 0.0  # perf_counter when this step's HIL_SENSOR went out
         self.round_trips_us: list[float] = []  # sensor out -> its answer in, per lockstep step
         self.commands = 0
         self.noise = cfg.sensor_noise
         self.rng = None if self.noise.off else np.random.default_rng(self.noise.seed)
-        self.last_command_wall = time.monotonic()
+        self.epoch_us = round(time.time() * 1e6) - flight.t_us  # for SYSTEM_TIME only
+        self.last_rx = self.last_command_wall = time.monotonic()
         self.failsafe = False
         self.open = True
+        flight.u = (0.0, 0.0, 0.0, 0.0)  # a resumed flight does not fly the last peer's command
+
+    def default_intervals(self) -> dict[int, int]:
+        """Message periods [us] before any SET_MESSAGE_INTERVAL (-1: not sent)."""
+        sc = self.cfg.sitl
+        return {MSG_HIL_STATE_QUATERNION: sc.state_interval_us, MSG_ODOMETRY: -1,
+                MSG_SYSTEM_TIME: 1_000_000, MSG_HIL_GPS: round(1e6 / sc.gps_rate_hz)}  # fmt: skip
 
     # ------------------------------------------------------------ wire
     def send(self, name: str, fields: dict) -> None:
         """Encode one message into the outgoing buffer (flush() sends it)."""
-        msg = getattr(mavlink2, f"MAVLink_{name}_message")(**fields)
-        self.out += msg.pack(self.mav)
+        self.out += getattr(mavlink2, f"MAVLink_{name}_message")(**fields).pack(self.mav)
 
     def flush(self) -> None:
-        """Send the buffered messages in one write; a failed send ends the session."""
-        if not self.out or not self.open:
-            self.out.clear()
-            return
-        try:
-            self.link.send(bytes(self.out))
-        except OSError as e:
-            self._close(f"send failed: {e}")
-        self.out.clear()
+        """Send the buffered messages in one write; a failed or blocked send ends the session."""
+        data, self.out = bytes(self.out), bytearray()
+        if data and self.open:
+            try:
+                self.link.send(data)
+            except OSError as e:  # socket.timeout included: the peer stopped reading
+                self._close(f"send failed: {e or type(e).__name__}")
 
     def statustext(self, severity: int, text: str) -> None:
         """STATUSTEXT to the peer (50 characters, as MAVLink allows)."""
@@ -215,16 +238,24 @@ class Session:
             log.info("peer gone (%s)%s; back to listening", reason, stats)
 
     def receive(self, timeout_s: float) -> None:
-        """Read what the peer sent within timeout_s and handle it (HIL_ACTUATOR_CONTROLS queue
-        up in self.inbox)."""
+        """Read what arrives within timeout_s and handle it (answers queue up in self.inbox)."""
+        if self.udp and time.monotonic() - self.last_rx > self.cfg.sitl.udp_idle_s:
+            self._close(f"nothing from the UDP peer for {self.cfg.sitl.udp_idle_s:g} s")
+            return
         try:
-            pending = self.udp and bool(self.link.pending)  # type: ignore[union-attr]
-            ready, _, _ = (
-                ([1], 0, 0) if pending else select.select([self.link], [], [], max(0.0, timeout_s))
-            )
-            if not ready:
-                if self.udp and time.monotonic() - self.last_rx > self.cfg.sitl.udp_idle_s:
-                    self._close(f"nothing from the UDP peer for {self.cfg.sitl.udp_idle_s:g} s")
+            if self.udp and self.link.pending:  # type: ignore[union-attr]
+                ready = [self.link]
+            else:
+                watch = [self.link] + ([self.listener] if self.listener is not None else [])
+                ready, _, _ = select.select(watch, [], [], max(0.0, timeout_s))
+            if self.listener is not None and self.listener in ready and self.link not in ready:
+                # A new connection: if the current peer has just closed, its end of stream is
+                # about to arrive; give it a moment before turning the newcomer away.
+                ready, _, _ = select.select([self.link], [], [], 0.05)
+                if not ready:
+                    self.refuse_second_autopilot()
+                    return
+            if self.link not in ready:
                 return
             data = self.link.recv()
         except OSError as e:
@@ -235,14 +266,52 @@ class Session:
                 self._close("closed by peer")
             return
         self.last_rx = time.monotonic()
+        self.parse(data)
+        self.flush()
+
+    def refuse_second_autopilot(self) -> None:
+        """One autopilot at a time: tell a second one so, and close it."""
+        assert self.listener is not None
+        try:
+            conn, addr = self.listener.accept()
+        except OSError:
+            return
+        self.faults("second autopilot refused", f"{addr[0]}:{addr[1]} while one is served")
+        with conn:
+            msg = mavlink2.MAVLink_statustext_message(
+                MAV_SEVERITY_CRITICAL, b"sitl: busy, serving another autopilot", 0, 0
+            )
+            conn.settimeout(0.5)
+            with contextlib.suppress(OSError):
+                conn.sendall(msg.pack(self.mav))
+
+    def parse(self, data: bytes) -> None:
+        """Feed bytes to the MAVLink parser and handle every message they complete."""
         try:
             msgs = self.mav.parse_buffer(data) or []
-        except Exception as e:  # pymavlink raises on some malformed frames even when robust
-            self.fault("malformed frame", str(e))
+        except Exception as e:  # pymavlink may raise on malformed frames even when robust
+            self.fault("malformed frame", f"{type(e).__name__}: {e}")
+            self.lost_frame = True
+            self.resync()
             return
         for m in msgs:
             self.handle(m)
-        self.flush()
+
+    def resync(self) -> None:
+        """Drop the first byte the parser holds and parse the rest again.
+
+        A stray frame start (0xFD and a length) makes the parser swallow what follows, real
+        frames included, while it waits for a frame that never completes; called when an answer
+        is overdue, this finds the frames inside.
+        """
+        held = bytes(self.mav.buf[self.mav.buf_index :])
+        self.mav.buf = bytearray()
+        self.mav.buf_index = 0
+        self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        self.mav.have_prefix_error = False
+        if len(held) > 1:
+            self.fault("resynchronised", f"{len(held)} held bytes parsed again, one dropped")
+            self.parse(held[1:])
 
     def handle(self, m) -> None:
         """One incoming message."""
@@ -282,10 +351,9 @@ class Session:
                 result = MAV_RESULT_DENIED
             else:
                 msg_id, interval = int(msg_id), int(interval)
-                default = {MSG_HIL_STATE_QUATERNION: self.cfg.sitl.state_interval_us,
-                           MSG_ODOMETRY: -1, MSG_SYSTEM_TIME: 1_000_000,
-                           MSG_HIL_GPS: round(1e6 / self.cfg.sitl.gps_rate_hz)}  # fmt: skip
-                self.intervals_us[msg_id] = default[msg_id] if interval == 0 else max(-1, interval)
+                self.intervals_us[msg_id] = (
+                    self.default_intervals()[msg_id] if interval == 0 else max(-1, interval)
+                )
                 self.next_us.pop(msg_id, None)
                 result = MAV_RESULT_ACCEPTED
                 log.info("message %d interval set to %d us", msg_id, self.intervals_us[msg_id])
@@ -297,20 +365,19 @@ class Session:
     def apply(self, m) -> bool:
         """Take a HIL_ACTUATOR_CONTROLS as the held command; False if rejected."""
         cmd = codec.decode_actuator_controls(list(m.controls), m.mode)
-        self.last_command_wall = time.monotonic()
-        if self.failsafe:
-            self.failsafe = False
-            log.info("actuator commands are back: failsafe cleared")
-        if cmd.u is None:
-            self.fault("non-finite controls",
-                       f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {list(m.controls)[:4]}: "
-                       "rejected, holding last command")  # fmt: skip
+        if cmd.u is None:  # rejected: it holds off nothing, the failsafe timer included
+            self.fault("non-finite controls", f"HIL_ACTUATOR_CONTROLS.controls[0..3] = "
+                       f"{list(m.controls)[:4]}: rejected, holding last command")  # fmt: skip
             return False
         if cmd.clamped:
             self.fault(
                 "controls out of [0, 1]",
                 f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {list(m.controls)[:4]}: clamped",
             )
+        self.last_command_wall = time.monotonic()
+        if self.failsafe:
+            self.failsafe = False
+            log.info("actuator commands are back: failsafe cleared")
         self.flight.u = cmd.u
         return True
 
@@ -324,6 +391,7 @@ class Session:
         )  # type: ignore[arg-type]
         f.t_us += self.dt_us
         f.steps += 1
+        self.lost_frame = False
 
     def due(self, msg_id: int) -> bool:
         """Whether the message with this id is due at the current time (its interval)."""
@@ -331,17 +399,16 @@ class Session:
         if interval < 0:
             return False
         t = self.flight.t_us
-        nxt = self.next_us.get(msg_id, t)
-        if t >= nxt:
+        if t >= self.next_us.get(msg_id, t):
             self.next_us[msg_id] = t + max(interval, 1)
             return True
         return False
 
     def send_sensors(self) -> None:
-        """HIL_GPS, HIL_STATE_QUATERNION, ODOMETRY, SYSTEM_TIME when due, then HIL_SENSOR."""
+        """HIL_SENSOR first (as Gazebo sends it: PX4 stamps what follows with the time it sets),
+        then HIL_GPS, HIL_STATE_QUATERNION, ODOMETRY and SYSTEM_TIME when due."""
         f, c = self.flight, self.cfg
-        t = f.t_us * 1e-6
-        a = acceleration(f.s, f.w, t, c.plant, self.d, c.rotor)
+        a = acceleration(f.s, f.w, f.t_us * 1e-6, c.plant, self.d, c.rotor)
         w = to_wire(f.s, a, c.plant.g)
         n, rng = self.noise, self.rng
         if rng is not None:
@@ -355,6 +422,7 @@ class Session:
         baro = isa_pressure_hpa(alt)
         if rng is not None and n.baro_std > 0.0:
             baro += float(rng.standard_normal()) * n.baro_std
+        self.send("hil_sensor", codec.hil_sensor(f.t_us, w, mag, baro, alt, isa_temperature_c(alt)))
         if self.due(MSG_HIL_GPS):
             p_ned = noisy(w.p_ned, n.gps_pos_std, (0.0, 0.0, 0.0), rng)
             v_ned = noisy(w.v_ned, n.gps_vel_std, (0.0, 0.0, 0.0), rng)
@@ -370,17 +438,23 @@ class Session:
         if self.due(MSG_ODOMETRY):
             self.send("odometry", codec.odometry(f.t_us, w))
         if self.due(MSG_SYSTEM_TIME):
-            self.send("system_time", dict(time_unix_usec=0, time_boot_ms=f.t_us // 1000))
-        # HIL_SENSOR last: it is the autopilot's lockstep trigger, so everything of this time step
-        # (ground truth included) has arrived when the autopilot computes its answer.
-        self.send("hil_sensor", codec.hil_sensor(f.t_us, w, mag, baro, alt, isa_temperature_c(alt)))
+            self.send("system_time", dict(time_unix_usec=self.epoch_us + f.t_us,
+                                          time_boot_ms=f.t_us // 1000))  # fmt: skip
+        self.last_burst = bytes(self.out)
         self.flush()
         self.sent_at = time.perf_counter()
 
+    def resend(self, why: str) -> None:
+        """The last step's sensor messages again, byte for byte (same time, same noise)."""
+        self.fault("sensors resent", f"{why}, t = {self.flight.t_us} us")
+        self.out += self.last_burst
+        self.flush()
+
     def heartbeat(self) -> None:
         """HEARTBEAT of the simulator: MAV_TYPE_GENERIC, MAV_AUTOPILOT_INVALID (not a vehicle)."""
-        self.send("heartbeat", dict(type=MAV_TYPE_GENERIC, autopilot=8, base_mode=0,
-                                    custom_mode=0, system_status=4, mavlink_version=3))  # fmt: skip
+        self.send("heartbeat", dict(type=MAV_TYPE_GENERIC, autopilot=MAV_AUTOPILOT_INVALID,
+                                    base_mode=0, custom_mode=0, system_status=4,
+                                    mavlink_version=3))  # fmt: skip
         self.flush()
 
     # ------------------------------------------------------------ state machine
@@ -395,19 +469,18 @@ class Session:
                  "HIL_ACTUATOR_CONTROLS", self.flight.t_us * 1e-6)  # fmt: skip
         self.heartbeat()
         next_heartbeat = time.monotonic() + 1.0
-        # FREEWHEEL: the sensors of the current time, then one period for an answer, else a step.
         self.send_sensors()
-        # The first sensors wait longer (FIRST_ANSWER_WAIT_S) for their answer: a controller that
-        # answers at once then always enters lockstep on them, whatever its start-up time, and a
-        # PX4 boots a moment later without noticing.
         wait = max(self.period_wall_s(), FIRST_ANSWER_WAIT_S)
         while self.open and not self.stop():
             deadline = time.monotonic() + wait
             wait = self.period_wall_s()
             while self.open and not self.inbox and time.monotonic() < deadline:
                 self.receive(deadline - time.monotonic())
-            if self.inbox:
+            if self.inbox and self.inbox[-1].time_usec == self.flight.t_us:
                 break
+            for m in self.inbox:  # answers to earlier sensors: held, not stepped
+                self.apply(m)
+            self.inbox.clear()
             self.step()
             self.send_sensors()
             if time.monotonic() >= next_heartbeat:
@@ -415,6 +488,10 @@ class Session:
                 next_heartbeat += 1.0
         if not self.open or self.stop():
             return
+        # Lockstep entry: what freewheel drew or scheduled depends on how long the peer took to
+        # answer; restart both so the run is the same from here, whatever that time was.
+        self.rng = None if self.noise.off else np.random.default_rng(self.noise.seed)
+        self.next_us.clear()
         log.info(
             "first HIL_ACTUATOR_CONTROLS at t = %.3f s: %s",
             self.flight.t_us * 1e-6,
@@ -425,44 +502,53 @@ class Session:
         else:
             self.real_time()
 
-    def lockstep(self) -> None:
-        """One plant step per HIL_ACTUATOR_CONTROLS; a bounded, logged wait between them."""
+    def wait_for_answer(self) -> bool:
+        """Lockstep: wait until an answer is in the inbox; False if the session ended."""
         sc = self.cfg.sitl
+        t0 = time.monotonic()
+        next_log, next_resend = sc.lockstep_log_s, RESEND_AFTER_S
+        while self.open and not self.inbox and not self.stop():
+            waited = time.monotonic() - t0
+            self.receive(min(0.1, max(0.0, min(next_log, next_resend) - waited)))
+            waited = time.monotonic() - t0
+            if self.inbox:
+                break
+            if waited >= next_resend:
+                if self.udp:
+                    self.resend("UDP answer overdue")
+                    next_resend = waited + UDP_RESEND_AFTER_S
+                elif self.lost_frame or self.mav.buf_len() > 0:
+                    # After bad bytes the answer may have been swallowed by a broken frame.
+                    self.resync()
+                    if not self.inbox:
+                        self.resend("answer overdue after bad bytes")
+                    self.lost_frame = False
+                    next_resend = waited + RESEND_AFTER_S
+                else:
+                    next_resend = waited + RESEND_AFTER_S
+            if waited >= next_log:
+                log.warning("lockstep: simulator waiting %.1f s for HIL_ACTUATOR_CONTROLS "
+                            "answering HIL_SENSOR t = %d us from the autopilot", waited,
+                            self.flight.t_us)  # fmt: skip
+                next_log += sc.lockstep_log_s
+            if sc.lockstep_timeout_s > 0.0 and waited >= sc.lockstep_timeout_s:
+                self.statustext(MAV_SEVERITY_CRITICAL, "sitl: lockstep peer stalled")
+                self._close(f"no HIL_ACTUATOR_CONTROLS for {waited:.1f} s")
+        return self.open and bool(self.inbox)
+
+    def lockstep(self) -> None:
+        """One plant step per HIL_ACTUATOR_CONTROLS answering the current sensors."""
         next_heartbeat = time.monotonic() + 1.0
         while self.open and not self.stop():
-            if not self.inbox:
-                waited, t0 = 0.0, time.monotonic()
-                next_log = sc.lockstep_log_s
-                while self.open and not self.inbox and not self.stop():
-                    self.receive(min(0.1, next_log - waited))
-                    waited = time.monotonic() - t0
-                    if self.lost_frame and not self.inbox and waited >= RESEND_AFTER_S:
-                        # A truncated frame swallows the start of the next one: the autopilot's
-                        # answer may be lost. Send this step's sensors again; a duplicate answer
-                        # is stale once the plant has stepped, so it cannot step it twice.
-                        self.lost_frame = False
-                        self.fault("sensors resent", f"after bad bytes, t = {self.flight.t_us} us")
-                        self.send_sensors()
-                    if not self.inbox and waited >= next_log:
-                        log.warning("lockstep: simulator waiting %.1f s for HIL_ACTUATOR_CONTROLS"
-                                    " answering HIL_SENSOR t = %d us from the autopilot",
-                                    waited, self.flight.t_us)  # fmt: skip
-                        next_log += sc.lockstep_log_s
-                    if sc.lockstep_timeout_s > 0.0 and waited >= sc.lockstep_timeout_s:
-                        self.statustext(MAV_SEVERITY_CRITICAL, "sitl: lockstep peer stalled")
-                        self._close(f"no HIL_ACTUATOR_CONTROLS for {waited:.1f} s")
-                        return
-                if not self.inbox:
-                    continue
+            if not self.inbox and not self.wait_for_answer():
+                continue
             m = self.inbox.pop(0)
             self.apply(m)
-            if m.time_usec and m.time_usec < self.flight.t_us:
-                # An answer to an older HIL_SENSOR (a flood, or replies queued in freewheel):
-                # its command is held, but only an answer to the newest sensors steps the plant.
-                self.fault(
-                    "stale HIL_ACTUATOR_CONTROLS",
-                    f"time_usec {m.time_usec} < sim time {self.flight.t_us}: not stepped",
-                )
+            if m.time_usec != self.flight.t_us:
+                # An answer to other sensors (old ones, a flood, a peer that does not stamp):
+                # its command is held, but only the answer to the current sensors steps.
+                self.fault("stale HIL_ACTUATOR_CONTROLS", f"time_usec {m.time_usec} is not the "
+                           f"sensors' {self.flight.t_us}: held, not stepped")  # fmt: skip
                 continue
             self.step()
             self.commands += 1
@@ -479,13 +565,13 @@ class Session:
         next_heartbeat = next_tick + 1.0
         while self.open and not self.stop():
             while self.inbox:
-                self.apply(self.inbox.pop(0))
-                self.commands += 1
+                if self.apply(self.inbox.pop(0)):
+                    self.commands += 1
             now = time.monotonic()
             if not self.failsafe and now - self.last_command_wall > sc.actuator_timeout_s:
                 self.failsafe = True
                 self.flight.u = (0.0, 0.0, 0.0, 0.0)
-                self.faults("actuator timeout", f"no HIL_ACTUATOR_CONTROLS for "
+                self.faults("actuator timeout", f"no good HIL_ACTUATOR_CONTROLS for "
                             f"{sc.actuator_timeout_s:g} s: motors off")  # fmt: skip
                 self.statustext(MAV_SEVERITY_CRITICAL, "sitl: actuator timeout, motors off")
             self.step()
@@ -500,8 +586,14 @@ class Session:
                 self.receive(next_tick - time.monotonic())
 
 
+def parse_host_port(text: str) -> tuple[str, int]:
+    """'host:port' -> (host, port)."""
+    host, _, port = text.rpartition(":")
+    return host or "127.0.0.1", int(port)
+
+
 class Simulator:
-    """LISTEN: accept one autopilot at a time on 4560 + instance; serve until stopped."""
+    """LISTEN: serve one autopilot at a time on 4560 + instance, until stopped."""
 
     def __init__(self, cfg: Config) -> None:
         self.cfg = cfg
@@ -510,7 +602,6 @@ class Simulator:
         self.sessions = 0
         self._stop = False
         self.listener: socket.socket | None = None
-        self.on_session_end: Callable[[Session], None] | None = None
 
     def stop(self) -> None:
         """Ask serve_forever to return (from a signal handler or another thread)."""
@@ -529,17 +620,25 @@ class Simulator:
         return s.getsockname()[1]
 
     def _next_link(self) -> TcpLink | UdpLink | None:
-        """The next peer: an accepted TCP connection, or the sender of the next UDP datagram."""
+        """The next peer: an accepted TCP connection, the configured UDP peer, or the sender of
+        the next UDP datagram."""
         assert self.listener is not None
+        sc = self.cfg.sitl
+        if sc.transport == "udp" and sc.udp_peer:
+            # PX4's UDP mode (simulator_mavlink -u) binds and waits: the simulator speaks first.
+            return UdpLink(self.listener, parse_host_port(sc.udp_peer), b"", self.faults)
         ready, _, _ = select.select([self.listener], [], [], 0.2)
         if not ready:
             return None
-        if self.cfg.sitl.transport == "udp":
-            data, addr = self.listener.recvfrom(65536)
-            log.info("UDP peer %s:%d", *addr)
-            return UdpLink(self.listener, addr, data, self.faults)
-        conn, addr = self.listener.accept()
-        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        try:
+            if sc.transport == "udp":
+                data, addr = self.listener.recvfrom(65536)
+                log.info("UDP peer %s:%d", *addr)
+                return UdpLink(self.listener, addr, data, self.faults)
+            conn, addr = self.listener.accept()
+        except OSError as e:
+            self.faults("accept failed", str(e))
+            return None
         log.info("connection %d from %s:%d", self.sessions + 1, *addr)
         return TcpLink(conn)
 
@@ -564,13 +663,16 @@ class Simulator:
                     self.flight = Flight(t_us=self.cfg.sim.physics_dt_us * self.cfg.sim.substeps,
                                          s=State(x=x, y=y, z=z, psi=psi))  # fmt: skip
                 self.sessions += 1
-                session = Session(link, self.flight, self.cfg, self.faults, lambda: self._stop)
+                tcp_listener = self.listener if isinstance(link, TcpLink) else None
+                session = Session(link, self.flight, self.cfg, self.faults, lambda: self._stop,
+                                  tcp_listener)  # fmt: skip
                 try:
                     session.run()
+                except Exception:  # a bug must not take the simulator down with the session
+                    self.faults("session error", "unexpected exception, see the traceback")
+                    log.exception("session %d ended by an unexpected error", self.sessions)
                 finally:
                     link.close()
-                    if self.on_session_end is not None:
-                        self.on_session_end(session)
         finally:
             self.listener.close()
             self.listener = None
@@ -581,7 +683,10 @@ def speed_factor_from_env(default: float) -> float:
     text = os.environ.get("PX4_SIM_SPEED_FACTOR")
     if not text:
         return default
-    v = float(text)
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
     if not (math.isfinite(v) and v > 0.0):
         raise ValueError(f"PX4_SIM_SPEED_FACTOR = {text!r}: must be a number > 0")
     return v

@@ -140,20 +140,26 @@ class Px4LikeClient:
         steps: int,
         policy: Callable[[object, dict], tuple[float, ...]],
         sleep: Callable[[], float] | None = None,
+        trigger: str = "HIL_SENSOR",
     ) -> list:
         """Answer `steps` HIL_SENSOR messages with policy(sensor, latest messages by type);
-        returns the HIL_SENSOR messages answered."""
+        returns the HIL_SENSOR messages answered. PX4 answers on HIL_SENSOR; a controller that
+        needs the step's ground truth (sent after HIL_SENSOR) answers on `trigger` instead,
+        once it carries the sensor's time."""
         sensors = []
         latest: dict = {}
         while len(sensors) < steps:
             m = self.next()
             latest[m.get_type()] = m
-            if m.get_type() != "HIL_SENSOR":
+            if m.get_type() != trigger:
                 continue
-            sensors.append(m)
+            sensor = latest.get("HIL_SENSOR")
+            if sensor is None or sensor.time_usec != m.time_usec:
+                continue
+            sensors.append(sensor)
             if sleep is not None:
                 time.sleep(sleep())
-            self.actuators(m.time_usec, policy(m, latest))
+            self.actuators(sensor.time_usec, policy(sensor, latest))
         return sensors
 
     def close(self) -> None:

@@ -41,3 +41,9 @@ def test_noise_is_off_by_default_and_seeded_when_on():
     xs = np.array([noisy(v, 0.1, (0.5, 0.0, 0.0), rng) for _ in range(20000)])
     assert xs.mean(axis=0) == pytest.approx((1.5, 2.0, 3.0), abs=0.005)
     assert xs.std(axis=0) == pytest.approx((0.1, 0.1, 0.1), rel=0.03)
+
+
+def test_isa_is_finite_far_above_the_troposphere():
+    """A runaway climb must not make the barometer complex (the troposphere formula's base
+    reaches zero at 44 km)."""
+    assert 0.0 <= isa_pressure_hpa(50_000.0) < 1e-6

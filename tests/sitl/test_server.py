@@ -109,7 +109,7 @@ def test_flying_the_paper_controller_through_the_socket_reproduces_in_process(si
     proc = sitl()
     c = generic_client(proc.port)
     policy, ctx = hybrid_policy(cfg, "fixed-point")
-    c.fly(2000, policy)
+    c.fly(2000, policy, trigger="ODOMETRY")
     wire = np.array(ctx["states"])
     run = simulate(cfg, "fixed-point", "hybrid-bl", "none", duration_s=8.0)
     local = run.log[:, 1:13]
@@ -130,7 +130,7 @@ def flight_record(port: int, sleep) -> list[tuple]:
         u = U_HOVER * (1.0 + 0.2 * (2.0 + o.z) + 0.3 * o.vz)
         return (u - 0.005, u + 0.005, u - 0.005, u + 0.005)
 
-    c.fly(750, policy, sleep)
+    c.fly(750, policy, sleep, trigger="ODOMETRY")
     c.close()
     return rec
 
@@ -209,6 +209,7 @@ def test_bad_input_is_counted_reported_and_survived(sitl):
         c.actuators(t_before, (U_HOVER,) * 4)
     t_after = c.next("HIL_SENSOR").time_usec
     assert t_after == t_before + 4000
+    c.actuators(t_after, (U_HOVER,) * 4)
     still_serving(c, proc)
     # A flood of other traffic: 5000 heartbeats in one burst.
     hb = mavlink2.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)
@@ -335,3 +336,102 @@ def test_udp_transport_serves_the_first_sender(sitl):
     deadline_sensor = c2.fly(1, hover)[0]
     assert proc.alive() and deadline_sensor.time_usec > 0
     c2.close()
+
+
+def test_a_stray_frame_start_does_not_swallow_the_answer_for_good(sitl):
+    """0xFD and a length make the parser wait for 267 bytes, the real answer among them: the
+    overdue answer makes the simulator resynchronise and find it."""
+    proc = sitl()
+    c = Px4LikeClient(proc.port)
+    c.fly(3, hover)
+    s = c.next("HIL_SENSOR")
+    c.send_raw(b"\xfd\xff\x00")
+    c.actuators(s.time_usec, (U_HOVER,) * 4)
+    nxt = c.next("HIL_SENSOR", timeout_s=5.0)
+    assert nxt.time_usec in (s.time_usec, s.time_usec + 4000)  # resent, or stepped
+    c.actuators(nxt.time_usec, (U_HOVER,) * 4)
+    still_serving(c, proc)
+    assert "resynchronised" in proc.text() or "sensors resent" in proc.text()
+    c.close()
+
+
+def test_answers_not_stamped_with_the_sensors_time_do_not_step(sitl):
+    proc = sitl()
+    c = Px4LikeClient(proc.port)
+    c.fly(3, hover)
+    s = c.next("HIL_SENSOR")
+    c.actuators(0, (U_HOVER,) * 4)  # a peer that does not stamp
+    c.actuators(s.time_usec + 4000, (U_HOVER,) * 4)  # or stamps the future
+    c.actuators(s.time_usec, (U_HOVER,) * 4)  # the real answer
+    assert c.next("HIL_SENSOR").time_usec == s.time_usec + 4000
+    assert proc.text().count("stale HIL_ACTUATOR_CONTROLS") == 1  # counted; logged once
+    c.close()
+
+
+def test_a_second_autopilot_is_turned_away_while_one_flies(sitl):
+    proc = sitl()
+    c = Px4LikeClient(proc.port)
+    c.fly(3, hover)
+    intruder = Px4LikeClient(proc.port)
+    text = intruder.next("STATUSTEXT", timeout_s=5.0)
+    assert "busy" in text.text
+    with pytest.raises((ConnectionError, OSError)):
+        while True:
+            intruder.next(timeout_s=5.0)
+    still_serving(c, proc)
+    c.close()
+
+
+def test_a_peer_that_stops_reading_is_dropped(sitl):
+    """Real time at 200x fills the socket buffers of a client that never reads; the blocked
+    send times out and the simulator serves the next connection."""
+    proc = sitl("", ("--realtime", "--speed-factor", "200"))
+    c = Px4LikeClient(proc.port)
+    deadline = time.monotonic() + 60.0
+    while "send failed" not in proc.text() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert "send failed" in proc.text()
+    c.close()
+    c2 = Px4LikeClient(proc.port)
+    c2.fly(3, hover)
+    c2.close()
+
+
+def test_nan_commands_do_not_hold_off_the_real_time_failsafe(sitl):
+    proc = sitl("[sitl]\nactuator_timeout_s = 0.2\n", ("--realtime",))
+    c = Px4LikeClient(proc.port, state_interval_us=None)
+    c.fly(5, hover)
+    t_end = time.monotonic() + 3.0
+    while "actuator timeout" not in proc.text() and time.monotonic() < t_end:
+        s = c.next("HIL_SENSOR")
+        c.actuators(s.time_usec, (math.nan,) * 4)
+    assert "actuator timeout" in proc.text()
+    c.close()
+
+
+def test_udp_peer_mode_speaks_first_as_px4_expects(sitl):
+    """PX4's UDP mode binds and waits: with udp_peer set, the simulator sends first."""
+    import socket
+
+    px4 = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    px4.bind(("127.0.0.1", 0))
+    px4.settimeout(10.0)
+    port = px4.getsockname()[1]
+    sitl(f'[sitl]\ntransport = "udp"\nudp_peer = "127.0.0.1:{port}"\n')
+    mav = mavlink2.MAVLink(None, 1, 1)
+    mav.robust_parsing = True
+    sensor = None
+    while sensor is None:
+        data, addr = px4.recvfrom(65536)
+        for m in mav.parse_buffer(data) or []:
+            if m.get_type() == "HIL_SENSOR":
+                sensor = m
+    reply = mavlink2.MAVLink_hil_actuator_controls_message(sensor.time_usec, [U_HOVER] * 4 +
+                                                           [0.0] * 12, 129, 1)  # fmt: skip
+    px4.sendto(reply.pack(mav), addr)
+    times = []
+    while len(times) < 2:
+        data, _ = px4.recvfrom(65536)
+        times += [m.time_usec for m in mav.parse_buffer(data) or [] if m.get_type() == "HIL_SENSOR"]
+    assert sensor.time_usec + 4000 in times  # the answer stepped the plant
+    px4.close()
