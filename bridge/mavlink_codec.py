@@ -13,7 +13,16 @@ from __future__ import annotations
 from math import atan2, degrees, hypot, isfinite
 from typing import Any, NamedTuple
 
-from sitl.frames import Home, WireState, ned_to_geodetic, rotate_to_body
+from sitl.frames import (
+    Home,
+    WireState,
+    euler_from_quaternion,
+    from_wire,
+    geodetic_to_ned,
+    ned_to_geodetic,
+    rotate_to_body,
+    rotate_to_world,
+)
 
 INT16_MAX = 32767
 UINT16_MAX = 65535
@@ -168,3 +177,23 @@ def actuator_controls(t_us: int, u: tuple[float, ...], armed: bool) -> dict[str,
     return dict(time_usec=t_us, controls=controls,
                 mode=1 | (MAV_MODE_FLAG_SAFETY_ARMED if armed else 0),
                 flags=HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)  # fmt: skip
+
+
+def state_from_odometry(x: float, y: float, z: float, q: tuple[float, float, float, float],
+                        v_body_frd: tuple[float, float, float],
+                        omega_frd: tuple[float, float, float]) -> tuple[float, ...]:  # fmt: skip
+    """The paper-frame state (sitl.dynamics.State order) from ODOMETRY's LOCAL_NED pose,
+    BODY_FRD velocity and body rates."""
+    roll, pitch, yaw = euler_from_quaternion(q)
+    v_ned = rotate_to_world(v_body_frd, roll, pitch, yaw)
+    return from_wire((x, y, z), v_ned, q, omega_frd)
+
+
+def state_from_hil_state_quaternion(lat: int, lon: int, alt: int, vx: int, vy: int, vz: int,
+                                    q: tuple[float, float, float, float],
+                                    omega_frd: tuple[float, float, float],
+                                    home: Home) -> tuple[float, ...]:  # fmt: skip
+    """The paper-frame state from HIL_STATE_QUATERNION (degE7, mm, cm/s; quantised: about 1 cm
+    of position, 1 cm/s of velocity)."""
+    p_ned = geodetic_to_ned(lat * 1e-7, lon * 1e-7, alt * 1e-3, home)
+    return from_wire(p_ned, (vx * 0.01, vy * 0.01, vz * 0.01), q, omega_frd)

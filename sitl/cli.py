@@ -133,6 +133,62 @@ def cmd_sitl(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_controller(args: argparse.Namespace) -> int:
+    """Fly a scenario through the HIL link to a running simulator (the vehicle link comes next)."""
+    import csv
+    import logging
+    import signal
+
+    from controller.flight import make_laws
+    from controller.hil import Flight, HilLink, fly
+    from sitl.frames import Home
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
+    cfg = load_config(args.config)
+    traj, _, t_end = cfg.scenario(args.scenario)
+    sc = cfg.sitl
+    instance = sc.instance if args.instance is None else args.instance
+    port = (sc.port_base if args.port_base is None else args.port_base) + instance
+    try:
+        laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
+    stopped = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopped.append(True))
+    try:
+        link = HilLink(args.host, port, sysid=1 + instance,
+                       connect_timeout_s=args.connect_timeout)  # fmt: skip
+    except ConnectionError as e:
+        raise ConfigError(str(e)) from None
+    flight = Flight(traj, args.duration or t_end)
+    try:
+        fly(link, laws, flight, cfg.sim.physics_dt_us * cfg.sim.substeps,
+            Home(sc.home_lat_deg, sc.home_lon_deg, sc.home_alt_m), args.state_source,
+            lambda: bool(stopped))  # fmt: skip
+    except ConnectionError as e:
+        logging.getLogger("quadlink.controller").error("%s", e)
+        return 1
+    finally:
+        link.close()
+        if args.log:
+            with open(args.log, "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(["t", *STATE_COLUMNS, "x_d", "y_d", "z_d", "psi_d", "u1", "u2",
+                            "u3", "u4"])  # fmt: skip
+                w.writerows(flight.rows)
+    print(
+        f"{args.scenario} / {args.controller}: flew {len(flight.rows)} control periods "
+        "through the simulator"
+    )
+    return 0
+
+
+STATE_COLUMNS = ("x", "y", "z", "phi", "theta", "psi", "x_dot", "y_dot", "z_dot", "phi_dot",
+                 "theta_dot", "psi_dot")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `quadlink` argument parser."""
     parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
@@ -179,6 +235,29 @@ def build_parser() -> argparse.ArgumentParser:
     sitl.add_argument("--on-reconnect", choices=("fresh", "resume"), default=None)
     sitl.add_argument("--transport", choices=("tcp", "udp"), default=None, help="default tcp")
     sitl.set_defaults(func=cmd_sitl)
+
+    ctl = sub.add_parser("controller", help="fly a scenario through the HIL link to `sitl`")
+    ctl.add_argument("--config", default=None, help="TOML file (default: the paper's values)")
+    ctl.add_argument("--instance", type=int, default=None, help="simulator at port base + i")
+    ctl.add_argument("--host", default="127.0.0.1", help="the simulator's address")
+    ctl.add_argument("--port-base", type=int, default=None, help="default 4560")
+    ctl.add_argument("--scenario", choices=SCENARIOS, default="spiral")
+    ctl.add_argument("--controller", choices=CONTROLLERS, default="hybrid")
+    ctl.add_argument("--duration", type=positive_seconds, default=None)
+    ctl.add_argument(
+        "--state-source",
+        choices=("odometry", "hil_state_quaternion"),
+        default="odometry",
+        help="ground truth from ODOMETRY or HIL_STATE_QUATERNION",
+    )
+    ctl.add_argument("--log", default=None, help="CSV of state, reference and commands")
+    ctl.add_argument(
+        "--connect-timeout",
+        type=positive_seconds,
+        default=30.0,
+        help="s to wait for the simulator to listen",
+    )
+    ctl.set_defaults(func=cmd_controller)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
     rep.add_argument("--config", default=None)

@@ -8,22 +8,20 @@ and its rotor commands are held over the period's physics steps (zero-order hold
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from controller.allocation import allocate
-from controller.laws import HybridState, hybrid_init, hybrid_step
-from controller.pid import PidState, pid_step
+from controller.flight import CONTROLLERS, control_init, control_step, make_laws
 from controller.references import Trajectory
 from sitl.config import Config
 from sitl.disturbances import make_disturbance
 from sitl.dynamics import State
-from sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds, w_r_of
+from sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds
 from sitl.params import ConfigError
 from sitl.plant import plant_advance
 
-CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
+__all__ = ["COLUMNS", "CONTROLLERS", "Run", "simulate"]
 
 # Columns of Run.log, one row per control period (state at its start, what was applied over it).
 COLUMNS = (
@@ -80,8 +78,6 @@ def simulate(
     p, p_ctrl, rotors = cfg.plant, cfg.nominal, cfg.rotor
     d = make_disturbance(cfg.disturbance, p, kind)
     gains = cfg.gains
-    if controller == "hybrid-bl":
-        gains = replace(gains, switching="sat")
 
     h_us = cfg.sim.physics_dt_us
     n_sub = cfg.sim.substeps
@@ -92,30 +88,23 @@ def simulate(
 
     s = State(x=initial[0], y=initial[1], z=initial[2], psi=initial[3])
     w = (0.0, 0.0, 0.0, 0.0)
-    hybrid = controller != "pid"
-    c: HybridState | PidState = hybrid_init(s, traj.r(0.0), p_ctrl, gains) if hybrid else PidState()
+    laws = make_laws(controller, p_ctrl, gains, cfg.pid, rotors)
+    c = control_init(laws, s, traj.r(0.0))
     rows = []
     every = max(1, n_steps // 100)
     for k in range(n_steps):
         t_us = k * dt_us
         t = t_us * 1e-6
         ref = traj.r(t)
-        if hybrid:
-            out, c = hybrid_step(s, ref, c, dt, p_ctrl, gains)  # type: ignore[arg-type]
-            internals = (out.sigma1, out.sigma2, out.sigma3, out.xi1, out.xi2)
-        else:
-            out, c = pid_step(s, ref, c, dt, p_ctrl, cfg.pid)  # type: ignore[arg-type]
-            internals = (0.0, 0.0, 0.0, 0.0, 0.0)
-        a = allocate(out.U1, out.U2, out.U3, out.U4, p_ctrl, rotors)
-        if hybrid:
-            c = HybridState(c[0], c[1], c[2], c[3], w_r_of(a.w, af))  # _replace costs 2x this
+        out, c = control_step(laws, s, ref, c, dt)
+        a = out.allocation
         w_cmd = a.w
         s0 = s
         s, w = plant_advance(s, w, w_cmd, t_us, h_us, n_sub, p, rotors, d)
         U = inputs_from_rotor_speeds(w_cmd, p, af)
         rows.append((
-            t, *s0, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], out.phi_d, out.theta_d,
-            *U, out.U1, out.U2, out.U3, out.U4, *w_cmd, *internals, *d(t),
+            t, *s0, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *out.attitude_d[:2],
+            *U, *out.U_asked, *w_cmd, *out.internals, *d(t),
             a.thrust_scale, a.rp_scale, a.yaw_scale,
         ))  # fmt: skip
         if progress is not None and k % every == 0:

@@ -12,7 +12,7 @@ PURE = [
     "sitl.params", "sitl.dynamics", "sitl.mixing", "sitl.integrate", "sitl.plant",
     "sitl.disturbances", "sitl.simulate", "controller.params", "controller.laws",
     "controller.allocation", "controller.references", "controller.pid", "controller.metrics",
-    "sitl.frames", "sitl.sensors", "bridge.mavlink_codec",
+    "sitl.frames", "sitl.sensors", "bridge.mavlink_codec", "controller.flight",
 ]  # fmt: skip
 FORBIDDEN = {
     "socket",

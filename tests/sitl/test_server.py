@@ -11,12 +11,10 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.mavlink_codec import ACCEL, BARO, GYRO, MAG
-from controller.allocation import allocate
-from controller.laws import hybrid_init, hybrid_step
-from sitl.config import Config, with_overrides
-from sitl.frames import euler_from_quaternion, from_wire, rotate_to_world
-from sitl.mixing import w_r_of
+from bridge.mavlink_codec import ACCEL, BARO, GYRO, MAG, state_from_odometry
+from controller.flight import control_init, control_step, make_laws
+from sitl.config import Config
+from sitl.frames import euler_from_quaternion
 from sitl.simulate import simulate
 from tests.sitl.px4_client import MAV_AUTOPILOT_GENERIC, Px4LikeClient, SitlProcess
 
@@ -63,13 +61,6 @@ def test_px4_like_client_hovers_without_drift(sitl):
     c.close()
 
 
-def odometry_state(m) -> tuple[float, ...]:
-    """The paper-frame state from ODOMETRY (LOCAL_NED pose, BODY_FRD velocity and rates)."""
-    roll, pitch, yaw = euler_from_quaternion(tuple(m.q))
-    v_ned = rotate_to_world((m.vx, m.vy, m.vz), roll, pitch, yaw)
-    return from_wire((m.x, m.y, m.z), v_ned, tuple(m.q), (m.rollspeed, m.pitchspeed, m.yawspeed))
-
-
 def generic_client(port: int) -> Px4LikeClient:
     c = Px4LikeClient(port, autopilot=MAV_AUTOPILOT_GENERIC, state_interval_us=None)
     c.set_interval(331, 4000)  # ODOMETRY every step: full-precision (float32) state
@@ -79,23 +70,23 @@ def generic_client(port: int) -> Px4LikeClient:
 
 
 def hybrid_policy(cfg: Config, scenario: str):
-    """The paper's laws (boundary layer) on the state from ODOMETRY, as a controller would."""
+    """The paper's laws (boundary layer) on the state from ODOMETRY, as a controller would:
+    controller.flight.control_step, the code the in-process runner flies."""
     traj, _, _ = cfg.scenario(scenario)
-    gains = with_overrides(cfg, gains={"switching": "sat"}).gains
+    laws = make_laws("hybrid-bl", cfg.plant, cfg.gains, cfg.pid, cfg.rotor)
     ctx: dict = {}
 
     def policy(sensor, latest):
-        s = odometry_state(latest["ODOMETRY"])
-        t0 = ctx.setdefault("t0", sensor.time_usec)
-        t = (sensor.time_usec - t0) * 1e-6
+        o = latest["ODOMETRY"]
+        s = state_from_odometry(o.x, o.y, o.z, tuple(o.q), (o.vx, o.vy, o.vz),
+                                (o.rollspeed, o.pitchspeed, o.yawspeed))  # fmt: skip
+        t = (sensor.time_usec - ctx.setdefault("t0", sensor.time_usec)) * 1e-6
         ref = traj.r(t)
         if "c" not in ctx:
-            ctx["c"] = hybrid_init(s, ref, cfg.plant, gains)
-        out, c = hybrid_step(s, ref, ctx["c"], 0.004, cfg.plant, gains)
-        a = allocate(out.U1, out.U2, out.U3, out.U4, cfg.plant, cfg.rotor)
-        ctx["c"] = c._replace(w_r=w_r_of(a.w))
+            ctx["c"] = control_init(laws, s, ref)
+        out, ctx["c"] = control_step(laws, s, ref, ctx["c"], 0.004)
         ctx.setdefault("states", []).append(s)
-        return tuple(w / cfg.rotor.omega_max for w in a.w)
+        return tuple(w / cfg.rotor.omega_max for w in out.w)
 
     return policy, ctx
 

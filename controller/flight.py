@@ -1,0 +1,74 @@
+"""One control period of the vehicle: the chosen law, then allocation to rotor speeds. Pure.
+
+The in-process runner (sitl.simulate) and the controller process (controller.hil) both call
+control_step, so the two fly the same code and their trajectories can be compared.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import NamedTuple
+
+from controller.allocation import Allocation, allocate
+from controller.laws import HybridState, hybrid_init, hybrid_step
+from controller.params import PidGains, Table2
+from controller.pid import PidState, pid_step
+from controller.references import Ref
+from sitl.mixing import AIRFRAMES, w_r_of
+from sitl.params import Rotors, Table1
+
+CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
+
+
+class Laws(NamedTuple):
+    """What a control step needs besides the state: the law, its gains, the nominal model."""
+
+    kind: str  # one of CONTROLLERS
+    p: Table1  # the controller's nominal model
+    gains: Table2  # hybrid gains (switching = "sat" for hybrid-bl)
+    pid: PidGains
+    rotors: Rotors
+
+
+class ControlOutput(NamedTuple):
+    """One period's command and what a log or a monitor shows of it."""
+
+    w: tuple[float, float, float, float]  # rotor speed commands [rad/s]
+    allocation: Allocation
+    U_asked: tuple[float, float, float, float]  # U1..U4 the law asked for
+    attitude_d: tuple[float, float, float]  # phi_d, theta_d, psi_d [rad]
+    internals: tuple[float, float, float, float, float]  # sigma1..3, xi1, xi2 (0 for PID)
+
+
+def make_laws(kind: str, p: Table1, gains: Table2, pid: PidGains, rotors: Rotors) -> Laws:
+    """Laws for `kind`; "hybrid-bl" is the hybrid laws with the boundary layer (paper-notes 9)."""
+    if kind not in CONTROLLERS:
+        raise ValueError(f"unknown controller {kind!r}; expected one of {list(CONTROLLERS)}")
+    if kind == "hybrid-bl":
+        gains = replace(gains, switching="sat")
+    return Laws(kind, p, gains, pid, rotors)
+
+
+def control_init(laws: Laws, s: tuple[float, ...], ref: Ref) -> HybridState | PidState:
+    """The controller state for engaging at state s (the hybrid laws start bumpless)."""
+    if laws.kind == "pid":
+        return PidState()
+    return hybrid_init(s, ref, laws.p, laws.gains)
+
+
+def control_step(laws: Laws, s: tuple[float, ...], ref: Ref, c: HybridState | PidState,
+                 dt: float) -> tuple[ControlOutput, HybridState | PidState]:  # fmt: skip
+    """One control period of dt [s]: law, allocation, and the next controller state."""
+    if laws.kind == "pid":
+        out, c_next = pid_step(s, ref, c, dt, laws.p, laws.pid)  # type: ignore[arg-type]
+        internals = (0.0, 0.0, 0.0, 0.0, 0.0)
+    else:
+        out, c_next = hybrid_step(s, ref, c, dt, laws.p, laws.gains)  # type: ignore[arg-type]
+        internals = (out.sigma1, out.sigma2, out.sigma3, out.xi1, out.xi2)
+    a = allocate(out.U1, out.U2, out.U3, out.U4, laws.p, laws.rotors)
+    if laws.kind != "pid":
+        # The gyroscopic cancellation of the next period uses these speeds (laws.HybridState).
+        h = c_next
+        c_next = HybridState(h[0], h[1], h[2], h[3], w_r_of(a.w, AIRFRAMES[laws.rotors.airframe]))
+    return ControlOutput(a.w, a, (out.U1, out.U2, out.U3, out.U4),
+                         (out.phi_d, out.theta_d, out.psi_d), internals), c_next  # fmt: skip

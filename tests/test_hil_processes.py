@@ -1,0 +1,80 @@
+"""The sitl and controller as separate processes over real TCP: the paper's controller flown
+through the socket matches the in-process simulation within the wire's quantisation."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sitl.config import Config
+from sitl.simulate import simulate
+from tests.sitl.px4_client import SitlProcess
+
+
+def run_controller(port: int, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "sitl.cli", "controller", "--port-base", str(port), *args],
+        capture_output=True, text=True, timeout=timeout,
+    )  # fmt: skip
+
+
+def read_log(path) -> np.ndarray:
+    with open(path) as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:4] == ["t", "x", "y", "z"]
+    return np.array(rows[1:], float)
+
+
+@pytest.mark.parametrize(("controller", "bound_m"), [("hybrid-bl", 1e-3), ("pid", 1e-3)])
+def test_controller_process_flies_the_fixed_point_as_in_process(tmp_path, controller, bound_m):
+    """ODOMETRY (float32 state) and HIL_ACTUATOR_CONTROLS (float32 commands) are the only
+    differences from the in-process loop: relative 6e-8, amplified little by a stable loop."""
+    sitl = SitlProcess(tmp_path)
+    try:
+        log = tmp_path / "flight.csv"
+        r = run_controller(sitl.port, "--scenario", "fixed-point", "--controller", controller,
+                           "--duration", "8", "--log", str(log))  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        wire = read_log(log)
+    finally:
+        sitl.close()
+    local = simulate(Config(), "fixed-point", controller, "none", duration_s=8.0)
+    n = len(local.log)
+    assert len(wire) == n + 1
+    assert np.array_equal(wire[:n, 0], local["t"])
+    assert np.max(np.abs(wire[:n, 1:4] - local.log[:, 1:4])) < bound_m
+    assert np.max(np.abs(wire[-1, 1:4] - (15.0, 8.0, 5.0))) < 1.0  # it is flying to the target
+
+
+def test_controller_on_hil_state_quaternion_flies_within_its_quantisation(tmp_path):
+    """HIL_STATE_QUATERNION quantises position to about 1 cm and velocity to 1 cm/s: the laws
+    see that noise, so the flight differs from in process by centimetres, not micrometres."""
+    sitl = SitlProcess(tmp_path)
+    try:
+        log = tmp_path / "flight.csv"
+        r = run_controller(sitl.port, "--scenario", "fixed-point", "--controller", "hybrid-bl",
+                           "--duration", "8", "--state-source", "hil_state_quaternion",
+                           "--log", str(log))  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        wire = read_log(log)
+    finally:
+        sitl.close()
+    local = simulate(Config(), "fixed-point", "hybrid-bl", "none", duration_s=8.0)
+    n = len(local.log)
+    err = np.max(np.abs(wire[:n, 1:4] - local.log[:, 1:4]))
+    assert 1e-4 < err < 0.2
+
+
+def test_controller_without_a_simulator_is_one_clear_line(tmp_path):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = run_controller(port, "--duration", "1", "--connect-timeout", "1")
+    assert r.returncode == 2
+    assert "no simulator at tcp://127.0.0.1" in r.stderr and "Traceback" not in r.stderr
