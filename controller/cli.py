@@ -10,8 +10,8 @@ import sys
 
 from controller.flight import make_laws
 from controller.hil import Flight, HilLink, fly
-from sitl.config import load_config
-from sitl.frames import Home
+from sitl.config import load_config, with_overrides
+from sitl.dynamics import State
 from sitl.params import ConfigError
 
 
@@ -21,26 +21,28 @@ def cmd_controller(args: argparse.Namespace) -> int:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
     cfg = load_config(args.config)
     traj, _, t_end = cfg.scenario(args.scenario)
-    sc = cfg.sitl
-    instance = sc.instance if args.instance is None else args.instance
-    port = (sc.port_base if args.port_base is None else args.port_base) + instance
-    try:
-        laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
-    except ValueError as e:
-        raise ConfigError(str(e)) from None
+    changes = {k: v for k, v in (("instance", args.instance), ("port_base", args.port_base))
+               if v is not None}  # fmt: skip
+    sc = with_overrides(cfg, sitl=changes).sitl  # validated like the file
+    laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
     stopped = []
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stopped.append(True))
     try:
-        link = HilLink(args.host, port, sysid=1 + instance,
-                       connect_timeout_s=args.connect_timeout)  # fmt: skip
+        link = HilLink(args.host, sc.port, sysid=sc.sysid, connect_timeout_s=args.connect_timeout)
     except ConnectionError as e:
         raise ConfigError(str(e)) from None
     flight = Flight(traj, args.duration or t_end)
     try:
-        fly(link, laws, flight, cfg.sim.physics_dt_us * cfg.sim.substeps,
-            Home(sc.home_lat_deg, sc.home_lon_deg, sc.home_alt_m), args.state_source,
-            lambda: bool(stopped))  # fmt: skip
+        fly(
+            link,
+            laws,
+            flight,
+            cfg.sim.control_dt_us,
+            sc.home,
+            args.state_source,
+            lambda: bool(stopped),
+        )
     except ConnectionError as e:
         logging.getLogger("quadlink.controller").error("%s", e)
         return 1
@@ -49,7 +51,7 @@ def cmd_controller(args: argparse.Namespace) -> int:
         if args.log:
             with open(args.log, "w", newline="") as f:
                 w = csv.writer(f)
-                w.writerow(["t", *STATE_COLUMNS, "x_d", "y_d", "z_d", "psi_d", "u1", "u2",
+                w.writerow(["t", *State._fields, "x_d", "y_d", "z_d", "psi_d", "u1", "u2",
                             "u3", "u4"])  # fmt: skip
                 w.writerows(flight.rows)
     print(
@@ -57,7 +59,3 @@ def cmd_controller(args: argparse.Namespace) -> int:
         "through the simulator"
     )
     return 0
-
-
-STATE_COLUMNS = ("x", "y", "z", "phi", "theta", "psi", "x_dot", "y_dot", "z_dot", "phi_dot",
-                 "theta_dot", "psi_dot")  # fmt: skip

@@ -34,7 +34,6 @@ MAV_AUTOPILOT_GENERIC = 0
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_STATE_ACTIVE, MAV_STATE_STANDBY = 4, 3
 MSG_ODOMETRY, MSG_HIL_STATE_QUATERNION = 331, 115
-STATE_SOURCES = ("odometry", "hil_state_quaternion")
 
 
 @dataclass
@@ -74,12 +73,13 @@ class HilLink:
     def send(self, msg) -> None:
         self.sock.sendall(msg.pack(self.mav))
 
-    def recv(self) -> list:
-        """The messages of the next chunk; [] on a read timeout; ConnectionError on close."""
+    def recv(self) -> list | None:
+        """The messages the next chunk completes ([] for part of a frame); None when nothing
+        came for 2 s; ConnectionError when the simulator closed."""
         try:
             data = self.sock.recv(65536)
         except TimeoutError:
-            return []
+            return None
         if not data:
             raise ConnectionError("the simulator closed the connection")
         return self.mav.parse_buffer(data) or []
@@ -110,8 +110,9 @@ def fly(
     dt = dt_us * 1e-6
     while not stop():
         msgs = link.recv()
-        if not msgs:
+        if msgs is None:
             log.warning("waiting for HIL_SENSOR from the simulator (nothing for 2 s)")
+            continue
         for m in msgs:
             name = m.get_type()
             if name == "HIL_SENSOR":
@@ -135,6 +136,8 @@ def fly(
         if flight.t0_us is None:
             flight.t0_us = sensor_t
         t = (sensor_t - flight.t0_us) * 1e-6
+        if t >= flight.duration_s - 0.5 * dt:
+            break  # as the in-process runner: duration_s / dt periods, the last one answered
         ref = flight.trajectory.r(t)
         if c is None:
             c = control_init(laws, s, ref)
@@ -144,6 +147,4 @@ def fly(
             **codec.actuator_controls(sensor_t, u, flight.armed)))  # fmt: skip
         flight.rows.append((t, *s, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *u))
         sensor_t = None
-        if t >= flight.duration_s:
-            break
     return flight

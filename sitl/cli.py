@@ -1,4 +1,4 @@
-"""`quadlink` command line: simulate, report. I/O shell only.
+"""`quadlink` command line: simulate, report, sitl, controller. I/O shell only.
 
 Every error a user can cause (an unknown scenario, a bad duration, a bad config file) ends in one
 line on stderr and exit status 2, never a traceback.

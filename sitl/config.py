@@ -18,6 +18,7 @@ from typing import Any
 from controller.params import PidGains, Table2
 from controller.references import Trajectory, fixed_point, spiral, takeoff
 from sitl.disturbances import DisturbanceConfig
+from sitl.frames import Home
 from sitl.params import ConfigError, Rotors, Table1, as_table, from_table, param
 from sitl.sensors import SensorNoise
 
@@ -48,6 +49,11 @@ class SimConfig:
     def substeps(self) -> int:
         """Physics steps per control period."""
         return round(self.physics_rate_hz / self.control_rate_hz)
+
+    @property
+    def control_dt_us(self) -> int:
+        """Control period [us]: a whole number of physics steps."""
+        return self.physics_dt_us * self.substeps
 
 
 @dataclass(frozen=True, slots=True)
@@ -134,6 +140,11 @@ class SitlConfig:
     def sysid(self) -> int:
         """MAVLink system id of this instance."""
         return 1 + self.instance
+
+    @property
+    def home(self) -> Home:
+        """The geodetic origin of the local frame."""
+        return Home(self.home_lat_deg, self.home_lon_deg, self.home_alt_m)
 
 
 @dataclass(frozen=True, slots=True)

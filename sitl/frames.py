@@ -11,8 +11,9 @@ thrust direction of Eq. 1. MAVLink: local NED (north, east, down), body FRD (for
 So a positive roll (phi > 0: the left side up) rolls right in FRD, a positive pitch (theta > 0:
 the nose down in the paper's frame, it accelerates +x) is a negative FRD pitch, and psi = 0 faces
 east (yaw 90 deg in NED). Body rates (Euler-angle rates to p, q, r) follow the ZYX kinematics.
-Geodetic position from a home point with the small-area (local tangent plane) projection on a
-sphere of radius R_EARTH; good to millimetres within a few km of home.
+Geodetic position from a home point with the small-area (equirectangular) projection on a
+sphere of radius R_EARTH: exact at home, about 6 cm off at 1.4 km, 0.5 m at 4 km, and 0.1 %
+from WGS-84's local scale; simulator and controller use the same map, so they agree exactly.
 """
 
 from __future__ import annotations
@@ -168,7 +169,8 @@ def to_wire(s: tuple[float, ...], accel_enu: Vec3, g: float) -> WireState:
 
 def from_wire(p_ned: Vec3, v_ned: Vec3, q_frd_to_ned: Quat, omega_frd: Vec3) -> tuple[float, ...]:
     """The paper-frame state (sitl.dynamics.State order) from wire-frame position, velocity,
-    attitude and body rates: what a controller reconstructs from HIL_STATE_QUATERNION."""
+    attitude and body rates: what a controller reconstructs from HIL_STATE_QUATERNION or
+    ODOMETRY."""
     x, y, z = ned_to_enu(p_ned)
     x_dot, y_dot, z_dot = ned_to_enu(v_ned)
     n = sqrt(sum(c * c for c in q_frd_to_ned))

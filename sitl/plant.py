@@ -126,12 +126,14 @@ def plant_advance(
 
 
 def acceleration(
-    s: Sequence[float], w: Rotor4, t: float, p: Table1, d: Disturbance, ground: bool = True
+    s: Sequence[float], w: Rotor4, t: float, p: Table1, d: Disturbance, r: Rotors
 ) -> tuple[float, float, float]:
     """Inertial acceleration (x_ddot, y_ddot, z_ddot) [m/s^2] at s under rotor speeds w: what
-    an accelerometer integrates; zero while the vehicle rests on the ground."""
-    U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p)
-    if ground and s[2] <= 0.0 and rests(s, U1, d(t)[2], p):
+    an accelerometer integrates; zero while the vehicle rests on the ground (if there is one)."""
+    af = AIRFRAMES[r.airframe]
+    U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p, af)
+    dt = d(t)
+    if r.ground and s[2] <= 0.0 and rests(s, U1, dt[2], p):
         return (0.0, 0.0, 0.0)
-    a = eq1_rhs(s, U1, U2, U3, U4, w_r_of(w), d(t), p)
+    a = eq1_rhs(s, U1, U2, U3, U4, w_r_of(w, af), dt, p)
     return (a[6], a[7], a[8])

@@ -46,7 +46,7 @@ def magnetometer(field_ned_gauss: Vec3, roll: float, pitch: float, yaw: float) -
 
 @dataclass(frozen=True, slots=True)
 class SensorNoise:
-    """[sitl.noise]: white noise (standard deviations) and constant biases; all 0 = off."""
+    """[sensor_noise]: white noise (standard deviations) and constant biases; all 0 = off."""
 
     accel_std: float = param(0.0, "m/s^2", lo=0.0)
     gyro_std: float = param(0.0, "rad/s", lo=0.0)

@@ -8,15 +8,17 @@ HIL_ACTUATOR_CONTROLS stamped with that sensor message's time_usec.
 States (DESIGN.md): LISTEN -> CONNECTED -> FREEWHEEL -> LOCKSTEP.
 - FREEWHEEL: the sensors of the current time go out and the simulator waits one period of wall
   time (scaled by the speed factor; the very first sensors wait FIRST_ANSWER_WAIT_S) for an
-  answer; without one, the plant advances one control period under the held command (motors off)
-  and repeats. PX4 needs these sensors to boot; a peer that answers at once never sees a
-  freewheel step.
+  answer; without one, the plant advances one control period under the held command (motors
+  off until a good answer arrives) and repeats. PX4 needs these sensors to boot; a peer that
+  answers at once never sees a freewheel step.
 - LOCKSTEP: a HIL_ACTUATOR_CONTROLS answering the current sensors (time_usec equal to theirs) is
   applied, the plant advances exactly one control period (its physics substeps inside), and the
   sensors for the new time go out. Answers stamped otherwise are held as the command but never
   step the plant. The wait is bounded and logged every lockstep_log_s with what the simulator
   waits for. At lockstep entry the noise generator is reseeded and the message schedules restart,
-  so a run is deterministic bit for bit from its first command, however long freewheel lasted.
+  so a run is deterministic bit for bit from its first command. (If the vehicle starts in the air,
+  or a disturbance depends on time, how long freewheel lasted still shows: the vehicle falls
+  meanwhile, and the disturbance's clock is the simulator's.)
 - Real time (lockstep off): wall-clock pacing at speed_factor, the last command held; after
   actuator_timeout_s without a good command the motors stop (STATUSTEXT, counted) and the
   vehicle falls to the ground.
@@ -37,6 +39,7 @@ import os
 import select
 import socket
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -50,7 +53,7 @@ from bridge import mavlink_codec as codec
 from sitl.config import Config
 from sitl.disturbances import make_disturbance
 from sitl.dynamics import State
-from sitl.frames import Home, to_wire
+from sitl.frames import to_wire
 from sitl.plant import acceleration, plant_advance
 from sitl.sensors import isa_pressure_hpa, isa_temperature_c, magnetometer, noisy
 
@@ -152,7 +155,6 @@ class Flight:
     s: State = field(default_factory=State)
     w: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # actual rotor speeds
     u: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)  # held motor commands in [0, 1]
-    steps: int = 0
 
 
 class Session:
@@ -173,18 +175,20 @@ class Session:
         sc = cfg.sitl
         self.mav = mavlink2.MAVLink(None, srcSystem=sc.sysid, srcComponent=SIM_COMPONENT)
         self.mav.robust_parsing = True
-        self.home = Home(sc.home_lat_deg, sc.home_lon_deg, sc.home_alt_m)
-        self.dt_us = cfg.sim.physics_dt_us * cfg.sim.substeps
+        self.home = sc.home
+        self.dt_us = cfg.sim.control_dt_us
         self.d = make_disturbance(cfg.disturbance, cfg.plant)
         self.peer_autopilot: int | None = None
         self.intervals_us = self.default_intervals()
         self.next_us: dict[int, int] = {}
         self.inbox: list = []
         self.out = bytearray()
+        self.texts = bytearray()  # STATUSTEXT waits for the end of a burst
         self.last_burst = b""  # the last step's sensor messages, for a resend
         self.lost_frame = False  # bad bytes seen since the last step
         self.sent_at = 0.0  # perf_counter when this step's HIL_SENSOR went out
-        self.round_trips_us: list[float] = []  # sensor out -> its answer in, per lockstep step
+        # Sensor out -> its answer in, per lockstep step: the last 100 000 (about 7 min at 250 Hz).
+        self.round_trips_us: deque[float] = deque(maxlen=100_000)
         self.commands = 0
         self.noise = cfg.sensor_noise
         self.rng = None if self.noise.off else np.random.default_rng(self.noise.seed)
@@ -206,8 +210,10 @@ class Session:
         self.out += getattr(mavlink2, f"MAVLink_{name}_message")(**fields).pack(self.mav)
 
     def flush(self) -> None:
-        """Send the buffered messages in one write; a failed or blocked send ends the session."""
-        data, self.out = bytes(self.out), bytearray()
+        """Send the buffered messages, then any STATUSTEXT, in one write; a failed or blocked
+        send ends the session."""
+        data = bytes(self.out + self.texts)
+        self.out, self.texts = bytearray(), bytearray()
         if data and self.open:
             try:
                 self.link.send(data)
@@ -215,10 +221,9 @@ class Session:
                 self._close(f"send failed: {e or type(e).__name__}")
 
     def statustext(self, severity: int, text: str) -> None:
-        """STATUSTEXT to the peer (50 characters, as MAVLink allows)."""
-        self.send("statustext", dict(severity=severity, text=text[:50].encode(), id=0,
-                                     chunk_seq=0))  # fmt: skip
-        self.flush()
+        """STATUSTEXT to the peer (50 characters, as MAVLink allows), after the current burst."""
+        msg = mavlink2.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0)
+        self.texts += msg.pack(self.mav)
 
     def fault(self, kind: str, detail: str) -> None:
         """Count, log (rate-limited) and report a fault to the peer."""
@@ -232,7 +237,7 @@ class Session:
             stats = ""
             if rt:
                 stats = (
-                    f"; {self.commands} lockstep steps, round trip sensor out -> command in "
+                    f"; {self.commands} steps commanded, round trip sensor out -> command in "
                     f"p50 {rt[len(rt) // 2]:.0f} us, p99 {rt[int(len(rt) * 0.99)]:.0f} us"
                 )
             log.info("peer gone (%s)%s; back to listening", reason, stats)
@@ -390,7 +395,6 @@ class Session:
             f.s, f.w, w_cmd, f.t_us, c.sim.physics_dt_us, c.sim.substeps, c.plant, c.rotor, self.d
         )  # type: ignore[arg-type]
         f.t_us += self.dt_us
-        f.steps += 1
         self.lost_frame = False
 
     def due(self, msg_id: int) -> bool:
@@ -533,6 +537,7 @@ class Session:
                 next_log += sc.lockstep_log_s
             if sc.lockstep_timeout_s > 0.0 and waited >= sc.lockstep_timeout_s:
                 self.statustext(MAV_SEVERITY_CRITICAL, "sitl: lockstep peer stalled")
+                self.flush()
                 self._close(f"no HIL_ACTUATOR_CONTROLS for {waited:.1f} s")
         return self.open and bool(self.inbox)
 
@@ -660,8 +665,9 @@ class Simulator:
                     x, y, z, psi = sc.initial
                     # Time starts one period after zero: PX4 treats time_usec = 0 as "no time
                     # yet" and falls back to wall-clock sleeps.
-                    self.flight = Flight(t_us=self.cfg.sim.physics_dt_us * self.cfg.sim.substeps,
-                                         s=State(x=x, y=y, z=z, psi=psi))  # fmt: skip
+                    self.flight = Flight(
+                        t_us=self.cfg.sim.control_dt_us, s=State(x=x, y=y, z=z, psi=psi)
+                    )
                 self.sessions += 1
                 tcp_listener = self.listener if isinstance(link, TcpLink) else None
                 session = Session(link, self.flight, self.cfg, self.faults, lambda: self._stop,

@@ -81,7 +81,7 @@ def simulate(
 
     h_us = cfg.sim.physics_dt_us
     n_sub = cfg.sim.substeps
-    dt_us = h_us * n_sub
+    dt_us = cfg.sim.control_dt_us
     dt = dt_us * 1e-6
     af = AIRFRAMES[rotors.airframe]
     n_steps = round(t_end * 1e6 / dt_us)

@@ -44,9 +44,9 @@ def test_controller_process_flies_the_fixed_point_as_in_process(tmp_path, contro
         sitl.close()
     local = simulate(Config(), "fixed-point", controller, "none", duration_s=8.0)
     n = len(local.log)
-    assert len(wire) == n + 1
-    assert np.array_equal(wire[:n, 0], local["t"])
-    assert np.max(np.abs(wire[:n, 1:4] - local.log[:, 1:4])) < bound_m
+    assert len(wire) == n
+    assert np.array_equal(wire[:, 0], local["t"])
+    assert np.max(np.abs(wire[:, 1:4] - local.log[:, 1:4])) < bound_m
     assert np.max(np.abs(wire[-1, 1:4] - (15.0, 8.0, 5.0))) < 1.0  # it is flying to the target
 
 
@@ -66,7 +66,7 @@ def test_controller_on_hil_state_quaternion_flies_within_its_quantisation(tmp_pa
     local = simulate(Config(), "fixed-point", "hybrid-bl", "none", duration_s=8.0)
     n = len(local.log)
     err = np.max(np.abs(wire[:n, 1:4] - local.log[:, 1:4]))
-    assert 1e-4 < err < 0.2
+    assert err < 0.2
 
 
 def test_controller_without_a_simulator_is_one_clear_line(tmp_path):

@@ -188,6 +188,8 @@ def test_bad_input_is_counted_reported_and_survived(sitl):
     c.actuators(s.time_usec, (math.nan, U_HOVER, U_HOVER, U_HOVER))
     while "non-finite" not in c.next("STATUSTEXT").text:
         pass
+    # The STATUSTEXT follows the next step's sensors, which the search went past: answer them.
+    c.actuators(c.received["HIL_SENSOR"][-1].time_usec, (U_HOVER,) * 4)
     c.fly(3, hover)
     s = c.next("HIL_SENSOR")
     c.actuators(s.time_usec, (1.5, -0.2, U_HOVER, math.inf))
@@ -324,8 +326,8 @@ def test_udp_transport_serves_the_first_sender(sitl):
     # (while a session lives, datagrams from anyone else are counted and dropped).
     time.sleep(1.0)
     c2 = Px4LikeClient(proc.port, udp=True)
-    deadline_sensor = c2.fly(1, hover)[0]
-    assert proc.alive() and deadline_sensor.time_usec > 0
+    first = c2.fly(1, hover)[0]
+    assert proc.alive() and first.time_usec == 4000  # a fresh flight
     c2.close()
 
 
@@ -426,3 +428,14 @@ def test_udp_peer_mode_speaks_first_as_px4_expects(sitl):
         times += [m.time_usec for m in mav.parse_buffer(data) or [] if m.get_type() == "HIL_SENSOR"]
     assert sensor.time_usec + 4000 in times  # the answer stepped the plant
     px4.close()
+
+
+def test_without_a_ground_the_accelerometer_reads_free_fall(sitl):
+    """[rotor] ground = false: motors off, the vehicle falls and the accelerometer reads the
+    specific force of free fall (drag only), not the -g of a vehicle at rest."""
+    proc = sitl("[rotor]\nground = false\n")
+    c = Px4LikeClient(proc.port)
+    sensors = c.fly(50, lambda s, latest: (0.0,) * 4)
+    assert abs(sensors[-1].zacc) < 0.5  # drag: k3/m v = 0.21 * 1.9 m/s = 0.4 m/s^2
+    assert sensors[0].zacc == pytest.approx(0.0, abs=1e-9)  # at t = 4 ms: falling already
+    c.close()
