@@ -68,8 +68,13 @@ def altitude_law(
     sigma3 = k.lambda3 * e5 + e6
     a_z = p.g + p.k3 / p.m * z2 - k.lambda3 * e6 + rz[2] - k.M3 * switch(sigma3, k)
     a_z = max(a_z, k.a_z_min)
-    cc = max(cos(phi) * cos(theta), cos(radians(k.tilt_max_deg)))
-    return p.m * a_z / cc, sigma3, a_z
+    return thrust(a_z, phi, theta, p.m, radians(k.tilt_max_deg)), sigma3, a_z
+
+
+def thrust(a_z: float, phi: float, theta: float, m: float, tilt_max: float) -> float:
+    """U1 [N] = m a_z / (cos phi cos theta), the cosine product floored at cos(tilt_max) so a
+    vehicle tilted past its limit is not asked for ever more thrust (paper-notes 5, 7)."""
+    return m * a_z / max(cos(phi) * cos(theta), cos(tilt_max))
 
 
 def V3(sigma3: float) -> float:
@@ -319,6 +324,13 @@ class HybridOutput(NamedTuple):
     psi_d: float
 
 
+def _feedforward(ref: Ref, p: Table1, k: Table2) -> tuple[Jet, Jet]:
+    """The flatness feedforward, or zero jets when attitude_feedforward is off."""
+    if k.attitude_feedforward:
+        return attitude_feedforward(ref, p)
+    return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+
+
 def hybrid_init(s: tuple[float, ...], ref: Ref, p: Table1, k: Table2) -> HybridState:
     """The controller state for engaging at state s: a bumpless start.
 
@@ -328,10 +340,7 @@ def hybrid_init(s: tuple[float, ...], ref: Ref, p: Table1, k: Table2) -> HybridS
     The adaptive estimates start at zero.
     """
     phi, theta, phi_dot, theta_dot = s[3], s[4], s[9], s[10]
-    if k.attitude_feedforward:
-        phi_ff, theta_ff = attitude_feedforward(ref, p)
-    else:
-        phi_ff = theta_ff = (0.0, 0.0, 0.0)
+    phi_ff, theta_ff = _feedforward(ref, p, k)
     return HybridState(
         f_phi=(phi - phi_ff[0], phi_dot - phi_ff[1], -phi_ff[2]),
         f_theta=(theta - theta_ff[0], theta_dot - theta_ff[1], -theta_ff[2]),
@@ -358,10 +367,7 @@ def hybrid_step(
     a_x, a_y = limit_tilt(v1, v2, a_z, tilt_max)
     psi_d = ref.psi
     phi_c, theta_c = attitude_from_acceleration(a_x, a_y, a_z, psi)
-    if k.attitude_feedforward:
-        phi_ff, theta_ff = attitude_feedforward(ref, p)
-    else:
-        phi_ff = theta_ff = (0.0, 0.0, 0.0)
+    phi_ff, theta_ff = _feedforward(ref, p, k)
     f_phi, f_theta = c.f_phi, c.f_theta
     phi_d, theta_d = _add(phi_ff, f_phi), _add(theta_ff, f_theta)
     U2, U3, U4, _, _, _ = attitude_laws(s, phi_d, theta_d, psi_d, c.w_r, p, k)

@@ -15,10 +15,10 @@ hybrid laws. Each velocity integral is clamped to +-integral_limit / ki_vel (ant
 
 from __future__ import annotations
 
-from math import cos, hypot, radians
+from math import hypot, radians
 from typing import NamedTuple
 
-from controller.laws import attitude_from_acceleration, limit_tilt, wrap_pi
+from controller.laws import attitude_from_acceleration, limit_tilt, thrust, wrap_pi
 from controller.params import PidGains
 from controller.references import Ref
 from sitl.params import Table1
@@ -74,7 +74,7 @@ def pid_step(
     tilt_max = radians(k.tilt_max_deg)
     a_x, a_y = limit_tilt(a_x, a_y, a_z, tilt_max)
     phi_d, theta_d = attitude_from_acceleration(a_x, a_y, a_z, psi)
-    U1 = p.m * a_z / max(cos(phi) * cos(theta), cos(tilt_max))
+    U1 = thrust(a_z, phi, theta, p.m, tilt_max)
     # Attitude P -> rate setpoint, rate P -> angular acceleration.
     U2 = p.Ix / p.l * k.k_rate * (k.k_att * (phi_d - phi) - phi_dot)
     U3 = p.Iy / p.l * k.k_rate * (k.k_att * (theta_d - theta) - theta_dot)

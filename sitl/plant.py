@@ -86,7 +86,7 @@ def _steps(
 
     for j in range(n):
         tj = t + j * h
-        if ground and s[2] <= 0.0 and rests(s, U1, d(tj)[2], p):  # s[2] first: cheap in flight
+        if ground and s[2] <= 0.0 and rests(s, U1, d(tj)[2], p):  # z first: cheap in flight
             s = _stopped(s)
             continue
         s = rk4_step(f, tj, s, h)
@@ -133,7 +133,7 @@ def acceleration(
     af = AIRFRAMES[r.airframe]
     U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p, af)
     dt = d(t)
-    if r.ground and s[2] <= 0.0 and rests(s, U1, dt[2], p):
+    if r.ground and rests(s, U1, dt[2], p):
         return (0.0, 0.0, 0.0)
     a = eq1_rhs(s, U1, U2, U3, U4, w_r_of(w, af), dt, p)
     return (a[6], a[7], a[8])

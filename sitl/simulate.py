@@ -65,8 +65,6 @@ def simulate(
     `trajectory` replaces the scenario's reference (the scenario still gives the initial state
     and, without duration_s, the duration), for example a `controller.references.waypoints`.
     """
-    if controller not in CONTROLLERS:
-        raise ConfigError(f"unknown controller {controller!r}; expected one of {list(CONTROLLERS)}")
     traj, initial, t_end = cfg.scenario(scenario)
     if trajectory is not None:
         traj = trajectory
@@ -88,7 +86,10 @@ def simulate(
 
     s = State(x=initial[0], y=initial[1], z=initial[2], psi=initial[3])
     w = (0.0, 0.0, 0.0, 0.0)
-    laws = make_laws(controller, p_ctrl, gains, cfg.pid, rotors)
+    try:
+        laws = make_laws(controller, p_ctrl, gains, cfg.pid, rotors)
+    except ValueError as e:
+        raise ConfigError(str(e)) from None
     c = control_init(laws, s, traj.r(0.0))
     rows = []
     every = max(1, n_steps // 100)
