@@ -23,6 +23,7 @@ from sitl.frames import (
     rotate_to_body,
     rotate_to_world,
 )
+from sitl.sensors import Readings
 
 INT16_MAX = 32767
 UINT16_MAX = 65535
@@ -46,19 +47,13 @@ def clip_int16(v: int) -> tuple[int, bool]:
     return c, c != v
 
 
-def hil_sensor(
-    t_us: int,
-    w: WireState,
-    mag_frd_gauss: tuple[float, float, float],
-    abs_pressure_hpa: float,
-    pressure_alt_m: float,
-    temperature_c: float,
-    reset: bool = False,
-) -> dict[str, Any]:
+def hil_sensor(t_us: int, r: Readings, reset: bool = False) -> dict[str, Any]:
     """HIL_SENSOR (#107): specific force [m/s^2] and body rates [rad/s] in FRD, magnetic field
-    [gauss] in FRD, barometer; id 0 (the instance PX4's lockstep clock follows)."""
+    [gauss] in FRD, barometer [hPa, m, degC]; id 0 (the instance PX4's lockstep clock follows)."""
     flags = ACCEL | GYRO | MAG | BARO | (RESET if reset else 0)
-    f, o = w.specific_force_frd, w.omega_frd
+    f, o, mag_frd_gauss = r.specific_force_frd, r.omega_frd, r.mag_frd_gauss
+    abs_pressure_hpa, pressure_alt_m, temperature_c = (
+        r.abs_pressure_hpa, r.pressure_alt_m, r.temperature_c)  # fmt: skip
     return dict(
         time_usec=t_us, xacc=f[0], yacc=f[1], zacc=f[2], xgyro=o[0], ygyro=o[1], zgyro=o[2],
         xmag=mag_frd_gauss[0], ymag=mag_frd_gauss[1], zmag=mag_frd_gauss[2],

@@ -7,10 +7,11 @@ from a numpy Generator seeded by the configuration, in a fixed order per step.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from sitl.frames import Vec3, rotate_to_body
+from sitl.frames import Vec3, WireState, rotate_to_body
 from sitl.params import param
 
 # ICAO standard atmosphere, troposphere (h < 11 km).
@@ -73,3 +74,35 @@ def noisy(v: Vec3, std: float, bias: Vec3, rng: np.random.Generator | None) -> V
     n = rng.standard_normal(3) * std if std > 0.0 else (0.0, 0.0, 0.0)
     return (v[0] + bias[0] + float(n[0]), v[1] + bias[1] + float(n[1]),
             v[2] + bias[2] + float(n[2]))  # fmt: skip
+
+
+class Readings(NamedTuple):
+    """What the IMU, magnetometer and barometer read at one instant (HIL_SENSOR's content)."""
+
+    specific_force_frd: Vec3  # m/s^2
+    omega_frd: Vec3  # rad/s
+    mag_frd_gauss: Vec3  # gauss
+    abs_pressure_hpa: float
+    pressure_alt_m: float  # m AMSL
+    temperature_c: float
+
+
+def imu_readings(w: WireState, field_ned_gauss: Vec3, home_alt_m: float, n: SensorNoise,
+                 rng: np.random.Generator | None) -> Readings:  # fmt: skip
+    """The sensors' readings of the true state w, with n's noise and bias drawn from rng (in a
+    fixed order: accel, gyro, mag, baro) when rng is given."""
+    alt = home_alt_m - w.p_ned[2]
+    f = noisy(w.specific_force_frd, n.accel_std, n.accel_bias, rng)
+    o = noisy(w.omega_frd, n.gyro_std, n.gyro_bias, rng)
+    mag = noisy(magnetometer(field_ned_gauss, *w.euler_frd_ned), n.mag_std, (0.0, 0.0, 0.0), rng)
+    baro = isa_pressure_hpa(alt)
+    if rng is not None and n.baro_std > 0.0:
+        baro += float(rng.standard_normal()) * n.baro_std
+    return Readings(f, o, mag, baro, alt, isa_temperature_c(alt))
+
+
+def gps_reading(w: WireState, n: SensorNoise, rng: np.random.Generator | None
+                ) -> tuple[Vec3, Vec3]:  # fmt: skip
+    """(position, velocity) in NED as a GPS receiver reports them: the truth plus n's noise."""
+    return (noisy(w.p_ned, n.gps_pos_std, (0.0, 0.0, 0.0), rng),
+            noisy(w.v_ned, n.gps_vel_std, (0.0, 0.0, 0.0), rng))  # fmt: skip

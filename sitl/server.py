@@ -55,7 +55,7 @@ from sitl.disturbances import make_disturbance
 from sitl.dynamics import State
 from sitl.frames import to_wire
 from sitl.plant import acceleration, plant_advance
-from sitl.sensors import isa_pressure_hpa, isa_temperature_c, magnetometer, noisy
+from sitl.sensors import gps_reading, imu_readings
 
 log = logging.getLogger("quadlink.sitl")
 
@@ -413,23 +413,12 @@ class Session:
         then HIL_GPS, HIL_STATE_QUATERNION, ODOMETRY and SYSTEM_TIME when due."""
         f, c = self.flight, self.cfg
         a = acceleration(f.s, f.w, f.t_us * 1e-6, c.plant, self.d, c.rotor)
-        w = to_wire(f.s, a, c.plant.g)
-        n, rng = self.noise, self.rng
-        if rng is not None:
-            w = w._replace(
-                specific_force_frd=noisy(w.specific_force_frd, n.accel_std, n.accel_bias, rng),
-                omega_frd=noisy(w.omega_frd, n.gyro_std, n.gyro_bias, rng),
-            )
-        mag = noisy(magnetometer(c.sitl.mag_field_ned_gauss, *w.euler_frd_ned), n.mag_std,
-                    (0.0, 0.0, 0.0), rng)  # fmt: skip
-        alt = self.home.alt_m - w.p_ned[2]
-        baro = isa_pressure_hpa(alt)
-        if rng is not None and n.baro_std > 0.0:
-            baro += float(rng.standard_normal()) * n.baro_std
-        self.send("hil_sensor", codec.hil_sensor(f.t_us, w, mag, baro, alt, isa_temperature_c(alt)))
+        w = to_wire(f.s, a, c.plant.g)  # the truth; the sensors read it with their noise
+        readings = imu_readings(w, c.sitl.mag_field_ned_gauss, self.home.alt_m, self.noise,
+                                self.rng)  # fmt: skip
+        self.send("hil_sensor", codec.hil_sensor(f.t_us, readings))
         if self.due(MSG_HIL_GPS):
-            p_ned = noisy(w.p_ned, n.gps_pos_std, (0.0, 0.0, 0.0), rng)
-            v_ned = noisy(w.v_ned, n.gps_vel_std, (0.0, 0.0, 0.0), rng)
+            p_ned, v_ned = gps_reading(w, self.noise, self.rng)
             fields, clips = codec.hil_gps(f.t_us, w, self.home, p_ned=p_ned, v_ned=v_ned)
             if clips:
                 self.fault("int16 clipped", "HIL_GPS velocity beyond 327 m/s")

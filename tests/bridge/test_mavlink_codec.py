@@ -13,6 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from bridge import mavlink_codec as codec
 from sitl.dynamics import State
 from sitl.frames import Home, euler_from_quaternion, geodetic_to_ned, to_wire
+from sitl.sensors import Readings
 
 HOME = Home()
 MAV = mavlink2.MAVLink(None, 1, 51)
@@ -68,12 +69,13 @@ def test_speeds_beyond_int16_are_clipped_and_counted_not_wrapped():
 
 def test_hil_sensor_fields_and_flags():
     w = to_wire(State(), (0.0, 0.0, 0.0), 9.8)
-    f = codec.hil_sensor(4000, w, (0.2, 0.0, 0.4), 955.0, 488.0, 11.8)
+    r = Readings(w.specific_force_frd, w.omega_frd, (0.2, 0.0, 0.4), 955.0, 488.0, 11.8)
+    f = codec.hil_sensor(4000, r)
     assert f["fields_updated"] == 0x1BFF and f["id"] == 0
     assert (f["xacc"], f["yacc"], f["zacc"]) == pytest.approx((0.0, 0.0, -9.8))
     m = round_trip("hil_sensor", f)
     assert m.fields_updated == 0x1BFF and m.abs_pressure == pytest.approx(955.0)
-    assert codec.hil_sensor(0, w, (0, 0, 0), 0, 0, 0, reset=True)["fields_updated"] >> 31 == 1
+    assert codec.hil_sensor(0, r, reset=True)["fields_updated"] >> 31 == 1
 
 
 def test_hil_gps_units_and_course():

@@ -439,3 +439,14 @@ def test_without_a_ground_the_accelerometer_reads_free_fall(sitl):
     assert abs(sensors[-1].zacc) < 0.5  # drag: k3/m v = 0.21 * 1.9 m/s = 0.4 m/s^2
     assert sensors[0].zacc == pytest.approx(0.0, abs=1e-9)  # at t = 4 ms: falling already
     c.close()
+
+
+def test_sensor_noise_reaches_the_sensors_not_the_ground_truth(sitl):
+    proc = sitl("[sensor_noise]\ngyro_std = 0.01\naccel_std = 0.1\nseed = 3\n")
+    c = Px4LikeClient(proc.port, state_interval_us=4000)
+    sensors = c.fly(200, hover)
+    gyro = np.array([(s.xgyro, s.ygyro, s.zgyro) for s in sensors])
+    assert gyro.std(axis=0) == pytest.approx((0.01,) * 3, rel=0.25)
+    truth = c.received["HIL_STATE_QUATERNION"]
+    assert all((m.rollspeed, m.pitchspeed, m.yawspeed) == (0.0, 0.0, 0.0) for m in truth)
+    c.close()
