@@ -192,3 +192,13 @@ def state_from_hil_state_quaternion(lat: int, lon: int, alt: int, vx: int, vy: i
     of position, 1 cm/s of velocity)."""
     p_ned = geodetic_to_ned(lat * 1e-7, lon * 1e-7, alt * 1e-3, home)
     return from_wire(p_ned, (vx * 0.01, vy * 0.01, vz * 0.01), q, omega_frd)
+
+
+Vec3 = tuple[float, float, float]
+
+
+def gps_from_hil_gps(lat: int, lon: int, alt: int, vn: int, ve: int, vd: int, home: Home
+                     ) -> tuple[Vec3, Vec3]:  # fmt: skip
+    """(position, velocity) in NED [m, m/s] from HIL_GPS's degE7, mm and cm/s."""
+    return (geodetic_to_ned(lat * 1e-7, lon * 1e-7, alt * 1e-3, home),
+            (vn * 0.01, ve * 0.01, vd * 0.01))  # fmt: skip

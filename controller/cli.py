@@ -52,7 +52,7 @@ def cmd_controller(args: argparse.Namespace) -> int:
             with open(args.log, "w", newline="") as f:
                 w = csv.writer(f)
                 w.writerow(["t", *State._fields, "x_d", "y_d", "z_d", "psi_d", "u1", "u2",
-                            "u3", "u4"])  # fmt: skip
+                            "u3", "u4", *(f"{n}_true" for n in State._fields[:6])])  # fmt: skip
                 w.writerows(flight.rows)
     print(
         f"{args.scenario} / {args.controller}: flew {len(flight.rows)} control periods "

@@ -18,8 +18,8 @@ from sitl.mixing import AIRFRAMES, w_r_of
 from sitl.params import Rotors, Table1
 
 CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
-# Where the controller process takes its state from (controller.hil): ground truth, for now.
-STATE_SOURCES = ("odometry", "hil_state_quaternion")
+# Where the controller process takes its state from (controller.hil): ground truth or estimate.
+STATE_SOURCES = ("odometry", "hil_state_quaternion", "estimator")
 
 
 class Laws(NamedTuple):

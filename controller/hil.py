@@ -7,9 +7,10 @@ time_usec, mode 1 | 128 when armed, flags 1 (lockstep). Its HEARTBEAT says MAV_A
 so it may ask the simulator for ODOMETRY.
 
 State source (a seam): ground truth, from ODOMETRY (full precision, float32; asked for every
-control period, the default) or from HIL_STATE_QUATERNION (quantised to about 1 cm). The laws
-need the state of the sensors' own time, which follows HIL_SENSOR in the simulator's burst, so
-a step runs when both have arrived. Disarmed, every motor command is zero.
+control period, the default) or from HIL_STATE_QUATERNION (quantised to about 1 cm), or the
+sensor-based estimate of controller.estimator from HIL_SENSOR and HIL_GPS. Ground truth of the
+sensors' own time follows HIL_SENSOR in the simulator's burst, so that step runs when both have
+arrived; the estimate answers each HIL_SENSOR at once. Disarmed, every motor command is zero.
 """
 
 from __future__ import annotations
@@ -23,9 +24,18 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge import mavlink_codec as codec
+from controller.estimator import (
+    Estimate,
+    EstimatorGains,
+    estimated_state,
+    estimator_gps,
+    estimator_init,
+    estimator_predict,
+)
 from controller.flight import Laws, control_init, control_step
 from controller.references import Trajectory
 from sitl.frames import Home
+from sitl.sensors import isa_altitude_m
 
 log = logging.getLogger("quadlink.controller")
 
@@ -34,6 +44,7 @@ MAV_AUTOPILOT_GENERIC = 0
 MAV_MODE_FLAG_SAFETY_ARMED = 128
 MAV_STATE_ACTIVE, MAV_STATE_STANDBY = 4, 3
 MSG_ODOMETRY, MSG_HIL_STATE_QUATERNION = 331, 115
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
 
 
 @dataclass
@@ -88,6 +99,85 @@ class HilLink:
         self.sock.close()
 
 
+class GroundTruth:
+    """State source: the simulator's ground truth of the sensors' own time."""
+
+    def __init__(self, source: str, home: Home) -> None:
+        self.msg_id = MSG_ODOMETRY if source == "odometry" else MSG_HIL_STATE_QUATERNION
+        self.home = home
+        self.states: dict[int, tuple[float, ...]] = {}
+
+    def on_message(self, m) -> None:
+        """Keep the states the messages carry."""
+        name = m.get_type()
+        if name == "ODOMETRY" and self.msg_id == MSG_ODOMETRY:
+            self.states[m.time_usec] = codec.state_from_odometry(
+                m.x, m.y, m.z, tuple(m.q), (m.vx, m.vy, m.vz),
+                (m.rollspeed, m.pitchspeed, m.yawspeed))  # fmt: skip
+        elif name == "HIL_STATE_QUATERNION" and self.msg_id == MSG_HIL_STATE_QUATERNION:
+            self.states[m.time_usec] = codec.state_from_hil_state_quaternion(
+                m.lat, m.lon, m.alt, m.vx, m.vy, m.vz, tuple(m.attitude_quaternion),
+                (m.rollspeed, m.pitchspeed, m.yawspeed), self.home)  # fmt: skip
+
+    def state_for(self, t_us: int) -> tuple[float, ...] | None:
+        """The state at t_us once it has arrived (it follows HIL_SENSOR in each burst)."""
+        s = self.states.pop(t_us, None)
+        if s is not None:
+            self.states = {t: v for t, v in self.states.items() if t > t_us}
+        return s
+
+
+class SensorEstimate:
+    """State source: controller.estimator on HIL_SENSOR and HIL_GPS, as an autopilot would.
+
+    Each HIL_SENSOR is predicted at once (the laws answer it); a HIL_GPS, which follows its
+    step's HIL_SENSOR, corrects the estimate for the next step. Until the first fix there is no
+    estimate and the motors stay off.
+    """
+
+    msg_id = MSG_ODOMETRY  # ground truth still asked for, only to log the estimate's error
+
+    def __init__(self, home: Home, field_ned: tuple[float, float, float], g: float,
+                 dt: float) -> None:  # fmt: skip
+        self.home, self.field, self.g, self.dt = home, field_ned, g, dt
+        self.k = EstimatorGains()
+        self.e: Estimate | None = None
+        self.last = None  # the last HIL_SENSOR
+        self.t_gps: int | None = None
+        self.ready: dict[int, tuple[float, ...]] = {}
+        self.truth: dict[int, tuple[float, ...]] = {}
+
+    def on_message(self, m) -> None:
+        """Predict on HIL_SENSOR, correct on HIL_GPS, keep ODOMETRY as the truth to log."""
+        name = m.get_type()
+        if name == "HIL_SENSOR":
+            self.last = m
+            if self.e is not None:
+                self.e = estimator_predict(
+                    self.e, (m.xacc, m.yacc, m.zacc), (m.xgyro, m.ygyro, m.zgyro),
+                    (m.xmag, m.ymag, m.zmag), isa_altitude_m(m.abs_pressure),
+                    self.home.alt_m, self.field, self.g, self.dt, self.k)  # fmt: skip
+                self.ready = {m.time_usec: estimated_state(self.e)}
+        elif name == "HIL_GPS" and m.fix_type >= 3:
+            p, v = codec.gps_from_hil_gps(m.lat, m.lon, m.alt, m.vn, m.ve, m.vd, self.home)
+            if self.e is None and self.last is not None:
+                s = self.last
+                self.e = estimator_init((s.xacc, s.yacc, s.zacc), (s.xmag, s.ymag, s.zmag),
+                                        p, v, self.field)  # fmt: skip
+                log.info("state estimate initialised from the first GPS fix")
+            elif self.e is not None and self.t_gps is not None:
+                self.e = estimator_gps(self.e, p, v, (m.time_usec - self.t_gps) * 1e-6, self.k)
+            self.t_gps = m.time_usec
+        elif name == "ODOMETRY":
+            self.truth[m.time_usec] = codec.state_from_odometry(
+                m.x, m.y, m.z, tuple(m.q), (m.vx, m.vy, m.vz),
+                (m.rollspeed, m.pitchspeed, m.yawspeed))  # fmt: skip
+
+    def state_for(self, t_us: int) -> tuple[float, ...] | None:
+        """The estimate of t_us, or None before the first fix."""
+        return self.ready.pop(t_us, None)
+
+
 def fly(
     link: HilLink,
     laws: Laws,
@@ -96,18 +186,23 @@ def fly(
     home: Home,
     state_source: str = "odometry",
     stop: Callable[[], bool] = lambda: False,
+    field_ned: tuple[float, float, float] = (0.2097, 0.0110, 0.4300),
 ) -> Flight:
     """Run the laws once per HIL_SENSOR until the flight's duration has passed (or stop())."""
     link.send(mavlink2.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC,
                                                  MAV_MODE_FLAG_SAFETY_ARMED, 0,
                                                  MAV_STATE_ACTIVE, 3))  # fmt: skip
-    msg_id = MSG_ODOMETRY if state_source == "odometry" else MSG_HIL_STATE_QUATERNION
-    link.send(mavlink2.MAVLink_command_long_message(0, 0, 511, 0, float(msg_id), float(dt_us),
+    dt = dt_us * 1e-6
+    source: GroundTruth | SensorEstimate
+    if state_source == "estimator":
+        source = SensorEstimate(home, field_ned, laws.p.g, dt)
+    else:
+        source = GroundTruth(state_source, home)
+    link.send(mavlink2.MAVLink_command_long_message(0, 0, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                    float(source.msg_id), float(dt_us),
                                                     0, 0, 0, 0, 0))  # fmt: skip
     sensor_t: int | None = None  # the sensors waiting for their answer
-    states: dict[int, tuple[float, ...]] = {}
     c = None
-    dt = dt_us * 1e-6
     while not stop():
         msgs = link.recv()
         if msgs is None:
@@ -115,24 +210,26 @@ def fly(
             continue
         for m in msgs:
             name = m.get_type()
+            source.on_message(m)
             if name == "HIL_SENSOR":
+                if sensor_t is not None:  # no state came for the previous sensors: motors off
+                    link.send(mavlink2.MAVLink_hil_actuator_controls_message(
+                        **codec.actuator_controls(sensor_t, (0.0,) * 4, False)))  # fmt: skip
                 sensor_t = m.time_usec
-            elif name == "ODOMETRY" and state_source == "odometry":
-                states[m.time_usec] = codec.state_from_odometry(
-                    m.x, m.y, m.z, tuple(m.q), (m.vx, m.vy, m.vz),
-                    (m.rollspeed, m.pitchspeed, m.yawspeed))  # fmt: skip
-            elif name == "HIL_STATE_QUATERNION" and state_source == "hil_state_quaternion":
-                states[m.time_usec] = codec.state_from_hil_state_quaternion(
-                    m.lat, m.lon, m.alt, m.vx, m.vy, m.vz, tuple(m.attitude_quaternion),
-                    (m.rollspeed, m.pitchspeed, m.yawspeed), home)  # fmt: skip
             elif name == "COMMAND_ACK" and m.result != 0:
                 log.warning("simulator refused command %d (result %d)", m.command, m.result)
             elif name == "STATUSTEXT":
                 log.warning("simulator: %s", m.text)
-        if sensor_t is None or sensor_t not in states:
-            continue  # the step's state has not arrived yet
-        s = states.pop(sensor_t)
-        states = {t: v for t, v in states.items() if t > sensor_t}
+        if sensor_t is None:
+            continue
+        s = source.state_for(sensor_t)
+        if s is None:
+            if isinstance(source, SensorEstimate) and source.e is None:
+                # No estimate before the first fix: answer with the motors off.
+                link.send(mavlink2.MAVLink_hil_actuator_controls_message(
+                    **codec.actuator_controls(sensor_t, (0.0,) * 4, False)))  # fmt: skip
+                sensor_t = None
+            continue  # otherwise the step's state has not arrived yet
         if flight.t0_us is None:
             flight.t0_us = sensor_t
         t = (sensor_t - flight.t0_us) * 1e-6
@@ -145,6 +242,18 @@ def fly(
         u = tuple(w / laws.rotors.omega_max for w in out.w) if flight.armed else (0.0,) * 4
         link.send(mavlink2.MAVLink_hil_actuator_controls_message(
             **codec.actuator_controls(sensor_t, u, flight.armed)))  # fmt: skip
-        flight.rows.append((t, *s, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *u))
+        truth = source.truth.pop(sensor_t, None) if isinstance(source, SensorEstimate) else s
+        flight.rows.append(
+            (
+                t,
+                *s,
+                ref.x[0],
+                ref.y[0],
+                ref.z[0],
+                ref.psi[0],
+                *u,
+                *(truth[:6] if truth is not None else (float("nan"),) * 6),
+            )
+        )
         sensor_t = None
     return flight

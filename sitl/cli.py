@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from controller.flight import STATE_SOURCES
 from sitl.config import SCENARIOS, load_config
 from sitl.disturbances import KINDS
 from sitl.params import ConfigError
@@ -197,9 +198,9 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.add_argument("--duration", type=positive_seconds, default=None)
     ctl.add_argument(
         "--state-source",
-        choices=("odometry", "hil_state_quaternion"),
+        choices=STATE_SOURCES,
         default="odometry",
-        help="ground truth from ODOMETRY or HIL_STATE_QUATERNION",
+        help="ground truth (ODOMETRY, HIL_STATE_QUATERNION) or the sensor-based estimator",
     )
     ctl.add_argument("--log", default=None, help="CSV of state, reference and commands")
     ctl.add_argument(

@@ -467,9 +467,10 @@ class Session:
         while self.open and not self.stop():
             deadline = time.monotonic() + wait
             wait = self.period_wall_s()
-            while self.open and not self.inbox and time.monotonic() < deadline:
+            # Only an answer to these sensors ends the wait early; older ones are held below.
+            while self.open and time.monotonic() < deadline and not self._answered():
                 self.receive(deadline - time.monotonic())
-            if self.inbox and self.inbox[-1].time_usec == self.flight.t_us:
+            if self._answered():
                 break
             for m in self.inbox:  # answers to earlier sensors: held, not stepped
                 self.apply(m)
@@ -494,6 +495,11 @@ class Session:
             self.lockstep()
         else:
             self.real_time()
+
+    def _answered(self) -> bool:
+        """An answer to the current sensors is in the inbox."""
+        t = self.flight.t_us
+        return any(m.time_usec == t for m in self.inbox)
 
     def wait_for_answer(self) -> bool:
         """Lockstep: wait until an answer is in the inbox; False if the session ended."""

@@ -78,3 +78,34 @@ def test_controller_without_a_simulator_is_one_clear_line(tmp_path):
     r = run_controller(port, "--duration", "1", "--connect-timeout", "1")
     assert r.returncode == 2
     assert "no simulator at tcp://127.0.0.1" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    "noise",
+    [
+        "",
+        "[sensor_noise]\naccel_std = 0.1\ngyro_std = 0.005\n"
+        "mag_std = 0.005\nbaro_std = 0.05\ngps_pos_std = 0.3\n"
+        "gps_vel_std = 0.05\nseed = 1\n",
+    ],
+)
+def test_controller_flies_on_its_own_estimate(tmp_path, noise):
+    """State source "estimator": the laws fly on controller.estimator's estimate from
+    HIL_SENSOR and HIL_GPS; the log's *_true columns (ODOMETRY) measure its error."""
+    cfg = tmp_path / "noise.toml"
+    cfg.write_text(noise)
+    sitl = SitlProcess(tmp_path, noise)
+    try:
+        log = tmp_path / "flight.csv"
+        r = run_controller(sitl.port, "--config", str(cfg), "--scenario", "fixed-point",
+                           "--controller", "hybrid-bl", "--duration", "15",
+                           "--state-source", "estimator", "--log", str(log))  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        rows = read_log(log)
+    finally:
+        sitl.close()
+    est, truth = rows[:, 1:4], rows[:, -6:-3]
+    assert np.max(np.abs(truth[-1] - (15.0, 8.0, 5.0))) < 0.3  # flown to the target
+    after = rows[:, 0] > 2.0
+    rmse = np.sqrt(np.mean((est[after] - truth[after]) ** 2, axis=0))
+    assert np.all(rmse < (0.05 if not noise else 0.3))
