@@ -69,3 +69,19 @@ def test_nan_in_the_config_is_one_line_and_exit_2(tmp_path):
     assert r.returncode == 2
     assert "gains.M3 = nan: must be a finite number" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_the_installed_entry_point_finds_every_package(tmp_path):
+    """`quadlink` as installed, run away from the source tree (so only the installed packages
+    can be imported): each subcommand gets as far as its own work."""
+    from pathlib import Path
+
+    exe = Path(sys.executable).parent / "quadlink"
+    r = subprocess.run([str(exe), "controller", "--port-base", "1", "--connect-timeout", "0.2"],
+                       capture_output=True, text=True, timeout=60, cwd=tmp_path)  # fmt: skip
+    assert "No module named" not in r.stderr, r.stderr
+    assert r.returncode == 2 and "no simulator at tcp://127.0.0.1:1" in r.stderr
+    for sub in ("simulate", "report", "sitl", "controller"):
+        h = subprocess.run([str(exe), sub, "--help"], capture_output=True, text=True,
+                           timeout=60, cwd=tmp_path)  # fmt: skip
+        assert h.returncode == 0 and "usage: quadlink" in h.stdout
