@@ -383,6 +383,11 @@ class Session:
         if self.failsafe:
             self.failsafe = False
             log.info("actuator commands are back: failsafe cleared")
+        if not cmd.armed and any(cmd.u):
+            # PX4 sends zeros while disarmed; a disarmed vehicle's motors do not turn.
+            self.fault("controls while disarmed", "mode without SAFETY_ARMED: motors off")
+            self.flight.u = (0.0,) * len(cmd.u)
+            return True
         self.flight.u = cmd.u
         return True
 

@@ -450,3 +450,15 @@ def test_sensor_noise_reaches_the_sensors_not_the_ground_truth(sitl):
     truth = c.received["HIL_STATE_QUATERNION"]
     assert all((m.rollspeed, m.pitchspeed, m.yawspeed) == (0.0, 0.0, 0.0) for m in truth)
     c.close()
+
+
+def test_a_disarmed_command_does_not_turn_the_motors(sitl):
+    """mode without SAFETY_ARMED (128) but non-zero controls: the motors stay off."""
+    proc = sitl()
+    c = Px4LikeClient(proc.port, state_interval_us=4000)
+    for _ in range(100):
+        s = c.next("HIL_SENSOR")
+        c.actuators(s.time_usec, (1.0,) * 4, armed=False)
+    assert c.received["HIL_STATE_QUATERNION"][-1].alt == HOME_ALT_MM  # still on the ground
+    assert "controls while disarmed" in proc.text()
+    c.close()
