@@ -32,6 +32,8 @@ def cmd_controller(args: argparse.Namespace) -> int:
         link = HilLink(args.host, sc.port, sysid=sc.sysid, connect_timeout_s=args.connect_timeout)
     except ConnectionError as e:
         raise ConfigError(str(e)) from None
+    if args.vehicle:
+        return serve_vehicle(args, cfg, sc, laws, traj, link, stopped)
     flight = Flight(traj, args.duration or t_end)
     try:
         fly(
@@ -58,4 +60,33 @@ def cmd_controller(args: argparse.Namespace) -> int:
         f"{args.scenario} / {args.controller}: flew {len(flight.rows)} control periods "
         "through the simulator"
     )
+    return 0
+
+
+def serve_vehicle(args: argparse.Namespace, cfg, sc, laws, traj, link: HilLink,
+                  stopped: list) -> int:  # fmt: skip
+    """`--vehicle`: serve ground stations until SIGINT or SIGTERM (controller.vehicle)."""
+    from controller.hil import GroundTruth, SensorEstimate
+    from controller.vehicle import VehicleLink, VehicleProcess
+
+    host, _, port = (args.gcs or f"127.0.0.1:{14590 + sc.instance}").rpartition(":")
+    vlink = VehicleLink((host or "127.0.0.1", int(port)), sc.sysid)
+    dt = cfg.sim.control_dt_us
+    source = (
+        SensorEstimate(sc.home, sc.mag_field_ned_gauss, cfg.nominal.g, dt * 1e-6)
+        if args.state_source == "estimator"
+        else GroundTruth(args.state_source, sc.home)
+    )
+    proc = VehicleProcess(link, vlink, laws, traj, dt, sc.home, source)
+    logging.getLogger("quadlink.vehicle").info(
+        "vehicle sysid %d: telemetry to udp://%s:%s; mission = %s", sc.sysid, host, port,
+        traj.name)  # fmt: skip
+    try:
+        proc.run(lambda: bool(stopped))
+    except ConnectionError as e:
+        logging.getLogger("quadlink.vehicle").error("simulator link lost: %s", e)
+        return 1
+    finally:
+        link.close()
+        vlink.close()
     return 0

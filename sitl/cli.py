@@ -204,6 +204,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ctl.add_argument("--log", default=None, help="CSV of state, reference and commands")
     ctl.add_argument(
+        "--vehicle",
+        action="store_true",
+        help="serve ground stations (arm, takeoff, modes, telemetry) until stopped",
+    )
+    ctl.add_argument(
+        "--gcs",
+        default=None,
+        help="host:port telemetry goes to (default 127.0.0.1:14590 + instance)",
+    )
+    ctl.add_argument(
         "--connect-timeout",
         type=positive_seconds,
         default=30.0,

@@ -1,0 +1,136 @@
+"""The vehicle's flight modes and what each flies: the pure core of the controller process.
+
+Modes use PX4's encoding (DESIGN.md, ground stations): custom_mode = main << 16 | sub << 24, with
+main 4 (AUTO) and sub 2 TAKEOFF, 3 LOITER (hold), 4 MISSION, 6 LAND. In AUTO.MISSION the vehicle
+flies the configured scenario (the paper's fixed point, take-off staircase or spiral) from the
+moment the mode is entered, so a ground station starts a paper scenario with DO_SET_MODE
+(4, 4) or MISSION_START. Times are sim time [s]; positions in the paper's frame [m].
+"""
+
+from __future__ import annotations
+
+from math import hypot, isfinite
+from typing import NamedTuple
+
+from controller.references import Ref, Trajectory, fixed_point, waypoints
+
+MAIN_AUTO = 4
+SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_LAND = 2, 3, 4, 6
+MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_LAND: "land"}
+MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR = 1, 2
+MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4
+
+TAKEOFF_SPEED = 1.0  # m/s, peak climb of the take-off segment
+LAND_SPEED = 0.7  # m/s, peak descent
+ARRIVED_M = 0.1  # a segment is done when the vehicle is this close to its end and slow
+LANDED_Z = 0.05  # m: on the ground
+
+
+class Vehicle(NamedTuple):
+    """Flight state of the vehicle (what the HEARTBEAT and EXTENDED_SYS_STATE report)."""
+
+    armed: bool = False
+    sub_mode: int = SUB_LOITER
+    trajectory: Trajectory | None = None  # what the mode flies, from t_start
+    t_start: float = 0.0
+    target: tuple[float, float, float, float] | None = None  # where the mode ends (x, y, z, psi)
+    landed: bool = True
+
+    @property
+    def custom_mode(self) -> int:
+        """PX4's custom_mode of the current mode."""
+        return MAIN_AUTO << 16 | self.sub_mode << 24
+
+    @property
+    def mode_name(self) -> str:
+        """The mode's name, for STATUSTEXT."""
+        return MODES.get(self.sub_mode, str(self.sub_mode))
+
+
+def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
+    """What the laws track now: the mode's trajectory, or holding where the vehicle is."""
+    if v.trajectory is None:
+        return fixed_point(s[0], s[1], s[2], s[5]).r(0.0)
+    return v.trajectory.r(t - v.t_start)
+
+
+def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None) -> tuple[Vehicle, str | None]:
+    """Arm if the pre-arm checks pass: the simulator link is alive and the state is valid.
+    Returns the vehicle and the reason for a refusal (None when armed)."""
+    if not sim_alive:
+        return v, "pre-arm: no simulator link"
+    if s is None or not all(isfinite(c) for c in s):
+        return v, "pre-arm: no valid state"
+    if v.armed:
+        return v, None
+    return v._replace(armed=True, sub_mode=SUB_LOITER, trajectory=None,
+                      target=(s[0], s[1], s[2], s[5])), None  # fmt: skip
+
+
+def disarm(v: Vehicle, force: bool) -> tuple[Vehicle, str | None]:
+    """Disarm on the ground, or anywhere when forced (MAVLink's 21196 in param2)."""
+    if not v.landed and not force:
+        return v, "disarm refused: in the air (force with param2 = 21196)"
+    return v._replace(armed=False, trajectory=None, sub_mode=SUB_LOITER), None
+
+
+def hold(v: Vehicle, s: tuple[float, ...], t: float) -> Vehicle:
+    """Hold the current position and yaw."""
+    p = (s[0], s[1], s[2], s[5])
+    return v._replace(sub_mode=SUB_LOITER, trajectory=fixed_point(*p), t_start=t, target=p)
+
+
+def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float
+            ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Climb straight up to `altitude` [m] above the ground, then hold."""
+    if not v.armed:
+        return v, "takeoff refused: disarmed"
+    if not (isfinite(altitude) and altitude > 0.0):
+        return v, f"takeoff refused: altitude {altitude}"
+    start = (s[0], s[1], s[2], s[5])
+    end = (s[0], s[1], altitude, s[5])
+    traj = waypoints([start, end], speed=TAKEOFF_SPEED)
+    return v._replace(sub_mode=SUB_TAKEOFF, trajectory=traj, t_start=t, target=end), None
+
+
+def land(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
+    """Descend straight down to the ground; the vehicle disarms once landed."""
+    if not v.armed:
+        return v, "land refused: disarmed"
+    start = (s[0], s[1], s[2], s[5])
+    end = (s[0], s[1], -0.5, s[5])  # aim below the ground so touchdown is firm
+    traj = waypoints([start, end], speed=LAND_SPEED)
+    return v._replace(sub_mode=SUB_LAND, trajectory=traj, t_start=t, target=end), None
+
+
+def mission(v: Vehicle, scenario: Trajectory, t: float) -> tuple[Vehicle, str | None]:
+    """Fly the configured paper scenario from now."""
+    if not v.armed:
+        return v, "mission refused: disarmed"
+    return v._replace(sub_mode=SUB_MISSION, trajectory=scenario, t_start=t, target=None), None
+
+
+def update(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
+    """What happens by itself: a finished take-off holds, a finished landing disarms.
+    Returns the vehicle and a message for the pilot when something changed."""
+    on_ground = s[2] <= LANDED_Z and abs(s[8]) < 0.1
+    v = v._replace(landed=on_ground and (not v.armed or v.sub_mode in (SUB_LAND, SUB_LOITER)))
+    if v.sub_mode == SUB_TAKEOFF and v.target is not None:
+        x, y, z, _ = v.target
+        if hypot(s[0] - x, s[1] - y, s[2] - z) < ARRIVED_M and abs(s[8]) < 0.2:
+            return hold(v, s, t), "takeoff complete: holding"
+    if v.sub_mode == SUB_LAND and v.armed and on_ground and t - v.t_start > 1.0:
+        return v._replace(armed=False, trajectory=None, sub_mode=SUB_LOITER,
+                          landed=True), "landed: disarmed"  # fmt: skip
+    return v, None
+
+
+def landed_state(v: Vehicle) -> int:
+    """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
+    if v.landed:
+        return MAV_LANDED_STATE_ON_GROUND
+    if v.sub_mode == SUB_TAKEOFF:
+        return MAV_LANDED_STATE_TAKEOFF
+    if v.sub_mode == SUB_LAND:
+        return MAV_LANDED_STATE_LANDING
+    return MAV_LANDED_STATE_IN_AIR

@@ -1,0 +1,338 @@
+"""The controller as a MAVLink vehicle: HIL link to the simulator, vehicle link to ground
+stations, one event loop. I/O shell around controller.modes and controller.flight.
+
+Vehicle link: UDP, MAVLink 2, system id 1 + instance, component 1, HEARTBEAT from
+MAV_TYPE_QUADROTOR / MAV_AUTOPILOT_GENERIC with PX4's mode encoding. It sends to a configured
+address (the bridge at 127.0.0.1:14590 + instance by default) and answers every sender at the
+address its packets come from. Telemetry runs on wall time, so ground stations see the vehicle
+whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE 20 Hz,
+LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, EXTENDED_SYS_STATE 1 Hz, HOME_POSITION
+0.5 Hz; MAV_CMD_SET_MESSAGE_INTERVAL changes them (-1 stops, 0 restores).
+Commands (COMMAND_LONG and COMMAND_INT), answered with COMMAND_ACK to the sender within the same
+loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NAV_TAKEOFF
+(param7 AMSL, NaN: 2.5 m above home), NAV_LAND, DO_SET_MODE (AUTO: TAKEOFF, LOITER, MISSION,
+LAND), MISSION_START (the configured scenario), REQUEST_MESSAGE (AUTOPILOT_VERSION,
+HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL; anything else MAV_RESULT_UNSUPPORTED.
+Unused parameters arrive as NaN and are never converted without a finiteness check.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import select
+import socket
+import time
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from bridge import mavlink_codec as codec
+from controller import modes
+from controller.flight import Laws, control_init, control_step
+from controller.hil import GroundTruth, HilLink, SensorEstimate
+from controller.references import Trajectory
+from sitl.frames import Home, body_rates, enu_to_ned, euler_to_frd_ned, flu_to_frd, ned_to_geodetic
+
+log = logging.getLogger("quadlink.vehicle")
+
+MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC = 2, 0
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED = 1, 128
+MAV_MODE_FLAG_AUTO_ENABLED, MAV_MODE_FLAG_GUIDED_ENABLED, MAV_MODE_FLAG_STABILIZE = 4, 8, 16
+MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
+MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 0, 2, 3, 4
+MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_SET_MODE = 21, 22, 176
+MAV_CMD_MISSION_START, MAV_CMD_COMPONENT_ARM_DISARM = 300, 400
+MAV_CMD_GET_HOME_POSITION, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 410, 511, 512
+MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION = 148, 242
+MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 4, 6
+DEFAULT_TAKEOFF_M = 2.5  # PX4's MIS_TAKEOFF_ALT
+SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
+# MAV_PROTOCOL_CAPABILITY: COMMAND_INT 8, PARAM_FLOAT 2? (not yet served), MAVLINK2 8192,
+# SET_POSITION_TARGET_LOCAL_NED 128 (not yet). Only what is served is claimed.
+CAPABILITIES = 8 | 8192
+
+STREAMS = {  # message id: (name, default interval [s])
+    0: ("HEARTBEAT", 1.0), 1: ("SYS_STATUS", 1.0), 30: ("ATTITUDE", 0.05),
+    32: ("LOCAL_POSITION_NED", 0.1), 33: ("GLOBAL_POSITION_INT", 0.1),
+    245: ("EXTENDED_SYS_STATE", 1.0), 242: ("HOME_POSITION", 2.0),
+}  # fmt: skip
+
+
+def _finite(*vals: float) -> bool:
+    return all(math.isfinite(v) for v in vals)
+
+
+class VehicleLink:
+    """UDP to ground stations: sends to `target` and to every address that has sent to it."""
+
+    def __init__(self, target: tuple[str, int], sysid: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("0.0.0.0", 0))
+        self.sock.setblocking(False)
+        self.peers: list[tuple[str, int]] = [target]
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
+        self.mav.robust_parsing = True
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, msg) -> None:
+        data = msg.pack(self.mav)
+        for peer in self.peers:
+            with contextlib.suppress(OSError):  # a ground station not there yet
+                self.sock.sendto(data, peer)
+
+    def recv(self) -> list:
+        """Every message waiting, from whoever sent it (its address becomes a peer)."""
+        out = []
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (BlockingIOError, InterruptedError):
+                return out
+            except OSError:
+                return out
+            if addr not in self.peers:
+                self.peers.append(addr)
+                log.info("ground station at %s:%d", *addr)
+            out.extend(self.mav.parse_buffer(data) or [])
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class VehicleProcess:
+    """The event loop: HIL steps as they come, ground-station traffic, wall-time telemetry."""
+
+    def __init__(self, hil: HilLink, vlink: VehicleLink, laws: Laws, scenario: Trajectory,
+                 dt_us: int, home: Home, source: GroundTruth | SensorEstimate) -> None:  # fmt: skip
+        self.hil, self.vlink, self.laws, self.scenario = hil, vlink, laws, scenario
+        self.dt_us, self.home, self.source = dt_us, home, source
+        self.v = modes.Vehicle()
+        self.s: tuple[float, ...] | None = None  # the latest state
+        self.t = 0.0  # sim time of the latest state [s]
+        self.c = None  # control state
+        self.sensor_t: int | None = None
+        self.last_sensor_wall = -math.inf
+        self.intervals = {mid: iv for mid, (_, iv) in STREAMS.items()}
+        self.next_due = {mid: 0.0 for mid in STREAMS}
+        self.boot = time.monotonic()
+        self.after_ack: list[Callable[[], None]] = []
+
+    # ------------------------------------------------------------ HIL side
+    def on_hil(self, msgs: list) -> None:
+        for m in msgs:
+            self.source.on_message(m)
+            if m.get_type() == "HIL_SENSOR":
+                if self.sensor_t is not None:  # no state came for the previous one
+                    self.answer(self.sensor_t, (0.0,) * 4, False)
+                self.sensor_t = m.time_usec
+                self.last_sensor_wall = time.monotonic()
+        if self.sensor_t is None:
+            return
+        s = self.source.state_for(self.sensor_t)
+        if s is None:
+            if isinstance(self.source, SensorEstimate) and self.source.e is None:
+                self.answer(self.sensor_t, (0.0,) * 4, False)
+                self.sensor_t = None
+            return
+        t_us, self.sensor_t = self.sensor_t, None
+        self.s, self.t = s, t_us * 1e-6
+        self.v, text = modes.update(self.v, s, self.t)
+        if text:
+            self.statustext(MAV_SEVERITY_INFO, text)
+        if not self.v.armed:
+            self.c = None
+            self.answer(t_us, (0.0,) * 4, False)
+            return
+        ref = modes.reference(self.v, s, self.t)
+        if self.c is None:
+            self.c = control_init(self.laws, s, ref)
+        out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
+        self.answer(t_us, tuple(w / self.laws.rotors.omega_max for w in out.w), True)
+
+    def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
+        self.hil.send(mavlink2.MAVLink_hil_actuator_controls_message(
+            **codec.actuator_controls(t_us, u, armed)))  # fmt: skip
+
+    # ------------------------------------------------------------ ground stations
+    def statustext(self, severity: int, text: str) -> None:
+        log.info("%s", text)
+        self.vlink.send(mavlink2.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0))
+
+    def ack(self, m, result: int) -> None:
+        self.vlink.send(mavlink2.MAVLink_command_ack_message(
+            m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))  # fmt: skip
+
+    def on_gcs(self, msgs: list) -> None:
+        for m in msgs:
+            name = m.get_type()
+            if name in ("COMMAND_LONG", "COMMAND_INT"):
+                if m.target_system not in (0, self.vlink.mav.srcSystem):
+                    continue
+                try:
+                    result = self.command(m)
+                except Exception:  # a handler's bug must not take the vehicle down
+                    log.exception("command %d failed", m.command)
+                    result = MAV_RESULT_FAILED
+                self.ack(m, result)
+                for send in self.after_ack:  # a requested message follows its ACK
+                    send()
+                self.after_ack.clear()
+
+    def command(self, m) -> int:
+        """Carry out one command; the MAV_RESULT to acknowledge it with."""
+        c = m.command
+        p1, p2, p3 = m.param1, m.param2, m.param3
+        p7 = m.param7 if m.get_type() == "COMMAND_LONG" else float(m.z)
+        sim_alive = time.monotonic() - self.last_sensor_wall < SIM_ALIVE_S
+        if c == MAV_CMD_COMPONENT_ARM_DISARM:
+            if not _finite(p1):
+                return MAV_RESULT_DENIED
+            if p1 == 1.0:
+                self.v, why = modes.arm(self.v, sim_alive, self.s)
+            else:
+                self.v, why = modes.disarm(self.v, _finite(p2) and int(p2) == 21196)
+            return self._report(why, "armed" if self.v.armed else "disarmed")
+        if c == MAV_CMD_NAV_TAKEOFF:
+            if self.s is None:
+                return MAV_RESULT_DENIED
+            alt = DEFAULT_TAKEOFF_M if not _finite(p7) else p7 - self.home.alt_m
+            self.v, why = modes.takeoff(self.v, self.s, self.t, alt)
+            return self._report(why, f"takeoff to {alt:.1f} m")
+        if c == MAV_CMD_NAV_LAND:
+            if self.s is None:
+                return MAV_RESULT_DENIED
+            self.v, why = modes.land(self.v, self.s, self.t)
+            return self._report(why, "landing")
+        if c == MAV_CMD_MISSION_START:
+            self.v, why = modes.mission(self.v, self.scenario, self.t)
+            return self._report(why, f"mission: {self.scenario.name}")
+        if c == MAV_CMD_DO_SET_MODE:
+            return self.set_mode(p1, p2, p3)
+        if c == MAV_CMD_REQUEST_MESSAGE:
+            if _finite(p1) and int(p1) == MSG_AUTOPILOT_VERSION:
+                self.after_ack.append(self.send_autopilot_version)
+                return MAV_RESULT_ACCEPTED
+            if _finite(p1) and int(p1) == MSG_HOME_POSITION:
+                self.after_ack.append(lambda: self.send_stream(MSG_HOME_POSITION))
+                return MAV_RESULT_ACCEPTED
+            return MAV_RESULT_UNSUPPORTED
+        if c == MAV_CMD_GET_HOME_POSITION:
+            self.after_ack.append(lambda: self.send_stream(MSG_HOME_POSITION))
+            return MAV_RESULT_ACCEPTED
+        if c == MAV_CMD_SET_MESSAGE_INTERVAL:
+            if not _finite(p1, p2) or int(p1) not in STREAMS:
+                return MAV_RESULT_UNSUPPORTED
+            mid, us = int(p1), p2
+            self.intervals[mid] = STREAMS[mid][1] if us == 0 else (-1.0 if us < 0 else us * 1e-6)
+            self.next_due[mid] = 0.0
+            return MAV_RESULT_ACCEPTED
+        return MAV_RESULT_UNSUPPORTED
+
+    def set_mode(self, base: float, main: float, sub: float) -> int:
+        """DO_SET_MODE in PX4's encoding: AUTO with TAKEOFF, LOITER, MISSION or LAND."""
+        if not _finite(base, main, sub) or not int(base) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return MAV_RESULT_DENIED
+        if int(main) != modes.MAIN_AUTO or int(sub) not in modes.MODES:
+            self.statustext(MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered")
+            return MAV_RESULT_UNSUPPORTED
+        if self.s is None:
+            return MAV_RESULT_DENIED
+        sub_mode = int(sub)
+        if sub_mode == modes.SUB_TAKEOFF:
+            self.v, why = modes.takeoff(self.v, self.s, self.t, DEFAULT_TAKEOFF_M)
+        elif sub_mode == modes.SUB_LAND:
+            self.v, why = modes.land(self.v, self.s, self.t)
+        elif sub_mode == modes.SUB_MISSION:
+            self.v, why = modes.mission(self.v, self.scenario, self.t)
+        else:
+            self.v, why = modes.hold(self.v, self.s, self.t), None
+        return self._report(why, f"mode: {self.v.mode_name}")
+
+    def _report(self, refusal: str | None, done: str) -> int:
+        if refusal is not None:
+            self.statustext(MAV_SEVERITY_WARNING, refusal)
+            return MAV_RESULT_DENIED
+        self.statustext(MAV_SEVERITY_INFO, done)
+        return MAV_RESULT_ACCEPTED
+
+    # ------------------------------------------------------------ telemetry
+    def send_autopilot_version(self) -> None:
+        self.vlink.send(mavlink2.MAVLink_autopilot_version_message(
+            CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0, [0] * 18))  # fmt: skip
+
+    def send_stream(self, mid: int) -> None:
+        v, s, home = self.v, self.s, self.home
+        ms = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
+        if mid == 0:
+            base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_AUTO_ENABLED | (
+                MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)  # fmt: skip
+            self.vlink.send(mavlink2.MAVLink_heartbeat_message(
+                MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC, base, v.custom_mode,
+                MAV_STATE_ACTIVE if v.armed else MAV_STATE_STANDBY, 3))  # fmt: skip
+            return
+        if mid == 1:
+            sensors = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
+            self.vlink.send(mavlink2.MAVLink_sys_status_message(
+                sensors, sensors, sensors, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # fmt: skip
+            return
+        if mid == 245:
+            self.vlink.send(mavlink2.MAVLink_extended_sys_state_message(
+                0, modes.landed_state(v)))  # fmt: skip
+            return
+        if mid == 242:
+            lat, lon = round(home.lat_deg * 1e7), round(home.lon_deg * 1e7)
+            self.vlink.send(mavlink2.MAVLink_home_position_message(
+                lat, lon, round(home.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                0.0, 0.0, 0.0))  # fmt: skip
+            return
+        if s is None:
+            return
+        roll, pitch, yaw = euler_to_frd_ned(s[3], s[4], s[5])
+        p_ned, v_ned = enu_to_ned((s[0], s[1], s[2])), enu_to_ned((s[6], s[7], s[8]))
+        if mid == 30:
+            o = flu_to_frd(body_rates(s[3], s[4], s[9], s[10], s[11]))
+            self.vlink.send(mavlink2.MAVLink_attitude_message(ms, roll, pitch, yaw, *o))
+        elif mid == 32:
+            self.vlink.send(mavlink2.MAVLink_local_position_ned_message(ms, *p_ned, *v_ned))
+        elif mid == 33:
+            lat, lon, alt = ned_to_geodetic(p_ned, home)
+            hdg = round(math.degrees(yaw) % 360.0 * 100) % 36000
+            cm = [max(-32768, min(32767, round(c * 100))) for c in v_ned]
+            self.vlink.send(mavlink2.MAVLink_global_position_int_message(
+                ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                round(-p_ned[2] * 1000), *cm, hdg))  # fmt: skip
+
+    def telemetry(self) -> float:
+        """Send what is due; seconds until the next is due."""
+        now = time.monotonic()
+        wait = 0.05
+        for mid, interval in self.intervals.items():
+            if interval < 0:
+                continue
+            if now >= self.next_due[mid]:
+                self.send_stream(mid)
+                self.next_due[mid] = now + interval
+            wait = min(wait, self.next_due[mid] - now)
+        return max(0.0, wait)
+
+    # ------------------------------------------------------------ loop
+    def run(self, stop: Callable[[], bool]) -> None:
+        """Until stop(): serve both links."""
+        self.hil.send(mavlink2.MAVLink_heartbeat_message(
+            MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC, 0, 0, MAV_STATE_STANDBY, 3))  # fmt: skip
+        self.hil.send(mavlink2.MAVLink_command_long_message(
+            0, 0, MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(self.source.msg_id),
+            float(self.dt_us), 0, 0, 0, 0, 0))  # fmt: skip
+        while not stop():
+            wait = self.telemetry()
+            ready, _, _ = select.select([self.hil.sock, self.vlink], [], [], wait)
+            if self.vlink in ready:
+                self.on_gcs(self.vlink.recv())
+            if self.hil.sock in ready:
+                msgs = self.hil.recv()
+                if msgs:
+                    self.on_hil(msgs)

@@ -1,0 +1,115 @@
+"""The controller as a vehicle: sitl and controller processes, a pymavlink ground station over
+UDP on 127.0.0.1; heartbeat, arm, take-off, modes, land, unsupported commands."""
+
+from __future__ import annotations
+
+import math
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from tests.sitl.px4_client import SitlProcess
+
+
+class Gcs:
+    """A ground station: binds a UDP port, the vehicle sends there; sysid 255, compid 190."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.5)
+        self.port = self.sock.getsockname()[1]
+        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.mav.robust_parsing = True
+        self.vehicle: tuple[str, int] | None = None
+        self.raw_first: bytes | None = None
+
+    def next(self, name: str, timeout_s: float = 10.0, where=lambda m: True):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except TimeoutError:
+                continue
+            self.vehicle = addr
+            self.raw_first = self.raw_first or data
+            for m in self.mav.parse_buffer(data) or []:
+                if m.get_type() == name and where(m):
+                    return m
+        raise TimeoutError(f"no {name} within {timeout_s} s")
+
+    def command(self, cmd: int, *params: float, timeout_s: float = 5.0):
+        p = [*params, *([math.nan] * (7 - len(params)))]
+        msg = mavlink2.MAVLink_command_long_message(1, 1, cmd, 0, *p)
+        self.sock.sendto(msg.pack(self.mav), self.vehicle)
+        return self.next("COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+
+
+@pytest.fixture
+def stack(tmp_path):
+    sitl = SitlProcess(tmp_path)
+    gcs = Gcs()
+    ctl = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base",
+         str(sitl.port), "--gcs", f"127.0.0.1:{gcs.port}", "--scenario", "fixed-point",
+         "--controller", "hybrid-bl"],
+        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
+    )  # fmt: skip
+    yield gcs
+    ctl.terminate()
+    try:
+        ctl.wait(5.0)
+    except subprocess.TimeoutExpired:
+        ctl.kill()
+        ctl.wait()
+    sitl.close()
+    gcs.sock.close()
+
+
+def test_a_ground_station_arms_takes_off_lands_and_is_answered(stack):
+    gcs = stack
+    hb = gcs.next("HEARTBEAT")
+    assert gcs.raw_first[0] == 0xFD  # MAVLink 2
+    assert (hb.type, hb.autopilot, hb.get_srcSystem(), hb.get_srcComponent()) == (2, 0, 1, 1)
+    assert hb.base_mode & 128 == 0  # disarmed
+    gcs.next("LOCAL_POSITION_NED")  # the vehicle knows where it is: it can arm
+    assert gcs.command(400, 1.0).result == 0  # ARM
+    gcs.next("HEARTBEAT", where=lambda m: m.base_mode & 128)
+    assert gcs.command(22).result == 0  # NAV_TAKEOFF, every parameter NaN: 2.5 m
+    gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.3)
+    gcs.next("EXTENDED_SYS_STATE", 10.0, lambda m: m.landed_state == 2)  # in air
+    assert gcs.command(183, 1.0, 1500.0).result == 3  # DO_SET_SERVO: UNSUPPORTED
+    assert gcs.command(400, 0.0).result == 2  # disarm in the air: DENIED
+    assert gcs.command(21).result == 0  # NAV_LAND
+    gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed and disarmed
+    gcs.next("EXTENDED_SYS_STATE", 10.0, lambda m: m.landed_state == 1)
+    pos = gcs.next("LOCAL_POSITION_NED")
+    assert abs(pos.z) < 0.05
+
+
+def test_the_paper_scenario_starts_with_do_set_mode_auto_mission(stack):
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(176, 1.0, 4.0, 4.0).result == 0  # DO_SET_MODE AUTO.MISSION
+    hb = gcs.next("HEARTBEAT", where=lambda m: m.custom_mode == (4 << 16 | 4 << 24))
+    assert hb.base_mode & 1  # CUSTOM_MODE_ENABLED
+    # Flying to the fixed point (15, 8, 5) east/north/up: NED (8, 15, -5).
+    gcs.next("LOCAL_POSITION_NED", 60.0, lambda m: m.x > 7.0 and m.y > 14.0 and m.z < -4.5)
+
+
+def test_autopilot_version_and_home_are_served_and_unknown_requests_refused(stack):
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    assert gcs.command(512, 148.0).result == 0  # REQUEST_MESSAGE AUTOPILOT_VERSION
+    v = gcs.next("AUTOPILOT_VERSION")
+    assert v.capabilities & 8 and v.capabilities & 8192  # COMMAND_INT, MAVLINK2
+    assert gcs.command(410).result == 0  # GET_HOME_POSITION
+    home = gcs.next("HOME_POSITION")
+    assert home.latitude == round(47.397742 * 1e7)
+    assert gcs.command(512, 435.0).result == 3  # AVAILABLE_MODES: not sent, so UNSUPPORTED
+    assert gcs.command(400, math.nan).result == 2  # a NaN arm request is refused, not taken
