@@ -77,7 +77,7 @@ def serve_vehicle(args: argparse.Namespace, cfg, sc, laws, traj, link: HilLink,
         if args.state_source == "estimator"
         else GroundTruth(args.state_source, sc.home)
     )
-    proc = VehicleProcess(link, vlink, laws, traj, dt, sc.home, source)
+    proc = VehicleProcess(link, vlink, laws, args.scenario, cfg, dt, sc.home, source)
     logging.getLogger("quadlink.vehicle").info(
         "vehicle sysid %d: telemetry to udp://%s:%s; mission = %s", sc.sysid, host, port,
         traj.name)  # fmt: skip

@@ -29,11 +29,13 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge import mavlink_codec as codec
-from controller import modes
-from controller.flight import Laws, control_init, control_step
+from controller import modes, params_mav
+from controller.flight import Laws, control_init, control_step, make_laws
 from controller.hil import GroundTruth, HilLink, SensorEstimate
 from controller.references import Trajectory
+from sitl.config import Config
 from sitl.frames import Home, body_rates, enu_to_ned, euler_to_frd_ned, flu_to_frd, ned_to_geodetic
+from sitl.params import ConfigError
 
 log = logging.getLogger("quadlink.vehicle")
 
@@ -46,12 +48,14 @@ MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_SET_MODE = 21, 22, 176
 MAV_CMD_MISSION_START, MAV_CMD_COMPONENT_ARM_DISARM = 300, 400
 MAV_CMD_GET_HOME_POSITION, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 410, 511, 512
 MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION = 148, 242
+MAV_PARAM_TYPE_REAL32 = 9
+FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 4, 6
 DEFAULT_TAKEOFF_M = 2.5  # PX4's MIS_TAKEOFF_ALT
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
-# MAV_PROTOCOL_CAPABILITY: COMMAND_INT 8, PARAM_FLOAT 2? (not yet served), MAVLINK2 8192,
-# SET_POSITION_TARGET_LOCAL_NED 128 (not yet). Only what is served is claimed.
-CAPABILITIES = 8 | 8192
+# MAV_PROTOCOL_CAPABILITY: PARAM_FLOAT 2, COMMAND_INT 8, MAVLINK2 8192. Only what is served is
+# claimed (not MISSION_INT or SET_POSITION_TARGET_LOCAL_NED yet).
+CAPABILITIES = 2 | 8 | 8192
 
 STREAMS = {  # message id: (name, default interval [s])
     0: ("HEARTBEAT", 1.0), 1: ("SYS_STATUS", 1.0), 30: ("ATTITUDE", 0.05),
@@ -106,9 +110,12 @@ class VehicleLink:
 class VehicleProcess:
     """The event loop: HIL steps as they come, ground-station traffic, wall-time telemetry."""
 
-    def __init__(self, hil: HilLink, vlink: VehicleLink, laws: Laws, scenario: Trajectory,
-                 dt_us: int, home: Home, source: GroundTruth | SensorEstimate) -> None:  # fmt: skip
-        self.hil, self.vlink, self.laws, self.scenario = hil, vlink, laws, scenario
+    def __init__(self, hil: HilLink, vlink: VehicleLink, laws: Laws, scenario: str,
+                 cfg: Config, dt_us: int, home: Home,
+                 source: GroundTruth | SensorEstimate) -> None:  # fmt: skip
+        self.hil, self.vlink, self.laws, self.cfg = hil, vlink, laws, cfg
+        self.scenario_name = scenario
+        self.scenario: Trajectory = cfg.scenario(scenario)[0]
         self.dt_us, self.home, self.source = dt_us, home, source
         self.v = modes.Vehicle()
         self.s: tuple[float, ...] | None = None  # the latest state
@@ -169,7 +176,12 @@ class VehicleProcess:
     def on_gcs(self, msgs: list) -> None:
         for m in msgs:
             name = m.get_type()
-            if name in ("COMMAND_LONG", "COMMAND_INT"):
+            if name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+                if m.target_system in (0, self.vlink.mav.srcSystem):
+                    self.on_param(m)
+            elif name == "FILE_TRANSFER_PROTOCOL":
+                self.ftp_nak(m)
+            elif name in ("COMMAND_LONG", "COMMAND_INT"):
                 if m.target_system not in (0, self.vlink.mav.srcSystem):
                     continue
                 try:
@@ -181,6 +193,67 @@ class VehicleProcess:
                 for send in self.after_ack:  # a requested message follows its ACK
                     send()
                 self.after_ack.clear()
+
+    # ------------------------------------------------------------ parameters
+    def param_values(self) -> dict[str, float]:
+        """Every parameter's current value."""
+        kind = "pid" if self.laws.kind == "pid" else "hybrid"
+        return params_mav.values(self.laws.gains, self.laws.pid, kind, self.scenario_name)
+
+    def send_param(self, name: str, values: dict[str, float]) -> None:
+        """One PARAM_VALUE: REAL32, the same param_count always, its own index."""
+        names = params_mav.parameter_names()
+        self.vlink.send(mavlink2.MAVLink_param_value_message(
+            name.encode(), values[name], MAV_PARAM_TYPE_REAL32, len(names),
+            names.index(name)))  # fmt: skip
+
+    def on_param(self, m) -> None:
+        """PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET (REAL32; unknown names ignored)."""
+        names = params_mav.parameter_names()
+        values = self.param_values()
+        kind = m.get_type()
+        if kind == "PARAM_REQUEST_LIST":
+            for n in names:
+                self.send_param(n, values)
+            return
+        name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else ""
+        if kind == "PARAM_REQUEST_READ":
+            if 0 <= m.param_index < len(names):
+                name = names[m.param_index]
+            if name in values:
+                self.send_param(name, values)
+            return
+        if name not in values:
+            return
+        try:
+            gains, pid_gains, ctrl, scen = params_mav.apply(
+                name, float(m.param_value), self.laws.gains, self.laws.pid,
+                "pid" if self.laws.kind == "pid" else "hybrid", self.scenario_name)  # fmt: skip
+        except ConfigError as e:
+            self.send_param(name, values)  # the old value: refused
+            self.statustext(MAV_SEVERITY_WARNING, str(e))
+            return
+        old_kind = self.laws.kind
+        self.laws = make_laws(ctrl, self.laws.p, gains, pid_gains, self.laws.rotors)
+        if self.laws.kind != old_kind:
+            self.c = None  # the other law starts afresh (the hybrid one bumpless)
+        if scen != self.scenario_name:
+            self.scenario_name, self.scenario = scen, self.cfg.scenario(scen)[0]
+        self.send_param(name, self.param_values())
+
+    def ftp_nak(self, m) -> None:
+        """MAVLink FTP is not served: NAK, FileNotFound, so MAVProxy does not wait 10 s for it."""
+        req = bytes(m.payload)
+        seq = int.from_bytes(req[0:2], "little") if len(req) >= 2 else 0
+        payload = bytearray(251)
+        payload[0:2] = ((seq + 1) & 0xFFFF).to_bytes(2, "little")
+        payload[2] = req[2] if len(req) > 2 else 0  # session
+        payload[3] = FTP_NAK
+        payload[4] = 1  # size of the data: one error code
+        payload[5] = req[3] if len(req) > 3 else 0  # the request this answers
+        payload[12] = FTP_ERR_FILE_NOT_FOUND
+        self.vlink.send(mavlink2.MAVLink_file_transfer_protocol_message(
+            0, m.get_srcSystem(), m.get_srcComponent(), list(payload)))  # fmt: skip
 
     def command(self, m) -> int:
         """Carry out one command; the MAV_RESULT to acknowledge it with."""

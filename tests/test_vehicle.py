@@ -113,3 +113,42 @@ def test_autopilot_version_and_home_are_served_and_unknown_requests_refused(stac
     assert home.latitude == round(47.397742 * 1e7)
     assert gcs.command(512, 435.0).result == 3  # AVAILABLE_MODES: not sent, so UNSUPPORTED
     assert gcs.command(400, math.nan).result == 2  # a NaN arm request is refused, not taken
+
+
+def test_parameters_list_set_and_refuse(stack):
+    """Every PARAM_VALUE is REAL32 with the same count and its own index; a good PARAM_SET is
+    echoed with the new value, a bad one refused with the old value echoed and a STATUSTEXT."""
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    gcs.sock.sendto(mavlink2.MAVLink_param_request_list_message(1, 1).pack(gcs.mav), gcs.vehicle)
+    first = gcs.next("PARAM_VALUE")
+    got = {first.param_index: first}
+    while len(got) < first.param_count:
+        m = gcs.next("PARAM_VALUE")
+        assert m.param_count == first.param_count and m.param_type == 9
+        got[m.param_index] = m
+    values = {m.param_id: m.param_value for m in got.values()}
+    assert values["QL_M3"] == 4.0 and values["QL_LAMBDA1"] == 1.0 and values["QL_CTRL"] == 0.0
+
+    def param_set(name: str, value: float):
+        msg = mavlink2.MAVLink_param_set_message(1, 1, name.encode(), value, 9)
+        gcs.sock.sendto(msg.pack(gcs.mav), gcs.vehicle)
+        return gcs.next("PARAM_VALUE", where=lambda m: m.param_id == name)
+
+    assert param_set("QL_M3", 5.0).param_value == 5.0
+    assert param_set("QL_M3", -1.0).param_value == 5.0  # refused: the old value
+    text = gcs.next("STATUSTEXT", where=lambda m: "QL_M3" in m.text)
+    assert "must be >= 0" in text.text
+    assert param_set("QL_SWITCHING", 7.0).param_value == 1.0  # hybrid-bl: sat, kept
+    assert param_set("QL_SCENARIO", 2.0).param_value == 2.0
+
+
+def test_mavproxy_ftp_gets_a_nak(stack):
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    payload = [0] * 251
+    payload[0], payload[3] = 7, 5  # seq 7, opcode OpenFileRO
+    msg = mavlink2.MAVLink_file_transfer_protocol_message(0, 1, 1, payload)
+    gcs.sock.sendto(msg.pack(gcs.mav), gcs.vehicle)
+    nak = gcs.next("FILE_TRANSFER_PROTOCOL")
+    assert (nak.payload[0], nak.payload[3], nak.payload[5], nak.payload[12]) == (8, 129, 5, 10)

@@ -1,0 +1,89 @@
+"""The controller's gains as MAVLink parameters: names, REAL32 values, validation. Pure.
+
+Every field of [gains] (Table 2 and the hybrid controller's open choices) is a parameter named
+QL_<FIELD> and every field of [pid] PID_<FIELD>, upper case, at most 16 characters (a few are
+abbreviated, see ALIASES); QL_CTRL picks the law (0 hybrid, 1 PID) and QL_SCENARIO what AUTO.MISSION
+flies (0 fixed point, 1 take-off, 2 spiral). Values are REAL32 on the wire, as MAVSDK,
+QGroundControl and MAVProxy all read floats alike (DESIGN.md); booleans are 0/1 and the
+switching function is 0 (sign) or 1 (sat). A value the configuration would refuse is refused.
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields, replace
+from typing import Any
+
+from controller.params import PidGains, Table2
+from sitl.params import ConfigError, validate
+
+CONTROLLER_CODES = ("hybrid", "pid")
+SCENARIO_CODES = ("fixed-point", "takeoff", "spiral")
+SWITCHING_CODES = ("sign", "sat")
+ALIASES = {"attitude_filter_wn": "ATT_WN", "attitude_feedforward": "ATT_FF",
+           "boundary_layer": "BL_WIDTH", "integral_limit": "INT_LIM"}  # fmt: skip
+
+
+def _name(prefix: str, field: str) -> str:
+    name = prefix + ALIASES.get(field, field).upper()
+    assert len(name) <= 16, name
+    return name
+
+
+def parameter_names() -> list[str]:
+    """Every parameter, in the order of their indices."""
+    names = [_name("QL_", f.name) for f in fields(Table2)]
+    names += [_name("PID_", f.name) for f in fields(PidGains)]
+    return [*names, "QL_CTRL", "QL_SCENARIO"]
+
+
+def _encode(v: Any, field: str) -> float:
+    if field == "switching":
+        return float(SWITCHING_CODES.index(v))
+    return float(v)
+
+
+def values(gains: Table2, pid: PidGains, controller: str, scenario: str) -> dict[str, float]:
+    """Every parameter's value as the wire carries it."""
+    out = {_name("QL_", f.name): _encode(getattr(gains, f.name), f.name) for f in fields(gains)}
+    out.update({_name("PID_", f.name): float(getattr(pid, f.name)) for f in fields(pid)})
+    out["QL_CTRL"] = float(CONTROLLER_CODES.index(controller))
+    out["QL_SCENARIO"] = float(SCENARIO_CODES.index(scenario))
+    return out
+
+
+def _code(value: float, codes: tuple[str, ...], name: str) -> str:
+    if value != int(value) or not 0 <= int(value) < len(codes):
+        raise ConfigError(f"{name} = {value:g}: must be one of 0..{len(codes) - 1} "
+                          f"({', '.join(codes)})")  # fmt: skip
+    return codes[int(value)]
+
+
+def apply(name: str, value: float, gains: Table2, pid: PidGains, controller: str,
+          scenario: str) -> tuple[Table2, PidGains, str, str]:  # fmt: skip
+    """The configuration with one parameter set; ConfigError (naming it) if refused."""
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ConfigError(f"{name} = {value}: must be a finite number")
+    if name == "QL_CTRL":
+        return gains, pid, _code(value, CONTROLLER_CODES, name), scenario
+    if name == "QL_SCENARIO":
+        return gains, pid, controller, _code(value, SCENARIO_CODES, name)
+    for prefix, obj in (("QL_", gains), ("PID_", pid)):
+        for f in fields(obj):
+            if _name(prefix, f.name) != name:
+                continue
+            default = getattr(obj, f.name)
+            if f.name == "switching":
+                new: Any = _code(value, SWITCHING_CODES, name)
+            elif isinstance(default, bool):
+                new = bool(_code(value, ("0", "1"), name) == "1")
+            else:
+                new = value
+            changed = replace(obj, **{f.name: new})
+            try:
+                validate(changed, "gains" if prefix == "QL_" else "pid")
+            except ConfigError as e:
+                raise ConfigError(f"{name}: {e}") from None
+            if prefix == "QL_":
+                return changed, pid, controller, scenario  # type: ignore[return-value]
+            return gains, changed, controller, scenario  # type: ignore[return-value]
+    raise KeyError(name)

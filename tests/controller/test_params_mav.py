@@ -1,0 +1,47 @@
+"""The gains as MAVLink parameters: names, values, refusals, and a set that does not jump."""
+
+from __future__ import annotations
+
+import pytest
+
+from controller.flight import control_init, control_step, make_laws
+from controller.params import PidGains, Table2
+from controller.params_mav import apply, parameter_names, values
+from controller.references import fixed_point
+from sitl.config import Config
+from sitl.dynamics import State
+from sitl.params import ConfigError
+
+
+def test_every_gain_is_a_distinct_short_parameter():
+    names = parameter_names()
+    assert len(names) == len(set(names)) and max(map(len, names)) <= 16
+    v = values(Table2(), PidGains(), "hybrid", "spiral")
+    assert set(v) == set(names) and v["QL_SCENARIO"] == 2.0 and v["QL_SWITCHING"] == 0.0
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "needle"),
+    [("QL_M3", -1.0, "gains.M3 = -1.0"), ("QL_LAMBDA1", float("nan"), "finite"),
+     ("QL_CTRL", 3.0, "0..1"), ("QL_SWITCHING", 0.5, "0..1"), ("PID_K_ATT", -2.0, "pid.k_att")],
+)  # fmt: skip
+def test_values_the_configuration_refuses_are_refused(name, value, needle):
+    with pytest.raises(ConfigError, match=needle.replace(".", r"\.").replace("(", r"\(")):
+        apply(name, value, Table2(), PidGains(), "hybrid", "spiral")
+
+
+def test_a_gain_change_in_hover_moves_the_commands_only_a_little():
+    """PARAM_SET in the running loop keeps the controller state: in a settled hover (small
+    errors) a 20 % change of lambda3 or M3 changes the rotor commands by far less than the
+    hover speed (the laws' state is not reset, so nothing jumps but the gain's own term)."""
+    cfg = Config()
+    laws = make_laws("hybrid-bl", cfg.plant, cfg.gains, cfg.pid, cfg.rotor)
+    s = State(x=1.0, y=2.0, z=5.001, z_dot=0.0005)
+    ref = fixed_point(1.0, 2.0, 5.0, 0.0).r(0.0)
+    c = control_init(laws, s, ref)
+    before, c1 = control_step(laws, s, ref, c, 0.004)
+    for name, value in (("QL_LAMBDA3", 1.2), ("QL_M3", 4.8)):
+        gains, pid, kind, _ = apply(name, value, laws.gains, laws.pid, "hybrid", "spiral")
+        changed = make_laws(kind, cfg.plant, gains, pid, cfg.rotor)
+        after, _ = control_step(changed, s, ref, c, 0.004)
+        assert max(abs(a - b) for a, b in zip(after.w, before.w, strict=True)) < 5.0  # rad/s
