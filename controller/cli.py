@@ -82,11 +82,10 @@ def serve_vehicle(args: argparse.Namespace, cfg, sc, laws, traj, link: HilLink,
         "vehicle sysid %d: telemetry to udp://%s:%s; mission = %s", sc.sysid, host, port,
         traj.name)  # fmt: skip
     try:
-        proc.run(lambda: bool(stopped))
-    except ConnectionError as e:
-        logging.getLogger("quadlink.vehicle").error("simulator link lost: %s", e)
-        return 1
+        proc.run(lambda: bool(stopped),
+                 lambda: HilLink.try_connect(args.host, sc.port, sc.sysid))  # fmt: skip
     finally:
-        link.close()
+        if proc.hil is not None:
+            proc.hil.close()
         vlink.close()
     return 0

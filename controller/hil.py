@@ -81,6 +81,14 @@ class HilLink:
         self.mav.robust_parsing = True
         log.info("connected to the simulator at tcp://%s:%d", host, port)
 
+    @classmethod
+    def try_connect(cls, host: str, port: int, sysid: int) -> HilLink | None:
+        """One quick attempt: the link, or None if the simulator is not listening."""
+        try:
+            return cls(host, port, sysid, connect_timeout_s=0.0)
+        except ConnectionError:
+            return None
+
     def send(self, msg) -> None:
         self.sock.sendall(msg.pack(self.mav))
 

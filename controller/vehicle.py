@@ -50,7 +50,7 @@ MAV_CMD_GET_HOME_POSITION, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE
 MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION = 148, 242
 MAV_PARAM_TYPE_REAL32 = 9
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
-MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 4, 6
+MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 2, 4, 6
 DEFAULT_TAKEOFF_M = 2.5  # PX4's MIS_TAKEOFF_ALT
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
 # MAV_PROTOCOL_CAPABILITY: PARAM_FLOAT 2, COMMAND_INT 8, MAVLINK2 8192. Only what is served is
@@ -110,7 +110,7 @@ class VehicleLink:
 class VehicleProcess:
     """The event loop: HIL steps as they come, ground-station traffic, wall-time telemetry."""
 
-    def __init__(self, hil: HilLink, vlink: VehicleLink, laws: Laws, scenario: str,
+    def __init__(self, hil: HilLink | None, vlink: VehicleLink, laws: Laws, scenario: str,
                  cfg: Config, dt_us: int, home: Home,
                  source: GroundTruth | SensorEstimate) -> None:  # fmt: skip
         self.hil, self.vlink, self.laws, self.cfg = hil, vlink, laws, cfg
@@ -161,6 +161,8 @@ class VehicleProcess:
         self.answer(t_us, tuple(w / self.laws.rotors.omega_max for w in out.w), True)
 
     def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
+        if self.hil is None:
+            return
         self.hil.send(mavlink2.MAVLink_hil_actuator_controls_message(
             **codec.actuator_controls(t_us, u, armed)))  # fmt: skip
 
@@ -393,19 +395,49 @@ class VehicleProcess:
         return max(0.0, wait)
 
     # ------------------------------------------------------------ loop
-    def run(self, stop: Callable[[], bool]) -> None:
-        """Until stop(): serve both links."""
+    def run(self, stop: Callable[[], bool],
+            reconnect: Callable[[], HilLink | None] | None = None) -> None:  # fmt: skip
+        """Until stop(): serve both links. When the simulator goes, say so loudly, keep serving
+        ground stations, and reconnect (reconnect() tries once) when it is back."""
+        self.greet_simulator()
+        next_try = 0.0
+        while not stop():
+            wait = self.telemetry()
+            watch = [self.vlink] + ([self.hil.sock] if self.hil is not None else [])
+            ready, _, _ = select.select(watch, [], [], wait)
+            if self.vlink in ready:
+                self.on_gcs(self.vlink.recv())
+            if self.hil is not None and self.hil.sock in ready:
+                try:
+                    msgs = self.hil.recv()
+                    if msgs:
+                        self.on_hil(msgs)
+                except (ConnectionError, OSError) as e:
+                    self.simulator_lost(str(e))
+            if self.hil is None and reconnect is not None and time.monotonic() >= next_try:
+                next_try = time.monotonic() + 1.0
+                link = reconnect()
+                if link is not None:
+                    self.hil = link
+                    self.statustext(MAV_SEVERITY_INFO, "simulator link back")
+                    self.greet_simulator()
+
+    def greet_simulator(self) -> None:
+        """What PX4 sends a simulator on connecting: one HEARTBEAT, the state it wants."""
+        if self.hil is None:
+            return
         self.hil.send(mavlink2.MAVLink_heartbeat_message(
             MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC, 0, 0, MAV_STATE_STANDBY, 3))  # fmt: skip
         self.hil.send(mavlink2.MAVLink_command_long_message(
             0, 0, MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(self.source.msg_id),
             float(self.dt_us), 0, 0, 0, 0, 0))  # fmt: skip
-        while not stop():
-            wait = self.telemetry()
-            ready, _, _ = select.select([self.hil.sock, self.vlink], [], [], wait)
-            if self.vlink in ready:
-                self.on_gcs(self.vlink.recv())
-            if self.hil.sock in ready:
-                msgs = self.hil.recv()
-                if msgs:
-                    self.on_hil(msgs)
+
+    def simulator_lost(self, why: str) -> None:
+        """The motors can do nothing useful without the simulator: disarm, tell everyone."""
+        log.error("simulator link lost: %s", why)
+        if self.hil is not None:
+            self.hil.close()
+        self.hil = None
+        self.sensor_t, self.s, self.c = None, None, None
+        self.v = modes.Vehicle()  # the simulator starts a fresh flight when it returns
+        self.statustext(MAV_SEVERITY_CRITICAL, "simulator link lost: disarmed, waiting")

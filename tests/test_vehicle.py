@@ -152,3 +152,30 @@ def test_mavproxy_ftp_gets_a_nak(stack):
     gcs.sock.sendto(msg.pack(gcs.mav), gcs.vehicle)
     nak = gcs.next("FILE_TRANSFER_PROTOCOL")
     assert (nak.payload[0], nak.payload[3], nak.payload[5], nak.payload[12]) == (8, 129, 5, 10)
+
+
+def test_simulator_loss_is_reported_and_the_vehicle_reconnects(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sitl = SitlProcess(tmp_path, "", ("--port-base", str(port)))
+    gcs = Gcs()
+    ctl = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base", str(port),
+         "--gcs", f"127.0.0.1:{gcs.port}"],
+        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
+    )  # fmt: skip
+    try:
+        gcs.next("LOCAL_POSITION_NED")
+        sitl.close()
+        assert "lost" in gcs.next("STATUSTEXT", where=lambda m: "simulator" in m.text).text
+        gcs.next("HEARTBEAT")  # still talking to ground stations
+        assert ctl.poll() is None
+        sitl = SitlProcess(tmp_path, "", ("--port-base", str(port)))
+        gcs.next("STATUSTEXT", 15.0, lambda m: "simulator link back" in m.text)
+        gcs.next("LOCAL_POSITION_NED")
+    finally:
+        ctl.terminate()
+        ctl.wait(5.0)
+        sitl.close()
+        gcs.sock.close()
