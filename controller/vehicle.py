@@ -7,7 +7,8 @@ address (the bridge at 127.0.0.1:14590 + instance by default) and answers every 
 address its packets come from. Telemetry runs on wall time, so ground stations see the vehicle
 whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE 20 Hz,
 LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, EXTENDED_SYS_STATE 1 Hz, HOME_POSITION
-0.5 Hz; MAV_CMD_SET_MESSAGE_INTERVAL changes them (-1 stops, 0 restores).
+0.5 Hz, and while armed DEBUG_FLOAT_ARRAY "QL_LAWS" 10 Hz (the laws' internals, DEBUG_FIELDS);
+MAV_CMD_SET_MESSAGE_INTERVAL changes them (-1 stops, 0 restores).
 Commands (COMMAND_LONG and COMMAND_INT), answered with COMMAND_ACK to the sender within the same
 loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NAV_TAKEOFF
 (param7 AMSL, NaN: 2.5 m above home), NAV_LAND, DO_SET_MODE (AUTO: TAKEOFF, LOITER, MISSION,
@@ -61,7 +62,11 @@ STREAMS = {  # message id: (name, default interval [s])
     0: ("HEARTBEAT", 1.0), 1: ("SYS_STATUS", 1.0), 30: ("ATTITUDE", 0.05),
     32: ("LOCAL_POSITION_NED", 0.1), 33: ("GLOBAL_POSITION_INT", 0.1),
     245: ("EXTENDED_SYS_STATE", 1.0), 242: ("HOME_POSITION", 2.0),
+    350: ("DEBUG_FLOAT_ARRAY", 0.1),
 }  # fmt: skip
+# DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
+DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U4", "phi_d",
+                "theta_d", "psi_d", "w1", "w2", "w3", "w4")  # fmt: skip
 
 
 def _finite(*vals: float) -> bool:
@@ -127,6 +132,7 @@ class VehicleProcess:
         self.next_due = {mid: 0.0 for mid in STREAMS}
         self.boot = time.monotonic()
         self.after_ack: list[Callable[[], None]] = []
+        self.internals: tuple[float, ...] | None = None  # the last step's, in DEBUG_FIELDS order
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
@@ -158,6 +164,7 @@ class VehicleProcess:
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
+        self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w)
         self.answer(t_us, tuple(w / self.laws.rotors.omega_max for w in out.w), True)
 
     def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
@@ -363,6 +370,12 @@ class VehicleProcess:
             self.vlink.send(mavlink2.MAVLink_home_position_message(
                 lat, lon, round(home.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                 0.0, 0.0, 0.0))  # fmt: skip
+            return
+        if mid == 350:
+            if self.internals is not None and v.armed:
+                data = [*self.internals, *([0.0] * (58 - len(self.internals)))]
+                self.vlink.send(mavlink2.MAVLink_debug_float_array_message(
+                    round(self.t * 1e6), b"QL_LAWS", 1, data))  # fmt: skip
             return
         if s is None:
             return

@@ -179,3 +179,16 @@ def test_simulator_loss_is_reported_and_the_vehicle_reconnects(tmp_path):
         ctl.wait(5.0)
         sitl.close()
         gcs.sock.close()
+
+
+def test_the_laws_internals_are_streamed_while_flying(stack):
+    from controller.vehicle import DEBUG_FIELDS
+
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    d = gcs.next("DEBUG_FLOAT_ARRAY", 10.0, lambda m: m.name == "QL_LAWS")
+    row = dict(zip(DEBUG_FIELDS, d.data, strict=False))
+    assert 2.0 < row["U1"] < 12.0  # about the weight, 4.6 N, while climbing
+    assert all(0.0 <= row[f"w{i}"] <= 1000.0 for i in range(1, 5))
