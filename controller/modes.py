@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 from controller.references import Ref, Trajectory, fixed_point, waypoints
 
-MAIN_AUTO = 4
+MAIN_AUTO, MAIN_OFFBOARD = 4, 6
 SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_LAND = 2, 3, 4, 6
 MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_LAND: "land"}
 MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR = 1, 2
@@ -35,20 +35,30 @@ class Vehicle(NamedTuple):
     t_start: float = 0.0
     target: tuple[float, float, float, float] | None = None  # where the mode ends (x, y, z, psi)
     landed: bool = True
+    main_mode: int = MAIN_AUTO  # MAIN_OFFBOARD: tracking the ground station's setpoints
+    offboard_ref: tuple[tuple[float, ...], ...] | None = None  # (p, v, a, psi) in paper frame
 
     @property
     def custom_mode(self) -> int:
         """PX4's custom_mode of the current mode."""
+        if self.main_mode == MAIN_OFFBOARD:
+            return MAIN_OFFBOARD << 16
         return MAIN_AUTO << 16 | self.sub_mode << 24
 
     @property
     def mode_name(self) -> str:
         """The mode's name, for STATUSTEXT."""
+        if self.main_mode == MAIN_OFFBOARD:
+            return "offboard"
         return MODES.get(self.sub_mode, str(self.sub_mode))
 
 
 def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
     """What the laws track now: the mode's trajectory, or holding where the vehicle is."""
+    if v.main_mode == MAIN_OFFBOARD and v.offboard_ref is not None:
+        p, vel, acc, psi = v.offboard_ref
+        return Ref(*((p[i], vel[i], acc[i], 0.0, 0.0) for i in range(3)),
+                   (psi[0], 0.0, 0.0))  # type: ignore[call-arg]  # fmt: skip
     if v.trajectory is None:
         return fixed_point(s[0], s[1], s[2], s[5]).r(0.0)
     return v.trajectory.r(t - v.t_start)
@@ -77,7 +87,40 @@ def disarm(v: Vehicle, force: bool) -> tuple[Vehicle, str | None]:
 def hold(v: Vehicle, s: tuple[float, ...], t: float) -> Vehicle:
     """Hold the current position and yaw."""
     p = (s[0], s[1], s[2], s[5])
-    return v._replace(sub_mode=SUB_LOITER, trajectory=fixed_point(*p), t_start=t, target=p)
+    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, trajectory=fixed_point(*p),
+                      t_start=t, target=p, offboard_ref=None)  # fmt: skip
+
+
+class Setpoint(NamedTuple):
+    """SET_POSITION_TARGET_LOCAL_NED, in the paper's frame; None where the type mask ignores."""
+
+    p: tuple[float, float, float] | None
+    v: tuple[float, float, float] | None
+    a: tuple[float, float, float] | None
+    psi: float | None
+
+
+def offboard(v: Vehicle, s: tuple[float, ...]) -> tuple[Vehicle, str | None]:
+    """Enter OFFBOARD, starting from where the vehicle is (the setpoints move it from there)."""
+    if not v.armed:
+        return v, "offboard refused: disarmed"
+    ref = ((s[0], s[1], s[2]), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (s[5],))
+    return v._replace(main_mode=MAIN_OFFBOARD, trajectory=None, offboard_ref=ref,
+                      target=None), None  # fmt: skip
+
+
+def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
+    """One control period of OFFBOARD: the reference takes the setpoint's given parts; a
+    position not given advances with the given velocity (so velocity control does not fight a
+    fixed point)."""
+    if v.offboard_ref is None:
+        return v
+    p, vel, acc, psi = v.offboard_ref
+    vel = sp.v if sp.v is not None else (0.0, 0.0, 0.0)
+    acc = sp.a if sp.a is not None else (0.0, 0.0, 0.0)
+    p = sp.p if sp.p is not None else tuple(p[i] + vel[i] * dt for i in range(3))
+    psi = (sp.psi,) if sp.psi is not None else psi
+    return v._replace(offboard_ref=(p, vel, acc, psi))  # type: ignore[arg-type]
 
 
 def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float

@@ -35,7 +35,15 @@ from controller.flight import Laws, control_init, control_step, make_laws
 from controller.hil import GroundTruth, HilLink, SensorEstimate
 from controller.references import Trajectory
 from sitl.config import Config
-from sitl.frames import Home, body_rates, enu_to_ned, euler_to_frd_ned, flu_to_frd, ned_to_geodetic
+from sitl.frames import (
+    Home,
+    body_rates,
+    enu_to_ned,
+    euler_to_frd_ned,
+    flu_to_frd,
+    ned_to_enu,
+    ned_to_geodetic,
+)
 from sitl.params import ConfigError
 
 log = logging.getLogger("quadlink.vehicle")
@@ -50,13 +58,15 @@ MAV_CMD_MISSION_START, MAV_CMD_COMPONENT_ARM_DISARM = 300, 400
 MAV_CMD_GET_HOME_POSITION, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 410, 511, 512
 MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION = 148, 242
 MAV_PARAM_TYPE_REAL32 = 9
+MAV_FRAME_LOCAL_NED = 1
+SETPOINT_TIMEOUT_S = 0.5  # offboard without a fresh setpoint for this long holds
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 2, 4, 6
 DEFAULT_TAKEOFF_M = 2.5  # PX4's MIS_TAKEOFF_ALT
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
-# MAV_PROTOCOL_CAPABILITY: PARAM_FLOAT 2, COMMAND_INT 8, MAVLINK2 8192. Only what is served is
-# claimed (not MISSION_INT or SET_POSITION_TARGET_LOCAL_NED yet).
-CAPABILITIES = 2 | 8 | 8192
+# MAV_PROTOCOL_CAPABILITY: PARAM_FLOAT 2, COMMAND_INT 8, SET_POSITION_TARGET_LOCAL_NED 128,
+# MAVLINK2 8192. Only what is served is claimed (not MISSION_INT yet: no mission protocol).
+CAPABILITIES = 2 | 8 | 128 | 8192
 
 STREAMS = {  # message id: (name, default interval [s])
     0: ("HEARTBEAT", 1.0), 1: ("SYS_STATUS", 1.0), 30: ("ATTITUDE", 0.05),
@@ -133,6 +143,8 @@ class VehicleProcess:
         self.boot = time.monotonic()
         self.after_ack: list[Callable[[], None]] = []
         self.internals: tuple[float, ...] | None = None  # the last step's, in DEBUG_FIELDS order
+        self.setpoint: modes.Setpoint | None = None
+        self.setpoint_wall = -math.inf
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
@@ -160,6 +172,12 @@ class VehicleProcess:
             self.c = None
             self.answer(t_us, (0.0,) * 4, False)
             return
+        if self.v.main_mode == modes.MAIN_OFFBOARD:
+            if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
+                self.v = modes.hold(self.v, s, self.t)
+                self.statustext(MAV_SEVERITY_WARNING, "offboard setpoints stopped: holding")
+            else:
+                self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6)
         ref = modes.reference(self.v, s, self.t)
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
@@ -188,6 +206,9 @@ class VehicleProcess:
             if name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
                 if m.target_system in (0, self.vlink.mav.srcSystem):
                     self.on_param(m)
+            elif name == "SET_POSITION_TARGET_LOCAL_NED":
+                if m.target_system in (0, self.vlink.mav.srcSystem):
+                    self.on_setpoint(m)
             elif name == "FILE_TRANSFER_PROTOCOL":
                 self.ftp_nak(m)
             elif name in ("COMMAND_LONG", "COMMAND_INT"):
@@ -249,6 +270,24 @@ class VehicleProcess:
         if scen != self.scenario_name:
             self.scenario_name, self.scenario = scen, self.cfg.scenario(scen)[0]
         self.send_param(name, self.param_values())
+
+    def on_setpoint(self, m) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED, its type mask honoured; held for
+        SETPOINT_TIMEOUT_S of wall time."""
+        if m.coordinate_frame != MAV_FRAME_LOCAL_NED:
+            self.statustext(MAV_SEVERITY_WARNING, f"setpoint frame {m.coordinate_frame} refused")
+            return
+        mask = m.type_mask
+
+        def part(bits: int, xyz: tuple[float, float, float]) -> tuple[float, float, float] | None:
+            if mask & bits == bits or not _finite(*xyz):
+                return None
+            return ned_to_enu(xyz)  # the paper's frame
+
+        yaw = None if mask & 1024 or not _finite(m.yaw) else math.pi / 2 - m.yaw
+        self.setpoint = modes.Setpoint(part(7, (m.x, m.y, m.z)), part(56, (m.vx, m.vy, m.vz)),
+                                       part(448, (m.afx, m.afy, m.afz)), yaw)  # fmt: skip
+        self.setpoint_wall = time.monotonic()
 
     def ftp_nak(self, m) -> None:
         """MAVLink FTP is not served: NAK, FileNotFound, so MAVProxy does not wait 10 s for it."""
@@ -318,6 +357,12 @@ class VehicleProcess:
         """DO_SET_MODE in PX4's encoding: AUTO with TAKEOFF, LOITER, MISSION or LAND."""
         if not _finite(base, main, sub) or not int(base) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return MAV_RESULT_DENIED
+        if int(main) == modes.MAIN_OFFBOARD and self.s is not None:
+            if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S:
+                self.statustext(MAV_SEVERITY_WARNING, "offboard refused: no setpoints")
+                return MAV_RESULT_DENIED
+            self.v, why = modes.offboard(self.v, self.s)
+            return self._report(why, "mode: offboard")
         if int(main) != modes.MAIN_AUTO or int(sub) not in modes.MODES:
             self.statustext(MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered")
             return MAV_RESULT_UNSUPPORTED

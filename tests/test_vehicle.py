@@ -192,3 +192,41 @@ def test_the_laws_internals_are_streamed_while_flying(stack):
     row = dict(zip(DEBUG_FIELDS, d.data, strict=False))
     assert 2.0 < row["U1"] < 12.0  # about the weight, 4.6 N, while climbing
     assert all(0.0 <= row[f"w{i}"] <= 1000.0 for i in range(1, 5))
+
+
+def test_offboard_position_setpoints_are_flown_and_their_loss_holds(stack):
+    """SET_POSITION_TARGET_LOCAL_NED (position only: type mask 0xDF8); OFFBOARD needs fresh
+    setpoints to enter and holds 0.5 s after they stop."""
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.3)
+    target = (2.0, 3.0, -4.0)  # NED
+
+    def setpoint() -> None:
+        sp = mavlink2.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0xDF8, *target, 0, 0, 0, 0, 0, 0, 0.0, 0.0)  # fmt: skip
+        gcs.sock.sendto(sp.pack(gcs.mav), gcs.vehicle)
+
+    assert gcs.command(176, 1.0, 6.0, 0.0).result == 2  # no setpoints yet: DENIED
+    setpoint()
+    assert gcs.command(176, 1.0, 6.0, 0.0).result == 0
+    deadline = time.monotonic() + 30.0
+    reached = in_offboard = False
+    while not (reached and in_offboard) and time.monotonic() < deadline:
+        setpoint()
+        try:
+            data, _ = gcs.sock.recvfrom(65536)
+        except TimeoutError:
+            continue
+        for m in gcs.mav.parse_buffer(data) or []:
+            if m.get_type() == "HEARTBEAT":
+                in_offboard |= m.custom_mode == 6 << 16
+            elif m.get_type() == "LOCAL_POSITION_NED":
+                reached |= all(abs(a - b) < 0.2 for a, b in zip((m.x, m.y, m.z), target,
+                                                                  strict=True))  # fmt: skip
+    assert reached and in_offboard
+    # Silence: after 0.5 s the vehicle holds (AUTO.LOITER) and says so.
+    gcs.next("STATUSTEXT", 10.0, lambda m: "holding" in m.text)
+    gcs.next("HEARTBEAT", 5.0, lambda m: m.custom_mode == (4 << 16 | 3 << 24))
