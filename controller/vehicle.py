@@ -145,14 +145,15 @@ class VehicleProcess:
         self.internals: tuple[float, ...] | None = None  # the last step's, in DEBUG_FIELDS order
         self.setpoint: modes.Setpoint | None = None
         self.setpoint_wall = -math.inf
+        self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
         for m in msgs:
             self.source.on_message(m)
             if m.get_type() == "HIL_SENSOR":
-                if self.sensor_t is not None:  # no state came for the previous one
-                    self.answer(self.sensor_t, (0.0,) * 4, False)
+                if self.sensor_t is not None:  # no state came for the previous one:
+                    self.answer(self.sensor_t, self.last_u, self.v.armed)  # hold the command
                 self.sensor_t = m.time_usec
                 self.last_sensor_wall = time.monotonic()
         if self.sensor_t is None:
@@ -169,8 +170,8 @@ class VehicleProcess:
         if text:
             self.statustext(MAV_SEVERITY_INFO, text)
         if not self.v.armed:
-            self.c = None
-            self.answer(t_us, (0.0,) * 4, False)
+            self.c, self.last_u = None, (0.0,) * 4
+            self.answer(t_us, self.last_u, False)
             return
         if self.v.main_mode == modes.MAIN_OFFBOARD:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
@@ -183,7 +184,8 @@ class VehicleProcess:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
         self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w)
-        self.answer(t_us, tuple(w / self.laws.rotors.omega_max for w in out.w), True)
+        self.last_u = tuple(w / self.laws.rotors.omega_max for w in out.w)
+        self.answer(t_us, self.last_u, True)
 
     def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
         if self.hil is None:
