@@ -15,8 +15,10 @@ from typing import NamedTuple
 from controller.references import Ref, Trajectory, fixed_point, waypoints
 
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
-SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_LAND = 2, 3, 4, 6
-MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_LAND: "land"}
+SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
+MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
+         SUB_LAND: "land"}  # fmt: skip
+RTL_SPEED = 2.0  # m/s, peak speed of the way home
 MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR = 1, 2
 MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4
 
@@ -146,6 +148,17 @@ def land(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | Non
     return v._replace(sub_mode=SUB_LAND, trajectory=traj, t_start=t, target=end), None
 
 
+def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
+    """Fly back above home (the origin) at the current altitude, then straight down; the vehicle
+    disarms once landed, as after LAND."""
+    if not v.armed:
+        return v, "return refused: disarmed"
+    here = (s[0], s[1], s[2], s[5])
+    traj = waypoints([here, (0.0, 0.0, s[2], s[5]), (0.0, 0.0, -0.5, s[5])], speed=RTL_SPEED)
+    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_RTL, trajectory=traj, t_start=t,
+                      target=(0.0, 0.0, -0.5, s[5]), offboard_ref=None), None  # fmt: skip
+
+
 def mission(v: Vehicle, scenario: Trajectory, t: float) -> tuple[Vehicle, str | None]:
     """Fly the configured paper scenario from now."""
     if not v.armed:
@@ -157,12 +170,14 @@ def update(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | N
     """What happens by itself: a finished take-off holds, a finished landing disarms.
     Returns the vehicle and a message for the pilot when something changed."""
     on_ground = s[2] <= LANDED_Z and abs(s[8]) < 0.1
-    v = v._replace(landed=on_ground and (not v.armed or v.sub_mode in (SUB_LAND, SUB_LOITER)))
+    v = v._replace(
+        landed=on_ground and (not v.armed or v.sub_mode in (SUB_LAND, SUB_RTL, SUB_LOITER))
+    )
     if v.sub_mode == SUB_TAKEOFF and v.target is not None:
         x, y, z, _ = v.target
         if hypot(s[0] - x, s[1] - y, s[2] - z) < ARRIVED_M and abs(s[8]) < 0.2:
             return hold(v, s, t), "takeoff complete: holding"
-    if v.sub_mode == SUB_LAND and v.armed and on_ground and t - v.t_start > 1.0:
+    if v.sub_mode in (SUB_LAND, SUB_RTL) and v.armed and on_ground and t - v.t_start > 1.0:
         return v._replace(armed=False, trajectory=None, sub_mode=SUB_LOITER,
                           landed=True), "landed: disarmed"  # fmt: skip
     return v, None
@@ -174,6 +189,6 @@ def landed_state(v: Vehicle) -> int:
         return MAV_LANDED_STATE_ON_GROUND
     if v.sub_mode == SUB_TAKEOFF:
         return MAV_LANDED_STATE_TAKEOFF
-    if v.sub_mode == SUB_LAND:
+    if v.sub_mode in (SUB_LAND, SUB_RTL):
         return MAV_LANDED_STATE_LANDING
     return MAV_LANDED_STATE_IN_AIR

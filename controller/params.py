@@ -64,3 +64,11 @@ class PidGains:
     integral_limit: float = param(2.0, "m/s^2", lo=0.0)
     tilt_max_deg: float = param(70.0, "deg", lo=0.0, lo_open=True, hi=89.0)
     a_z_min: float = param(1.0, "m/s^2", lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True, slots=True)
+class Failsafe:
+    """[failsafe]: what the vehicle does when its ground station goes silent while armed."""
+
+    gcs_loss_action: str = param("return", choices=("continue", "return", "land"))
+    gcs_loss_timeout_s: float = param(10.0, "s", lo=0.0, lo_open=True)  # PX4's COM_DL_LOSS_T

@@ -13,10 +13,11 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Any
 
-from controller.params import PidGains, Table2
+from controller.params import Failsafe, PidGains, Table2
 from sitl.params import ConfigError, validate
 
 CONTROLLER_CODES = ("hybrid", "pid")
+GCS_LOSS_CODES = ("continue", "return", "land")
 SCENARIO_CODES = ("fixed-point", "takeoff", "spiral")
 SWITCHING_CODES = ("sign", "sat")
 ALIASES = {"attitude_filter_wn": "ATT_WN", "attitude_feedforward": "ATT_FF",
@@ -33,7 +34,7 @@ def parameter_names() -> list[str]:
     """Every parameter, in the order of their indices."""
     names = [_name("QL_", f.name) for f in fields(Table2)]
     names += [_name("PID_", f.name) for f in fields(PidGains)]
-    return [*names, "QL_CTRL", "QL_SCENARIO"]
+    return [*names, "QL_CTRL", "QL_SCENARIO", "FS_GCS_ACTION", "FS_GCS_TIMEOUT"]
 
 
 def _encode(v: Any, field: str) -> float:
@@ -42,13 +43,31 @@ def _encode(v: Any, field: str) -> float:
     return float(v)
 
 
-def values(gains: Table2, pid: PidGains, controller: str, scenario: str) -> dict[str, float]:
+def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
+           failsafe: Failsafe | None = None) -> dict[str, float]:  # fmt: skip
     """Every parameter's value as the wire carries it."""
     out = {_name("QL_", f.name): _encode(getattr(gains, f.name), f.name) for f in fields(gains)}
     out.update({_name("PID_", f.name): float(getattr(pid, f.name)) for f in fields(pid)})
     out["QL_CTRL"] = float(CONTROLLER_CODES.index(controller))
     out["QL_SCENARIO"] = float(SCENARIO_CODES.index(scenario))
+    failsafe = failsafe or Failsafe()
+    out["FS_GCS_ACTION"] = float(GCS_LOSS_CODES.index(failsafe.gcs_loss_action))
+    out["FS_GCS_TIMEOUT"] = failsafe.gcs_loss_timeout_s
     return out
+
+
+def apply_failsafe(name: str, value: float, failsafe: Failsafe) -> Failsafe:
+    """failsafe with FS_GCS_ACTION (0 continue, 1 return, 2 land) or FS_GCS_TIMEOUT [s] set."""
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ConfigError(f"{name} = {value}: must be a finite number")
+    if name == "FS_GCS_ACTION":
+        return replace(failsafe, gcs_loss_action=_code(value, GCS_LOSS_CODES, name))
+    changed = replace(failsafe, gcs_loss_timeout_s=value)
+    try:
+        validate(changed, "failsafe")
+    except ConfigError as e:
+        raise ConfigError(f"{name}: {e}") from None
+    return changed
 
 
 def _code(value: float, codes: tuple[str, ...], name: str) -> str:

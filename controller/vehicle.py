@@ -146,6 +146,9 @@ class VehicleProcess:
         self.setpoint: modes.Setpoint | None = None
         self.setpoint_wall = -math.inf
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
+        self.failsafe = cfg.failsafe
+        self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
+        self.gcs_lost = False
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
@@ -173,6 +176,7 @@ class VehicleProcess:
             self.c, self.last_u = None, (0.0,) * 4
             self.answer(t_us, self.last_u, False)
             return
+        self.check_gcs_link(s)
         if self.v.main_mode == modes.MAIN_OFFBOARD:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
                 self.v = modes.hold(self.v, s, self.t)
@@ -186,6 +190,20 @@ class VehicleProcess:
         self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w)
         self.last_u = tuple(w / self.laws.rotors.omega_max for w in out.w)
         self.answer(t_us, self.last_u, True)
+
+    def check_gcs_link(self, s: tuple[float, ...]) -> None:
+        """Ground station silent for gcs_loss_timeout_s while armed: continue, return or land."""
+        if self.gcs_heartbeat_wall is None or self.gcs_lost or not self.v.armed:
+            return
+        if time.monotonic() - self.gcs_heartbeat_wall <= self.failsafe.gcs_loss_timeout_s:
+            return
+        self.gcs_lost = True
+        action = self.failsafe.gcs_loss_action
+        if action == "return":
+            self.v, _ = modes.return_to_launch(self.v, s, self.t)
+        elif action == "land":
+            self.v, _ = modes.land(self.v, s, self.t)
+        self.statustext(MAV_SEVERITY_CRITICAL, f"ground station lost: {action}")
 
     def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
         if self.hil is None:
@@ -205,7 +223,12 @@ class VehicleProcess:
     def on_gcs(self, msgs: list) -> None:
         for m in msgs:
             name = m.get_type()
-            if name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if name == "HEARTBEAT" and m.get_srcSystem() != self.vlink.mav.srcSystem:
+                self.gcs_heartbeat_wall = time.monotonic()
+                if self.gcs_lost:
+                    self.gcs_lost = False
+                    self.statustext(MAV_SEVERITY_INFO, "ground station back")
+            elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
                 if m.target_system in (0, self.vlink.mav.srcSystem):
                     self.on_param(m)
             elif name == "SET_POSITION_TARGET_LOCAL_NED":
@@ -230,7 +253,8 @@ class VehicleProcess:
     def param_values(self) -> dict[str, float]:
         """Every parameter's current value."""
         kind = "pid" if self.laws.kind == "pid" else "hybrid"
-        return params_mav.values(self.laws.gains, self.laws.pid, kind, self.scenario_name)
+        return params_mav.values(self.laws.gains, self.laws.pid, kind, self.scenario_name,
+                                 self.failsafe)  # fmt: skip
 
     def send_param(self, name: str, values: dict[str, float]) -> None:
         """One PARAM_VALUE: REAL32, the same param_count always, its own index."""
@@ -256,6 +280,15 @@ class VehicleProcess:
                 self.send_param(name, values)
             return
         if name not in values:
+            return
+        if name.startswith("FS_"):
+            try:
+                self.failsafe = params_mav.apply_failsafe(name, float(m.param_value), self.failsafe)
+            except ConfigError as e:
+                self.send_param(name, values)
+                self.statustext(MAV_SEVERITY_WARNING, str(e))
+                return
+            self.send_param(name, self.param_values())
             return
         try:
             gains, pid_gains, ctrl, scen = params_mav.apply(
@@ -377,6 +410,8 @@ class VehicleProcess:
             self.v, why = modes.land(self.v, self.s, self.t)
         elif sub_mode == modes.SUB_MISSION:
             self.v, why = modes.mission(self.v, self.scenario, self.t)
+        elif sub_mode == modes.SUB_RTL:
+            self.v, why = modes.return_to_launch(self.v, self.s, self.t)
         else:
             self.v, why = modes.hold(self.v, self.s, self.t), None
         return self._report(why, f"mode: {self.v.mode_name}")

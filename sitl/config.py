@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from controller.params import PidGains, Table2
+from controller.params import Failsafe, PidGains, Table2
 from controller.references import Trajectory, fixed_point, spiral, takeoff
 from sitl.disturbances import DisturbanceConfig
 from sitl.frames import Home
@@ -162,6 +162,7 @@ class Config:
     spiral: SpiralScenario = field(default_factory=SpiralScenario)
     sitl: SitlConfig = field(default_factory=SitlConfig)
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
+    failsafe: Failsafe = field(default_factory=Failsafe)
     controller_model: Table1 | None = None
 
     @property
@@ -186,6 +187,7 @@ class Config:
 _TABLES = {
     "plant": Table1, "rotor": Rotors, "gains": Table2, "pid": PidGains, "sim": SimConfig,
     "disturbance": DisturbanceConfig, "sitl": SitlConfig, "sensor_noise": SensorNoise,
+    "failsafe": Failsafe,
 }  # fmt: skip
 _SCENARIO_TABLES = {
     "fixed_point": FixedPointScenario, "takeoff": TakeoffScenario, "spiral": SpiralScenario,

@@ -230,3 +230,52 @@ def test_offboard_position_setpoints_are_flown_and_their_loss_holds(stack):
     # Silence: after 0.5 s the vehicle holds (AUTO.LOITER) and says so.
     gcs.next("STATUSTEXT", 10.0, lambda m: "holding" in m.text)
     gcs.next("HEARTBEAT", 5.0, lambda m: m.custom_mode == (4 << 16 | 3 << 24))
+
+
+def test_ground_station_loss_returns_home_and_lands(tmp_path):
+    """[failsafe] gcs_loss_action = "return": heartbeats stop for gcs_loss_timeout_s while armed
+    away from home; the vehicle flies back above home, lands there and disarms."""
+    cfg = tmp_path / "fs.toml"
+    cfg.write_text("[failsafe]\ngcs_loss_timeout_s = 1.0\n")
+    sitl = SitlProcess(tmp_path)
+    gcs = Gcs()
+    ctl = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--config", str(cfg),
+         "--port-base", str(sitl.port), "--gcs", f"127.0.0.1:{gcs.port}"],
+        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
+    )  # fmt: skip
+    try:
+        gcs.next("LOCAL_POSITION_NED")
+
+        def alive() -> None:
+            hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+            gcs.sock.sendto(hb.pack(gcs.mav), gcs.vehicle)
+
+        alive()
+        assert gcs.command(400, 1.0).result == 0
+        assert gcs.command(22).result == 0
+        gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.3)
+        target = (3.0, 4.0, -2.5)
+        sp = mavlink2.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0xDF8, *target, 0, 0, 0, 0, 0, 0, 0.0, 0.0)  # fmt: skip
+        gcs.sock.sendto(sp.pack(gcs.mav), gcs.vehicle)
+        assert gcs.command(176, 1.0, 6.0, 0.0).result == 0
+        away = False
+        deadline = time.monotonic() + 30.0
+        while not away and time.monotonic() < deadline:
+            alive()
+            gcs.sock.sendto(sp.pack(gcs.mav), gcs.vehicle)
+            m = gcs.next("LOCAL_POSITION_NED", 1.0)
+            away = abs(m.x - 3.0) < 0.3 and abs(m.y - 4.0) < 0.3
+        assert away
+        # Silence.
+        text = gcs.next("STATUSTEXT", 20.0, lambda m: "ground station lost" in m.text)
+        assert "return" in text.text
+        gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed, disarmed
+        home = gcs.next("LOCAL_POSITION_NED")
+        assert abs(home.x) < 0.3 and abs(home.y) < 0.3 and abs(home.z) < 0.05
+    finally:
+        ctl.terminate()
+        ctl.wait(5.0)
+        sitl.close()
+        gcs.sock.close()

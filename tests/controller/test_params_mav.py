@@ -45,3 +45,16 @@ def test_a_gain_change_in_hover_moves_the_commands_only_a_little():
         changed = make_laws(kind, cfg.plant, gains, pid, cfg.rotor)
         after, _ = control_step(changed, s, ref, c, 0.004)
         assert max(abs(a - b) for a, b in zip(after.w, before.w, strict=True)) < 5.0  # rad/s
+
+
+def test_failsafe_parameters():
+    from controller.params import Failsafe
+    from controller.params_mav import apply_failsafe
+
+    v = values(Table2(), PidGains(), "hybrid", "spiral", Failsafe())
+    assert (v["FS_GCS_ACTION"], v["FS_GCS_TIMEOUT"]) == (1.0, 10.0)  # return, PX4's 10 s
+    assert apply_failsafe("FS_GCS_ACTION", 2.0, Failsafe()).gcs_loss_action == "land"
+    with pytest.raises(ConfigError, match=r"0\.\.2"):
+        apply_failsafe("FS_GCS_ACTION", 3.0, Failsafe())
+    with pytest.raises(ConfigError, match=r"failsafe\.gcs_loss_timeout_s"):
+        apply_failsafe("FS_GCS_TIMEOUT", 0.0, Failsafe())
