@@ -111,6 +111,26 @@ def offboard(v: Vehicle, s: tuple[float, ...]) -> tuple[Vehicle, str | None]:
                       target=None), None  # fmt: skip
 
 
+def clamp_to_fence(p: tuple[float, float, float], radius: float, alt: float
+                   ) -> tuple[float, float, float]:  # fmt: skip
+    """p moved into the geofence (radius [m] around home horizontally, alt [m] above it; 0 =
+    no limit), along the horizontal direction from home."""
+    x, y, z = p
+    if radius > 0.0:
+        r = hypot(x, y)
+        if r > radius:
+            x, y = x * radius / r, y * radius / r
+    if alt > 0.0:
+        z = min(z, alt)
+    return (x, y, z)
+
+
+def outside_fence(s: tuple[float, ...], radius: float, alt: float, margin: float = 0.5) -> bool:
+    """The vehicle is beyond the geofence by more than margin [m]."""
+    return (radius > 0.0 and hypot(s[0], s[1]) > radius + margin) or (
+        alt > 0.0 and s[2] > alt + margin)  # fmt: skip
+
+
 def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
     """One control period of OFFBOARD: the reference takes the setpoint's given parts; a
     position not given advances with the given velocity (so velocity control does not fight a

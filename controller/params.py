@@ -72,3 +72,7 @@ class Failsafe:
 
     gcs_loss_action: str = param("return", choices=("continue", "return", "land"))
     gcs_loss_timeout_s: float = param(10.0, "s", lo=0.0, lo_open=True)  # PX4's COM_DL_LOSS_T
+    # Geofence around home, 0 = off (PX4's GF_MAX_HOR_DIST, GF_MAX_VER_DIST): setpoints are
+    # clamped into it and a breach returns the vehicle home.
+    fence_radius_m: float = param(0.0, "m", lo=0.0)
+    fence_alt_m: float = param(0.0, "m", lo=0.0)

@@ -34,7 +34,8 @@ def parameter_names() -> list[str]:
     """Every parameter, in the order of their indices."""
     names = [_name("QL_", f.name) for f in fields(Table2)]
     names += [_name("PID_", f.name) for f in fields(PidGains)]
-    return [*names, "QL_CTRL", "QL_SCENARIO", "FS_GCS_ACTION", "FS_GCS_TIMEOUT"]
+    return [*names, "QL_CTRL", "QL_SCENARIO", "FS_GCS_ACTION", "FS_GCS_TIMEOUT", "FS_FENCE_RADIUS",
+            "FS_FENCE_ALT"]  # fmt: skip
 
 
 def _encode(v: Any, field: str) -> float:
@@ -53,6 +54,8 @@ def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
     failsafe = failsafe or Failsafe()
     out["FS_GCS_ACTION"] = float(GCS_LOSS_CODES.index(failsafe.gcs_loss_action))
     out["FS_GCS_TIMEOUT"] = failsafe.gcs_loss_timeout_s
+    out["FS_FENCE_RADIUS"] = failsafe.fence_radius_m
+    out["FS_FENCE_ALT"] = failsafe.fence_alt_m
     return out
 
 
@@ -62,7 +65,9 @@ def apply_failsafe(name: str, value: float, failsafe: Failsafe) -> Failsafe:
         raise ConfigError(f"{name} = {value}: must be a finite number")
     if name == "FS_GCS_ACTION":
         return replace(failsafe, gcs_loss_action=_code(value, GCS_LOSS_CODES, name))
-    changed = replace(failsafe, gcs_loss_timeout_s=value)
+    key = {"FS_GCS_TIMEOUT": "gcs_loss_timeout_s", "FS_FENCE_RADIUS": "fence_radius_m",
+           "FS_FENCE_ALT": "fence_alt_m"}[name]  # fmt: skip
+    changed = replace(failsafe, **{key: value})
     try:
         validate(changed, "failsafe")
     except ConfigError as e:

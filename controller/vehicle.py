@@ -177,12 +177,20 @@ class VehicleProcess:
             self.answer(t_us, self.last_u, False)
             return
         self.check_gcs_link(s)
+        self.check_fence(s)
         if self.v.main_mode == modes.MAIN_OFFBOARD:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
                 self.v = modes.hold(self.v, s, self.t)
                 self.statustext(MAV_SEVERITY_WARNING, "offboard setpoints stopped: holding")
             else:
                 self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6)
+                if self.v.offboard_ref is not None:  # setpoints are clamped into the fence
+                    p, vel, acc, psi = self.v.offboard_ref
+                    fs = self.failsafe
+                    clamped = modes.clamp_to_fence(p, fs.fence_radius_m, fs.fence_alt_m)
+                    if clamped != tuple(p):
+                        vel = acc = (0.0, 0.0, 0.0)
+                    self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi))
         ref = modes.reference(self.v, s, self.t)
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
@@ -190,6 +198,15 @@ class VehicleProcess:
         self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w)
         self.last_u = tuple(w / self.laws.rotors.omega_max for w in out.w)
         self.answer(t_us, self.last_u, True)
+
+    def check_fence(self, s: tuple[float, ...]) -> None:
+        """A geofence breach (armed, not already going home): return to launch."""
+        fs = self.failsafe
+        if not self.v.armed or self.v.sub_mode in (modes.SUB_RTL, modes.SUB_LAND):
+            return
+        if modes.outside_fence(s, fs.fence_radius_m, fs.fence_alt_m):
+            self.v, _ = modes.return_to_launch(self.v, s, self.t)
+            self.statustext(MAV_SEVERITY_CRITICAL, "geofence breach: return")
 
     def check_gcs_link(self, s: tuple[float, ...]) -> None:
         """Ground station silent for gcs_loss_timeout_s while armed: continue, return or land."""
@@ -356,6 +373,8 @@ class VehicleProcess:
             if self.s is None:
                 return MAV_RESULT_DENIED
             alt = DEFAULT_TAKEOFF_M if not _finite(p7) else p7 - self.home.alt_m
+            if self.failsafe.fence_alt_m > 0.0:
+                alt = min(alt, self.failsafe.fence_alt_m)
             self.v, why = modes.takeoff(self.v, self.s, self.t, alt)
             return self._report(why, f"takeoff to {alt:.1f} m")
         if c == MAV_CMD_NAV_LAND:

@@ -279,3 +279,31 @@ def test_ground_station_loss_returns_home_and_lands(tmp_path):
         ctl.wait(5.0)
         sitl.close()
         gcs.sock.close()
+
+
+def test_a_geofence_breach_returns_home(tmp_path):
+    """[failsafe] fence_radius_m = 5: the paper's fixed point (15, 8, 5) lies outside; the
+    vehicle flies the mission until it crosses the fence, then returns, lands and disarms."""
+    cfg = tmp_path / "fence.toml"
+    cfg.write_text("[failsafe]\nfence_radius_m = 5.0\n")
+    sitl = SitlProcess(tmp_path)
+    gcs = Gcs()
+    ctl = subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--config", str(cfg),
+         "--port-base", str(sitl.port), "--gcs", f"127.0.0.1:{gcs.port}", "--scenario",
+         "fixed-point", "--controller", "hybrid-bl"],
+        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
+    )  # fmt: skip
+    try:
+        gcs.next("LOCAL_POSITION_NED")
+        assert gcs.command(400, 1.0).result == 0
+        assert gcs.command(300).result == 0  # MISSION_START: the fixed point
+        gcs.next("STATUSTEXT", 30.0, lambda m: "geofence breach" in m.text)
+        gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed, disarmed
+        home = gcs.next("LOCAL_POSITION_NED")
+        assert math.hypot(home.x, home.y) < 0.3 and abs(home.z) < 0.05
+    finally:
+        ctl.terminate()
+        ctl.wait(5.0)
+        sitl.close()
+        gcs.sock.close()

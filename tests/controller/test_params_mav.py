@@ -58,3 +58,12 @@ def test_failsafe_parameters():
         apply_failsafe("FS_GCS_ACTION", 3.0, Failsafe())
     with pytest.raises(ConfigError, match=r"failsafe\.gcs_loss_timeout_s"):
         apply_failsafe("FS_GCS_TIMEOUT", 0.0, Failsafe())
+
+
+def test_setpoints_are_clamped_into_the_geofence():
+    from controller.modes import clamp_to_fence, outside_fence
+
+    assert clamp_to_fence((6.0, 8.0, 12.0), 5.0, 10.0) == pytest.approx((3.0, 4.0, 10.0))
+    assert clamp_to_fence((6.0, 8.0, 12.0), 0.0, 0.0) == (6.0, 8.0, 12.0)  # 0: no fence
+    assert outside_fence((3.0, 5.0, 1.0), 5.0, 0.0)  # 5.83 m: beyond 5 m + 0.5 m margin
+    assert not outside_fence((3.0, 4.2, 1.0), 5.0, 0.0)  # 5.16 m: within the margin
