@@ -49,16 +49,21 @@ class Gcs:
         return self.next("COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
 
 
+def start_vehicle(tmp_path, port: int, gcs: Gcs, *args: str) -> subprocess.Popen:
+    """`quadlink controller --vehicle` against the simulator at `port`, telemetry to `gcs`."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base", str(port),
+         "--gcs", f"127.0.0.1:{gcs.port}", *args],
+        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
+    )  # fmt: skip
+
+
 @pytest.fixture
 def stack(tmp_path):
     sitl = SitlProcess(tmp_path)
     gcs = Gcs()
-    ctl = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base",
-         str(sitl.port), "--gcs", f"127.0.0.1:{gcs.port}", "--scenario", "fixed-point",
-         "--controller", "hybrid-bl"],
-        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
-    )  # fmt: skip
+    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--scenario", "fixed-point", "--controller",
+                        "hybrid-bl")  # fmt: skip
     yield gcs
     ctl.terminate()
     try:
@@ -160,11 +165,7 @@ def test_simulator_loss_is_reported_and_the_vehicle_reconnects(tmp_path):
         port = s.getsockname()[1]
     sitl = SitlProcess(tmp_path, "", ("--port-base", str(port)))
     gcs = Gcs()
-    ctl = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base", str(port),
-         "--gcs", f"127.0.0.1:{gcs.port}"],
-        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
-    )  # fmt: skip
+    ctl = start_vehicle(tmp_path, port, gcs)
     try:
         gcs.next("LOCAL_POSITION_NED")
         sitl.close()
@@ -239,11 +240,7 @@ def test_ground_station_loss_returns_home_and_lands(tmp_path):
     cfg.write_text("[failsafe]\ngcs_loss_timeout_s = 1.0\n")
     sitl = SitlProcess(tmp_path)
     gcs = Gcs()
-    ctl = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--config", str(cfg),
-         "--port-base", str(sitl.port), "--gcs", f"127.0.0.1:{gcs.port}"],
-        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
-    )  # fmt: skip
+    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--config", str(cfg))
     try:
         gcs.next("LOCAL_POSITION_NED")
 
@@ -288,12 +285,8 @@ def test_a_geofence_breach_returns_home(tmp_path):
     cfg.write_text("[failsafe]\nfence_radius_m = 5.0\n")
     sitl = SitlProcess(tmp_path)
     gcs = Gcs()
-    ctl = subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--config", str(cfg),
-         "--port-base", str(sitl.port), "--gcs", f"127.0.0.1:{gcs.port}", "--scenario",
-         "fixed-point", "--controller", "hybrid-bl"],
-        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
-    )  # fmt: skip
+    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--config", str(cfg), "--scenario",
+                        "fixed-point", "--controller", "hybrid-bl")  # fmt: skip
     try:
         gcs.next("LOCAL_POSITION_NED")
         assert gcs.command(400, 1.0).result == 0
