@@ -1,18 +1,24 @@
 """The vehicle's flight modes and what each flies: the pure core of the controller process.
 
 Modes use PX4's encoding (DESIGN.md, ground stations): custom_mode = main << 16 | sub << 24, with
-main 4 (AUTO) and sub 2 TAKEOFF, 3 LOITER (hold), 4 MISSION, 6 LAND. In AUTO.MISSION the vehicle
-flies the configured scenario (the paper's fixed point, take-off staircase or spiral) from the
-moment the mode is entered, so a ground station starts a paper scenario with DO_SET_MODE
-(4, 4) or MISSION_START. Times are sim time [s]; positions in the paper's frame [m].
+main 4 (AUTO) and sub 2 TAKEOFF, 3 LOITER (hold), 4 MISSION, 5 RTL, 6 LAND, and main 6
+(OFFBOARD). AUTO.MISSION flies the uploaded mission (controller.mission); with none uploaded it
+flies the scenario QL_SCENARIO names (the paper's fixed point, take-off staircase or spiral), so
+a ground station starts a paper scenario with DO_SET_MODE (4, 4) or MISSION_START, with or
+without a mission (a mission can also hold QL_SCENARIO items). Leaving AUTO.MISSION pauses the
+mission; entering it again resumes the current item. Times are sim time [s]; positions in the
+paper's frame [m].
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from math import hypot, isfinite
 from typing import NamedTuple
 
+from controller import mission as ms
 from controller.references import Ref, Trajectory, fixed_point, waypoints
+from sitl.frames import Home
 
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
 SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
@@ -25,7 +31,6 @@ MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4
 TAKEOFF_SPEED = 1.0  # m/s, peak climb of the take-off segment
 LAND_SPEED = 0.7  # m/s, peak descent
 ARRIVED_M = 0.1  # a segment is done when the vehicle is this close to its end and slow
-LANDED_Z = 0.05  # m: on the ground
 
 
 class Vehicle(NamedTuple):
@@ -39,6 +44,7 @@ class Vehicle(NamedTuple):
     landed: bool = True
     main_mode: int = MAIN_AUTO  # MAIN_OFFBOARD: tracking the ground station's setpoints
     offboard_ref: tuple[tuple[float, ...], ...] | None = None  # (p, v, a, psi) in paper frame
+    run: ms.Run | None = None  # the mission's progress (kept while paused)
 
     @property
     def custom_mode(self) -> int:
@@ -61,6 +67,8 @@ def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
         p, vel, acc, psi = v.offboard_ref
         return Ref(*((p[i], vel[i], acc[i], 0.0, 0.0) for i in range(3)),
                    (psi[0], 0.0, 0.0))  # type: ignore[call-arg]  # fmt: skip
+    if v.sub_mode == SUB_MISSION and v.run is not None:
+        return ms.reference(v.run, t)
     if v.trajectory is None:
         return fixed_point(s[0], s[1], s[2], s[5]).r(0.0)
     return v.trajectory.r(t - v.t_start)
@@ -131,6 +139,18 @@ def outside_fence(s: tuple[float, ...], radius: float, alt: float, margin: float
         alt > 0.0 and s[2] > alt + margin)  # fmt: skip
 
 
+def reposition(v: Vehicle, s: tuple[float, ...], t: float,
+               target: tuple[float, float, float, float], speed: float
+               ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Fly to `target` (x, y, z, psi) at `speed` [m/s], then hold there (AUTO.LOITER)."""
+    if not v.armed or v.landed:
+        return v, "reposition refused: not flying"
+    r = reference(v, s, t)
+    traj = waypoints([(r.x[0], r.y[0], r.z[0], r.psi[0]), target], speed=speed)
+    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, trajectory=traj, t_start=t,
+                      target=target, offboard_ref=None), None  # fmt: skip
+
+
 def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
     """One control period of OFFBOARD: the reference takes the setpoint's given parts; a
     position not given advances with the given velocity (so velocity control does not fight a
@@ -179,28 +199,57 @@ def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicl
                       target=(0.0, 0.0, -0.5, s[5]), offboard_ref=None), None  # fmt: skip
 
 
-def mission(v: Vehicle, scenario: Trajectory, t: float) -> tuple[Vehicle, str | None]:
-    """Fly the configured paper scenario from now."""
+def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ...], t: float,
+            scenario: Callable[[int], tuple[Trajectory, float]], default_scenario: int,
+            first: int | None = None) -> tuple[Vehicle, list[ms.Event], str | None]:  # fmt: skip
+    """Enter AUTO.MISSION: resume the paused mission, or start `items` at `first` (the
+    scenario `default_scenario` when no mission is uploaded). Returns the vehicle, the mission
+    events and the reason for a refusal."""
     if not v.armed:
-        return v, "mission refused: disarmed"
-    return v._replace(sub_mode=SUB_MISSION, trajectory=scenario, t_start=t, target=None), None
+        return v, [], "mission refused: disarmed"
+    r = reference(v, s, t)  # start where the laws' reference is: no step in it
+    here = (r.x[0], r.y[0], r.z[0], r.psi[0])
+    if not items:
+        stand_in = [ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=float(default_scenario))]
+        run, events = ms.start(stand_in, home, here, t, 0, scenario, reports=False)
+    elif first is None and v.run is not None and v.run.items == tuple(items):
+        run, events = ms.resume(v.run, here, t)
+    else:
+        if first is not None and not 0 <= first < len(items):
+            return v, [], f"mission refused: no item {first}"
+        run, events = ms.start(items, home, here, t, first or 0, scenario)
+    v = v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_MISSION, trajectory=None, t_start=t,
+                   target=None, offboard_ref=None, run=run)  # fmt: skip
+    return v, events, None
 
 
-def update(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
-    """What happens by itself: a finished take-off holds, a finished landing disarms.
-    Returns the vehicle and a message for the pilot when something changed."""
-    on_ground = s[2] <= LANDED_Z and abs(s[8]) < 0.1
-    v = v._replace(
-        landed=on_ground and (not v.armed or v.sub_mode in (SUB_LAND, SUB_RTL, SUB_LOITER))
-    )
+def update(v: Vehicle, s: tuple[float, ...], t: float
+           ) -> tuple[Vehicle, str | None, list[ms.Event]]:  # fmt: skip
+    """What happens by itself: a finished take-off holds, a finished landing disarms, a mission
+    moves on. Returns the vehicle, a message for the pilot when something changed, and the
+    mission's events."""
+    on_ground = ms.on_ground(s)
+    flying_mission = v.sub_mode == SUB_MISSION and v.run is not None
+    v = v._replace(landed=on_ground and (
+        not v.armed or v.sub_mode in (SUB_LAND, SUB_RTL, SUB_LOITER)
+        or (flying_mission and ms.landing(v.run))))  # type: ignore[arg-type]  # fmt: skip
+    if flying_mission and v.armed:
+        run, events = ms.step(v.run, s, t)  # type: ignore[arg-type]
+        v = v._replace(run=run)
+        if any(e.kind == "landed" for e in events):
+            v = v._replace(armed=False, sub_mode=SUB_LOITER, landed=True, target=None)
+            return v, "mission complete: landed, disarmed", events
+        if any(e.kind == "done" for e in events):
+            return v, "mission complete", events
+        return v, None, events
     if v.sub_mode == SUB_TAKEOFF and v.target is not None:
         x, y, z, _ = v.target
         if hypot(s[0] - x, s[1] - y, s[2] - z) < ARRIVED_M and abs(s[8]) < 0.2:
-            return hold(v, s, t), "takeoff complete: holding"
+            return hold(v, s, t), "takeoff complete: holding", []
     if v.sub_mode in (SUB_LAND, SUB_RTL) and v.armed and on_ground and t - v.t_start > 1.0:
         return v._replace(armed=False, trajectory=None, sub_mode=SUB_LOITER,
-                          landed=True), "landed: disarmed"  # fmt: skip
-    return v, None
+                          landed=True), "landed: disarmed", []  # fmt: skip
+    return v, None, []
 
 
 def landed_state(v: Vehicle) -> int:
@@ -211,4 +260,23 @@ def landed_state(v: Vehicle) -> int:
         return MAV_LANDED_STATE_TAKEOFF
     if v.sub_mode in (SUB_LAND, SUB_RTL):
         return MAV_LANDED_STATE_LANDING
+    if v.sub_mode == SUB_MISSION and v.run is not None and v.run.phase != "done":
+        if ms.landing(v.run):
+            return MAV_LANDED_STATE_LANDING
+        if v.run.items[v.run.current].command == ms.NAV_TAKEOFF:
+            return MAV_LANDED_STATE_TAKEOFF
     return MAV_LANDED_STATE_IN_AIR
+
+
+def mission_state(v: Vehicle, count: int) -> tuple[int, int, int]:
+    """MISSION_CURRENT's (seq, mission_state, mission_mode) for a mission of `count` items."""
+    run = v.run if v.run is not None and v.run.reports else None
+    in_mission = v.sub_mode == SUB_MISSION and v.main_mode == MAIN_AUTO
+    mode = 1 if in_mission else 2  # MISSION_MODE: in mission mode, suspended
+    if count == 0:
+        return 0, 1, mode  # MISSION_STATE_NO_MISSION
+    if run is None:
+        return 0, 2, mode  # NOT_STARTED
+    if run.phase == "done":
+        return run.current, 5, mode  # COMPLETE
+    return run.current, 3 if in_mission else 4, mode  # ACTIVE, PAUSED

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from math import cos, floor, hypot, sin
+from math import cos, floor, hypot, inf, sin
 from typing import NamedTuple
 
 Axis = tuple[float, float, float, float, float]
@@ -32,17 +32,18 @@ def hold(value: float) -> Axis:
 
 @dataclass(frozen=True)
 class Trajectory:
-    """r(t) and the times at which r steps."""
+    """r(t), the times at which r steps, and the time from which r stays constant."""
 
     name: str
     r: Callable[[float], Ref]
     jumps: tuple[float, ...] = (0.0,)
+    end: float = inf
 
 
 def fixed_point(x: float, y: float, z: float, psi: float) -> Trajectory:
     """Paper, fixed-point flight: (x1d, y1d, z1d, psi1d) held from t = 0."""
     ref = Ref(hold(x), hold(y), hold(z), (psi, 0.0, 0.0))
-    return Trajectory("fixed-point", lambda t: ref)
+    return Trajectory("fixed-point", lambda t: ref, end=0.0)
 
 
 def takeoff(h: float, T: float, steps: int) -> Trajectory:
@@ -57,7 +58,7 @@ def takeoff(h: float, T: float, steps: int) -> Trajectory:
         k = min(max(floor(t / T), 0), steps)
         return Ref(zero, zero, hold(h * k), (0.0, 0.0, 0.0))
 
-    return Trajectory("takeoff", r, tuple(k * T for k in range(steps + 1)))
+    return Trajectory("takeoff", r, tuple(k * T for k in range(steps + 1)), steps * T)
 
 
 def spiral(a: float, b: float, omega: float, climb: float, psi: float) -> Trajectory:
@@ -109,28 +110,30 @@ def septic(u: float) -> list[float]:
 
 def waypoints(
     points: Sequence[tuple[float, float, float, float]],
-    speed: float,
+    speed: float | Sequence[float],
     hold_s: float = 0.0,
     start: tuple[float, float, float, float] | None = None,
 ) -> Trajectory:
     """Straight segments between (x, y, z, psi) waypoints, each a rest-to-rest septic whose peak
-    speed is `speed` [m/s] (at least 1 s long), with a hold of hold_s [s] at every waypoint.
+    speed is `speed` [m/s] (one for all, or one per segment; at least 1 s long), with a hold of
+    hold_s [s] at every waypoint.
 
     psi moves along each segment with the same septic profile; the yaw change is wrapped to
     (-pi, pi] so the vehicle turns the short way.
     """
     from math import atan2
 
-    if speed <= 0.0:
-        raise ValueError(f"waypoint speed = {speed} m/s: must be > 0")
     if not points:
         raise ValueError("waypoints: need at least one point")
     pts = [start, *points] if start else list(points)
+    speeds = [speed] * (len(pts) - 1) if isinstance(speed, int | float) else list(speed)
+    if len(speeds) != len(pts) - 1 or not all(v > 0.0 for v in speeds):
+        raise ValueError(f"waypoint speeds {speeds} m/s: one > 0 per segment")
     segments = []  # (t0, T, p0, delta)
     t0, p0 = 0.0, pts[0]
-    for p1 in pts[1:]:
+    for p1, v in zip(pts[1:], speeds, strict=True):
         D = hypot(p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2])
-        T = max(1.0, SEPTIC_PEAK_SPEED * D / speed)
+        T = max(1.0, SEPTIC_PEAK_SPEED * D / v)
         dpsi = atan2(sin(p1[3] - p0[3]), cos(p1[3] - p0[3]))
         delta = (p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2], dpsi)
         segments.append((t0, T, p0, delta))
@@ -150,4 +153,4 @@ def waypoints(
                 return Ref(hold(p[0]), hold(p[1]), hold(p[2]), (p[3], 0.0, 0.0))
         return Ref(hold(last[0]), hold(last[1]), hold(last[2]), (last[3], 0.0, 0.0))
 
-    return Trajectory("waypoints", r)
+    return Trajectory("waypoints", r, end=max(0.0, t0 - hold_s))

@@ -6,15 +6,18 @@ MAV_TYPE_QUADROTOR / MAV_AUTOPILOT_GENERIC with PX4's mode encoding. It sends to
 address (the bridge at 127.0.0.1:14590 + instance by default) and answers every sender at the
 address its packets come from. Telemetry runs on wall time, so ground stations see the vehicle
 whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE 20 Hz,
-LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, EXTENDED_SYS_STATE 1 Hz, HOME_POSITION
-0.5 Hz, and while armed DEBUG_FLOAT_ARRAY "QL_LAWS" 10 Hz (the laws' internals, DEBUG_FIELDS);
-MAV_CMD_SET_MESSAGE_INTERVAL changes them (-1 stops, 0 restores).
+LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, EXTENDED_SYS_STATE and MISSION_CURRENT 1 Hz
+(MISSION_CURRENT also at every change), HOME_POSITION 0.5 Hz, and while armed DEBUG_FLOAT_ARRAY
+"QL_LAWS" 10 Hz (the laws' internals, DEBUG_FIELDS); MAV_CMD_SET_MESSAGE_INTERVAL changes them
+(-1 stops, 0 restores), MAV_CMD_GET_MESSAGE_INTERVAL reads them.
 Commands (COMMAND_LONG and COMMAND_INT), answered with COMMAND_ACK to the sender within the same
 loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NAV_TAKEOFF
-(param7 AMSL, NaN: 2.5 m above home), NAV_LAND, DO_SET_MODE (AUTO: TAKEOFF, LOITER, MISSION,
-LAND), MISSION_START (the configured scenario), REQUEST_MESSAGE (AUTOPILOT_VERSION,
-HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL; anything else MAV_RESULT_UNSUPPORTED.
-Unused parameters arrive as NaN and are never converted without a finiteness check.
+(param7 AMSL, NaN: 2.5 m above home), NAV_LAND, NAV_RETURN_TO_LAUNCH, DO_SET_MODE (AUTO:
+TAKEOFF, LOITER, MISSION, RTL, LAND; OFFBOARD), MISSION_START (param1 the first item),
+DO_SET_MISSION_CURRENT, DO_REPOSITION (fly there and hold), REQUEST_MESSAGE (AUTOPILOT_VERSION,
+HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL; anything else
+MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and are never converted without a
+finiteness check. Missions: controller.mission_link (protocol) and controller.mission (flying).
 """
 
 from __future__ import annotations
@@ -30,9 +33,11 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge import mavlink_codec as codec
+from controller import mission as ms
 from controller import modes, params_mav
 from controller.flight import Laws, control_init, control_step, make_laws
 from controller.hil import GroundTruth, HilLink, SensorEstimate
+from controller.mission_link import MissionProtocol
 from controller.references import Trajectory
 from sitl.config import Config
 from sitl.frames import (
@@ -53,10 +58,12 @@ MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED = 1, 128
 MAV_MODE_FLAG_AUTO_ENABLED, MAV_MODE_FLAG_GUIDED_ENABLED, MAV_MODE_FLAG_STABILIZE = 4, 8, 16
 MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 0, 2, 3, 4
-MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_SET_MODE = 21, 22, 176
+MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 20, 21, 22
+MAV_CMD_DO_SET_MODE, MAV_CMD_DO_REPOSITION, MAV_CMD_DO_SET_MISSION_CURRENT = 176, 192, 224
 MAV_CMD_MISSION_START, MAV_CMD_COMPONENT_ARM_DISARM = 300, 400
-MAV_CMD_GET_HOME_POSITION, MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 410, 511, 512
-MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION = 148, 242
+MAV_CMD_GET_HOME_POSITION, MAV_CMD_GET_MESSAGE_INTERVAL = 410, 510
+MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 511, 512
+MSG_MISSION_CURRENT, MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION = 42, 148, 242
 MAV_PARAM_TYPE_REAL32 = 9
 MAV_FRAME_LOCAL_NED = 1
 SETPOINT_TIMEOUT_S = 0.5  # offboard without a fresh setpoint for this long holds
@@ -64,14 +71,15 @@ FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 2, 4, 6
 DEFAULT_TAKEOFF_M = 2.5  # PX4's MIS_TAKEOFF_ALT
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
-# MAV_PROTOCOL_CAPABILITY: PARAM_FLOAT 2, COMMAND_INT 8, SET_POSITION_TARGET_LOCAL_NED 128,
-# MAVLINK2 8192. Only what is served is claimed (not MISSION_INT yet: no mission protocol).
-CAPABILITIES = 2 | 8 | 128 | 8192
+# MAV_PROTOCOL_CAPABILITY: PARAM_FLOAT 2, MISSION_INT 4, COMMAND_INT 8,
+# SET_POSITION_TARGET_LOCAL_NED 128, MAVLINK2 8192. Only what is served is claimed (no fence or
+# rally lists: the geofence is parameters).
+CAPABILITIES = 2 | 4 | 8 | 128 | 8192
 
 STREAMS = {  # message id: (name, default interval [s])
     0: ("HEARTBEAT", 1.0), 1: ("SYS_STATUS", 1.0), 30: ("ATTITUDE", 0.05),
     32: ("LOCAL_POSITION_NED", 0.1), 33: ("GLOBAL_POSITION_INT", 0.1),
-    245: ("EXTENDED_SYS_STATE", 1.0), 242: ("HOME_POSITION", 2.0),
+    245: ("EXTENDED_SYS_STATE", 1.0), 242: ("HOME_POSITION", 2.0), 42: ("MISSION_CURRENT", 1.0),
     350: ("DEBUG_FLOAT_ARRAY", 0.1),
 }  # fmt: skip
 # DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
@@ -149,6 +157,9 @@ class VehicleProcess:
         self.failsafe = cfg.failsafe
         self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
         self.gcs_lost = False
+        self.mission = MissionProtocol(vlink.mav.srcSystem, vlink.send, self.statustext,
+                                       self.check_mission, self.mission_busy,
+                                       self.set_mission_current)  # fmt: skip
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
@@ -169,7 +180,8 @@ class VehicleProcess:
             return
         t_us, self.sensor_t = self.sensor_t, None
         self.s, self.t = s, t_us * 1e-6
-        self.v, text = modes.update(self.v, s, self.t)
+        self.v, text, events = modes.update(self.v, s, self.t)
+        self.on_mission_events(events)
         if text:
             self.statustext(MAV_SEVERITY_INFO, text)
         if not self.v.armed:
@@ -251,6 +263,8 @@ class VehicleProcess:
             elif name == "SET_POSITION_TARGET_LOCAL_NED":
                 if m.target_system in (0, self.vlink.mav.srcSystem):
                     self.on_setpoint(m)
+            elif name.startswith("MISSION_"):
+                self.mission.on_message(m)
             elif name == "FILE_TRANSFER_PROTOCOL":
                 self.ftp_nak(m)
             elif name in ("COMMAND_LONG", "COMMAND_INT"):
@@ -382,9 +396,20 @@ class VehicleProcess:
                 return MAV_RESULT_DENIED
             self.v, why = modes.land(self.v, self.s, self.t)
             return self._report(why, "landing")
+        if c == MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            if self.s is None:
+                return MAV_RESULT_DENIED
+            self.v, why = modes.return_to_launch(self.v, self.s, self.t)
+            return self._report(why, "mode: return")
         if c == MAV_CMD_MISSION_START:
-            self.v, why = modes.mission(self.v, self.scenario, self.t)
-            return self._report(why, f"mission: {self.scenario.name}")
+            return self.start_mission(int(p1) if _finite(p1) and p1 >= 0 else 0)
+        if c == MAV_CMD_DO_SET_MISSION_CURRENT:
+            if not _finite(p1) or not self.set_mission_current(int(p1)):
+                self.statustext(MAV_SEVERITY_WARNING, f"mission: no item {p1}")
+                return MAV_RESULT_DENIED
+            return MAV_RESULT_ACCEPTED
+        if c == MAV_CMD_DO_REPOSITION:
+            return self.reposition(m)
         if c == MAV_CMD_DO_SET_MODE:
             return self.set_mode(p1, p2, p3)
         if c == MAV_CMD_REQUEST_MESSAGE:
@@ -397,6 +422,15 @@ class VehicleProcess:
             return MAV_RESULT_UNSUPPORTED
         if c == MAV_CMD_GET_HOME_POSITION:
             self.after_ack.append(lambda: self.send_stream(MSG_HOME_POSITION))
+            return MAV_RESULT_ACCEPTED
+        if c == MAV_CMD_GET_MESSAGE_INTERVAL:
+            if not _finite(p1):
+                return MAV_RESULT_DENIED
+            mid = int(p1)
+            iv = self.intervals.get(mid, 0.0)  # 0: not available
+            us = -1 if iv < 0 else round(iv * 1e6)
+            self.after_ack.append(lambda: self.vlink.send(
+                mavlink2.MAVLink_message_interval_message(mid, us)))  # fmt: skip
             return MAV_RESULT_ACCEPTED
         if c == MAV_CMD_SET_MESSAGE_INTERVAL:
             if not _finite(p1, p2) or int(p1) not in STREAMS:
@@ -428,12 +462,95 @@ class VehicleProcess:
         elif sub_mode == modes.SUB_LAND:
             self.v, why = modes.land(self.v, self.s, self.t)
         elif sub_mode == modes.SUB_MISSION:
-            self.v, why = modes.mission(self.v, self.scenario, self.t)
+            return self.start_mission(None)
         elif sub_mode == modes.SUB_RTL:
             self.v, why = modes.return_to_launch(self.v, self.s, self.t)
         else:
             self.v, why = modes.hold(self.v, self.s, self.t), None
         return self._report(why, f"mode: {self.v.mode_name}")
+
+    def reposition(self, m) -> int:
+        """DO_REPOSITION: fly to the position (NaN or 0 lat/lon: stay; NaN altitude: keep)
+        at param1 m/s (default the cruise speed), clamped into the geofence, and hold there."""
+        if self.s is None:
+            return MAV_RESULT_DENIED
+        s = self.s
+        speed = m.param1 if _finite(m.param1) and m.param1 > 0.0 else ms.CRUISE_SPEED
+        if m.get_type() == "COMMAND_INT":
+            frame, lat, lon, z = m.frame, m.x, m.y, float(m.z)
+        else:  # COMMAND_LONG: degrees, altitude AMSL (as PX4 reads it)
+            frame, z = ms.FRAME_GLOBAL, m.param7
+            lat = round(m.param5 * 1e7) if _finite(m.param5) else 0
+            lon = round(m.param6 * 1e7) if _finite(m.param6) else 0
+        if frame not in ms.GLOBAL_FRAMES:
+            self.statustext(MAV_SEVERITY_WARNING, f"reposition frame {frame} refused")
+            return MAV_RESULT_DENIED
+        x, y, alt = s[0], s[1], s[2]
+        if lat != 0 or lon != 0:
+            x, y, alt = ms.global_to_local(frame, lat, lon, z if _finite(z) else 0.0, self.home)
+        if not _finite(z):
+            alt = s[2]
+        yaw = s[5] if not _finite(m.param4) else math.pi / 2 - math.radians(m.param4)
+        fs = self.failsafe
+        p = modes.clamp_to_fence((x, y, alt), fs.fence_radius_m, fs.fence_alt_m)
+        self.v, why = modes.reposition(self.v, s, self.t, (*p, yaw), speed)
+        return self._report(why, f"reposition: {p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f} m")
+
+    # ------------------------------------------------------------ missions
+    def scenario_of(self, code: int) -> tuple[Trajectory, float]:
+        """The paper scenario with QL_SCENARIO code `code`, as configured, and its duration."""
+        traj, _, duration = self.cfg.scenario(ms.SCENARIOS[code])
+        return traj, duration
+
+    def start_mission(self, first: int | None) -> int:
+        """AUTO.MISSION: the uploaded mission from `first` (None: resume), else the scenario."""
+        if self.s is None:
+            return MAV_RESULT_DENIED
+        code = params_mav.SCENARIO_CODES.index(self.scenario_name)
+        self.v, events, why = modes.mission(self.v, self.mission.items, self.home, self.s,
+                                            self.t, self.scenario_of, code, first)  # fmt: skip
+        what = f"{len(self.mission.items)} items" if self.mission.items else self.scenario_name
+        result = self._report(why, f"mode: mission ({what})")
+        self.on_mission_events(events)
+        return result
+
+    def check_mission(self, items) -> ms.Refusal | None:
+        fs = self.failsafe
+        return ms.check_mission(items, self.home, fs.fence_radius_m, fs.fence_alt_m,
+                                self.scenario_of)  # fmt: skip
+
+    def mission_busy(self) -> str | None:
+        """Why the mission may not change now (None: it may)."""
+        v = self.v
+        if v.armed and v.sub_mode == modes.SUB_MISSION and v.run is not None and v.run.reports:
+            return "flying it (hold first)"
+        return None
+
+    def set_mission_current(self, seq: int) -> bool:
+        """Make item `seq` the current one: flown now in AUTO.MISSION, else when it resumes."""
+        items = self.mission.items
+        if not 0 <= seq < len(items):
+            return False
+        v = self.v
+        if v.armed and v.sub_mode == modes.SUB_MISSION and self.s is not None:
+            self.start_mission(seq)
+        else:
+            run = v.run if v.run is not None and v.run.items == items else ms.Run(items, self.home)
+            self.v = v._replace(run=run._replace(current=seq, phase="fly"))
+        self.send_stream(MSG_MISSION_CURRENT)
+        return True
+
+    def on_mission_events(self, events: list[ms.Event]) -> None:
+        """MISSION_CURRENT at every change, MISSION_ITEM_REACHED and a STATUSTEXT per item."""
+        run = self.v.run
+        if run is None or not run.reports:
+            return
+        for e in events:
+            if e.kind == "current":
+                self.send_stream(MSG_MISSION_CURRENT)
+            elif e.kind == "reached":
+                self.vlink.send(mavlink2.MAVLink_mission_item_reached_message(e.seq))
+                self.statustext(MAV_SEVERITY_INFO, f"mission: item {e.seq} reached")
 
     def _report(self, refusal: str | None, done: str) -> int:
         if refusal is not None:
@@ -461,6 +578,11 @@ class VehicleProcess:
             sensors = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
             self.vlink.send(mavlink2.MAVLink_sys_status_message(
                 sensors, sensors, sensors, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # fmt: skip
+            return
+        if mid == MSG_MISSION_CURRENT:
+            n = len(self.mission.items)
+            seq, state, mode = modes.mission_state(v, n)
+            self.vlink.send(mavlink2.MAVLink_mission_current_message(seq, n, state, mode))
             return
         if mid == 245:
             self.vlink.send(mavlink2.MAVLink_extended_sys_state_message(
@@ -517,6 +639,7 @@ class VehicleProcess:
         next_try = 0.0
         while not stop():
             wait = self.telemetry()
+            self.mission.poll()
             watch = [self.vlink] + ([self.hil.sock] if self.hil is not None else [])
             ready, _, _ = select.select(watch, [], [], wait)
             if self.vlink in ready:

@@ -13,7 +13,7 @@ PURE = [
     "sitl.disturbances", "sitl.simulate", "controller.params", "controller.laws",
     "controller.allocation", "controller.references", "controller.pid", "controller.metrics",
     "sitl.frames", "sitl.sensors", "bridge.mavlink_codec", "controller.flight",
-    "controller.estimator", "controller.modes", "controller.params_mav",
+    "controller.estimator", "controller.modes", "controller.params_mav", "controller.mission",
 ]  # fmt: skip
 FORBIDDEN = {
     "socket",

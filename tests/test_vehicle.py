@@ -5,74 +5,19 @@ from __future__ import annotations
 
 import math
 import socket
-import subprocess
-import sys
 import time
 
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from tests.sitl.px4_client import SitlProcess
-
-
-class Gcs:
-    """A ground station: binds a UDP port, the vehicle sends there; sysid 255, compid 190."""
-
-    def __init__(self) -> None:
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.5)
-        self.port = self.sock.getsockname()[1]
-        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
-        self.mav.robust_parsing = True
-        self.vehicle: tuple[str, int] | None = None
-        self.raw_first: bytes | None = None
-
-    def next(self, name: str, timeout_s: float = 10.0, where=lambda m: True):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            try:
-                data, addr = self.sock.recvfrom(65536)
-            except TimeoutError:
-                continue
-            self.vehicle = addr
-            self.raw_first = self.raw_first or data
-            for m in self.mav.parse_buffer(data) or []:
-                if m.get_type() == name and where(m):
-                    return m
-        raise TimeoutError(f"no {name} within {timeout_s} s")
-
-    def command(self, cmd: int, *params: float, timeout_s: float = 5.0):
-        p = [*params, *([math.nan] * (7 - len(params)))]
-        msg = mavlink2.MAVLink_command_long_message(1, 1, cmd, 0, *p)
-        self.sock.sendto(msg.pack(self.mav), self.vehicle)
-        return self.next("COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
-
-
-def start_vehicle(tmp_path, port: int, gcs: Gcs, *args: str) -> subprocess.Popen:
-    """`quadlink controller --vehicle` against the simulator at `port`, telemetry to `gcs`."""
-    return subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base", str(port),
-         "--gcs", f"127.0.0.1:{gcs.port}", *args],
-        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
-    )  # fmt: skip
+from tests.vehicle_stack import Gcs, start_vehicle, vehicle_stack
 
 
 @pytest.fixture
 def stack(tmp_path):
-    sitl = SitlProcess(tmp_path)
-    gcs = Gcs()
-    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--scenario", "fixed-point", "--controller",
-                        "hybrid-bl")  # fmt: skip
-    yield gcs
-    ctl.terminate()
-    try:
-        ctl.wait(5.0)
-    except subprocess.TimeoutExpired:
-        ctl.kill()
-        ctl.wait()
-    sitl.close()
-    gcs.sock.close()
+    with vehicle_stack(tmp_path, "--scenario", "fixed-point", "--controller", "hybrid-bl") as gcs:
+        yield gcs
 
 
 def test_a_ground_station_arms_takes_off_lands_and_is_answered(stack):
@@ -236,18 +181,9 @@ def test_offboard_position_setpoints_are_flown_and_their_loss_holds(stack):
 def test_ground_station_loss_returns_home_and_lands(tmp_path):
     """[failsafe] gcs_loss_action = "return": heartbeats stop for gcs_loss_timeout_s while armed
     away from home; the vehicle flies back above home, lands there and disarms."""
-    cfg = tmp_path / "fs.toml"
-    cfg.write_text("[failsafe]\ngcs_loss_timeout_s = 1.0\n")
-    sitl = SitlProcess(tmp_path)
-    gcs = Gcs()
-    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--config", str(cfg))
-    try:
+    with vehicle_stack(tmp_path, config="[failsafe]\ngcs_loss_timeout_s = 1.0\n") as gcs:
         gcs.next("LOCAL_POSITION_NED")
-
-        def alive() -> None:
-            hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
-            gcs.sock.sendto(hb.pack(gcs.mav), gcs.vehicle)
-
+        alive = gcs.heartbeat
         alive()
         assert gcs.command(400, 1.0).result == 0
         assert gcs.command(22).result == 0
@@ -271,23 +207,13 @@ def test_ground_station_loss_returns_home_and_lands(tmp_path):
         gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed, disarmed
         home = gcs.next("LOCAL_POSITION_NED")
         assert abs(home.x) < 0.3 and abs(home.y) < 0.3 and abs(home.z) < 0.05
-    finally:
-        ctl.terminate()
-        ctl.wait(5.0)
-        sitl.close()
-        gcs.sock.close()
 
 
 def test_a_geofence_breach_returns_home(tmp_path):
     """[failsafe] fence_radius_m = 5: the paper's fixed point (15, 8, 5) lies outside; the
     vehicle flies the mission until it crosses the fence, then returns, lands and disarms."""
-    cfg = tmp_path / "fence.toml"
-    cfg.write_text("[failsafe]\nfence_radius_m = 5.0\n")
-    sitl = SitlProcess(tmp_path)
-    gcs = Gcs()
-    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--config", str(cfg), "--scenario",
-                        "fixed-point", "--controller", "hybrid-bl")  # fmt: skip
-    try:
+    with vehicle_stack(tmp_path, "--scenario", "fixed-point", "--controller", "hybrid-bl",
+                       config="[failsafe]\nfence_radius_m = 5.0\n") as gcs:  # fmt: skip
         gcs.next("LOCAL_POSITION_NED")
         assert gcs.command(400, 1.0).result == 0
         assert gcs.command(300).result == 0  # MISSION_START: the fixed point
@@ -295,8 +221,3 @@ def test_a_geofence_breach_returns_home(tmp_path):
         gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed, disarmed
         home = gcs.next("LOCAL_POSITION_NED")
         assert math.hypot(home.x, home.y) < 0.3 and abs(home.z) < 0.05
-    finally:
-        ctl.terminate()
-        ctl.wait(5.0)
-        sitl.close()
-        gcs.sock.close()

@@ -1,0 +1,203 @@
+"""The vehicle's side of the MAVLink mission protocol (https://mavlink.io/en/services/mission.html).
+
+Upload: MISSION_COUNT, then the vehicle asks for each item with MISSION_REQUEST_INT addressed to
+the uploader, asks again after RETRY_S without an answer (RETRIES times, then drops the upload
+with MISSION_ACK OPERATION_CANCELLED), checks every item as it comes and the whole mission at the
+end (controller.mission.check_mission), and ends with one MISSION_ACK. A refused upload keeps the
+old mission. Download: MISSION_REQUEST_LIST, MISSION_COUNT, then MISSION_ITEM_INT per
+MISSION_REQUEST_INT (MISSION_ITEM per the deprecated MISSION_REQUEST). MISSION_CLEAR_ALL and
+MISSION_SET_CURRENT as the spec says. Only mission_type MISSION is served: fence and rally are
+answered MAV_MISSION_UNSUPPORTED (the geofence is the FS_FENCE_* parameters).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from controller import mission as ms
+
+log = logging.getLogger("quadlink.mission")
+
+RETRY_S = 1.0  # re-request an item not answered within this long (DESIGN.md, ground stations)
+RETRIES = 5
+MISSION_TYPE_MISSION, MISSION_TYPE_ALL = 0, 255
+OUR_COMPONENTS = (0, 1, 190)  # the autopilot, and MAV_COMP_ID_MISSIONPLANNER some GCSes target
+MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 4, 6
+
+
+@dataclass
+class Upload:
+    """An upload under way."""
+
+    peer: tuple[int, int]  # the uploader's (sysid, compid)
+    count: int
+    items: list[ms.Item] = field(default_factory=list)
+    asked_wall: float = 0.0
+    retries: int = 0
+
+
+def item_from_message(m) -> ms.Item:
+    """MISSION_ITEM_INT as it is; MISSION_ITEM's float degrees as degE7 in global frames."""
+    x, y = m.x, m.y
+    if m.get_type() == "MISSION_ITEM":
+        scale = 1e7 if m.frame in ms.GLOBAL_FRAMES else 1.0
+        x, y = round(x * scale), round(y * scale)
+    return ms.Item(m.frame, m.command, m.autocontinue, m.param1, m.param2, m.param3, m.param4,
+                   int(x), int(y), float(m.z))  # fmt: skip
+
+
+class MissionProtocol:
+    """The mission protocol endpoint. `send` puts a message on the vehicle link, `say` a
+    STATUSTEXT; `check` judges a whole mission, `busy` refuses changes while it is flown,
+    `set_current` jumps to an item (False: no such item)."""
+
+    def __init__(self, sysid: int, send: Callable[[object], None],
+                 say: Callable[[int, str], None],
+                 check: Callable[[Sequence[ms.Item]], ms.Refusal | None],
+                 busy: Callable[[], str | None],
+                 set_current: Callable[[int], bool]) -> None:  # fmt: skip
+        self.sysid, self.send, self.say = sysid, send, say
+        self.check, self.busy, self.set_current = check, busy, set_current
+        self.items: tuple[ms.Item, ...] = ()
+        self.upload: Upload | None = None
+        self.finished: tuple[tuple[int, int], int, int] | None = None  # (peer, seq, result)
+        self.faults = 0  # messages that fit no transfer
+
+    # ------------------------------------------------------------ messages
+    def on_message(self, m) -> None:
+        """One mission message from a ground station."""
+        if m.target_system not in (0, self.sysid) or m.target_component not in OUR_COMPONENTS:
+            return
+        peer = (m.get_srcSystem(), m.get_srcComponent())
+        kind = m.get_type()
+        mission_type = getattr(m, "mission_type", MISSION_TYPE_MISSION)
+        if kind == "MISSION_ACK":
+            return  # the end of a download: nothing to do
+        if kind == "MISSION_SET_CURRENT":
+            if not self.set_current(m.seq):
+                self.say(MAV_SEVERITY_WARNING, f"mission: no item {m.seq}")
+            return
+        if mission_type not in (MISSION_TYPE_MISSION, MISSION_TYPE_ALL) or (
+                mission_type == MISSION_TYPE_ALL and kind != "MISSION_CLEAR_ALL"):  # fmt: skip
+            self.ack(peer, ms.UNSUPPORTED, mission_type)
+            return
+        if kind == "MISSION_COUNT":
+            self.on_count(peer, m.count)
+        elif kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            self.on_item(peer, m)
+        elif kind == "MISSION_REQUEST_LIST":
+            self.send(mavlink2.MAVLink_mission_count_message(*peer, len(self.items), 0))
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            self.on_request(peer, m.seq, kind == "MISSION_REQUEST_INT")
+        elif kind == "MISSION_CLEAR_ALL":
+            why = self.busy()
+            if why is not None:
+                self.refuse(peer, ms.Refusal(ms.DENIED, f"mission clear refused: {why}"))
+                return
+            self.items, self.upload = (), None
+            self.ack(peer, ms.ACCEPTED, mission_type)
+            self.say(MAV_SEVERITY_INFO, "mission cleared")
+
+    def on_count(self, peer: tuple[int, int], count: int) -> None:
+        if self.upload is not None and self.upload.peer != peer:
+            self.ack(peer, ms.DENIED)  # one upload at a time; its owner may restart it
+            return
+        why = self.busy()
+        if why is not None:
+            self.refuse(peer, ms.Refusal(ms.DENIED, f"mission upload refused: {why}"))
+            return
+        if count > ms.MAX_ITEMS:
+            self.refuse(peer, ms.Refusal(ms.NO_SPACE, f"mission of {count} items: too many"))
+            return
+        if count == 0:
+            self.items, self.upload = (), None
+            self.ack(peer, ms.ACCEPTED)
+            self.say(MAV_SEVERITY_INFO, "mission cleared")
+            return
+        self.upload = Upload(peer, count)
+        self.request()
+
+    def on_item(self, peer: tuple[int, int], m) -> None:
+        up = self.upload
+        if up is None or up.peer != peer:
+            if self.finished is not None and self.finished[:2] == (peer, m.seq):
+                self.ack(peer, self.finished[2])  # our ACK was lost: the same answer again
+            else:
+                self.faults += 1
+                log.warning("mission item %d from %s with no upload under way", m.seq, peer)
+            return
+        if m.seq != len(up.items):
+            if m.seq > len(up.items):
+                self.request()  # skipped one: ask for the one we need
+            return  # a duplicate of one we have
+        item = item_from_message(m)
+        why = ms.check_item(m.seq, item)
+        if why is None:
+            up.items.append(item)
+            up.retries = 0
+            if len(up.items) < up.count:
+                self.request()
+                return
+            why = self.check(up.items)
+        self.finished = (peer, m.seq, ms.ACCEPTED if why is None else why.result)
+        if why is not None:
+            self.refuse(peer, why)
+            return
+        self.items, self.upload = tuple(up.items), None
+        self.ack(peer, ms.ACCEPTED)
+        self.say(MAV_SEVERITY_INFO, f"mission: {len(self.items)} items accepted")
+
+    def on_request(self, peer: tuple[int, int], seq: int, as_int: bool) -> None:
+        if not 0 <= seq < len(self.items):
+            self.ack(peer, ms.INVALID_SEQUENCE)
+            return
+        it = self.items[seq]
+        x, y = it.x, it.y
+        if as_int:
+            make = mavlink2.MAVLink_mission_item_int_message
+        else:  # the deprecated float form: degrees
+            make = mavlink2.MAVLink_mission_item_message
+            scale = 1e-7 if it.frame in ms.GLOBAL_FRAMES else 1.0
+            x, y = x * scale, y * scale  # type: ignore[assignment]
+        self.send(make(*peer, seq, it.frame, it.command, 0, it.autocontinue, it.param1,
+                       it.param2, it.param3, it.param4, x, y, it.z, 0))  # fmt: skip
+
+    # ------------------------------------------------------------ time
+    def poll(self, now: float | None = None) -> None:
+        """Ask again for an item not answered, or drop an abandoned upload."""
+        up = self.upload
+        if up is None:
+            return
+        now = time.monotonic() if now is None else now
+        if now - up.asked_wall < RETRY_S:
+            return
+        if up.retries >= RETRIES:
+            self.upload = None
+            self.ack(up.peer, ms.OPERATION_CANCELLED)
+            self.say(MAV_SEVERITY_WARNING,
+                     f"mission upload timed out at item {len(up.items)}: old kept")  # fmt: skip
+            return
+        up.retries += 1
+        self.request()
+
+    # ------------------------------------------------------------ replies
+    def request(self) -> None:
+        up = self.upload
+        assert up is not None
+        up.asked_wall = time.monotonic()
+        self.send(mavlink2.MAVLink_mission_request_int_message(*up.peer, len(up.items), 0))
+
+    def ack(self, peer: tuple[int, int], result: int, mission_type: int = 0) -> None:
+        self.send(mavlink2.MAVLink_mission_ack_message(*peer, result, mission_type))
+
+    def refuse(self, peer: tuple[int, int], why: ms.Refusal) -> None:
+        """An upload refused: the old mission stays."""
+        if self.upload is not None and self.upload.peer == peer:
+            self.upload = None
+        self.ack(peer, why.result)
+        self.say(MAV_SEVERITY_WARNING, why.reason)

@@ -1,0 +1,157 @@
+"""The mission protocol against the controller process (sitl + controller, a pymavlink ground
+station over UDP on 127.0.0.1): upload, download, refusals with their MISSION_ACK codes, retries
+and abandoned uploads, clear and set current, and a mission flown item by item to the ground."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from controller import mission as ms
+from sitl.frames import Home, enu_to_ned, ned_to_geodetic
+from tests.vehicle_stack import item_message, vehicle_stack
+
+HOME = Home()
+# Real time at 5x: LOCAL_POSITION_NED (10 Hz of wall time) samples every 0.5 s of flight.
+FAST_REAL_TIME = "[sitl]\nlockstep = false\nspeed_factor = 5.0\n"
+
+
+def at(x: float, y: float, z: float, command: int = ms.NAV_WAYPOINT, **params) -> ms.Item:
+    """An item at (x east, y north, z up) [m] from home, altitude relative to home."""
+    lat, lon, _ = ned_to_geodetic(enu_to_ned((x, y, z)), HOME)
+    return ms.Item(ms.FRAME_GLOBAL_RELATIVE_ALT_INT, command, x=round(lat * 1e7),
+                   y=round(lon * 1e7), z=z, **params)  # fmt: skip
+
+
+TAKEOFF = ms.Item(ms.FRAME_GLOBAL_RELATIVE_ALT_INT, ms.NAV_TAKEOFF, z=3.0)
+SQUARE = [TAKEOFF, at(4, 0, 3, param1=1.0), at(4, 4, 3, param1=1.0, param2=0.25),
+          at(0, 4, 4, param1=1.0), at(0, 0, 3, param1=1.0), at(0, 0, 0, ms.NAV_LAND)]  # fmt: skip
+
+
+def test_a_four_waypoint_mission_is_flown_item_by_item_lands_and_disarms(tmp_path):
+    """Upload, download (unchanged), arm, AUTO.MISSION: MISSION_ITEM_REACHED for every item in
+    order with the vehicle within the item's acceptance radius, MISSION_CURRENT ending
+    COMPLETE, landed on the last item's spot and disarmed."""
+    with vehicle_stack(tmp_path, config=FAST_REAL_TIME) as gcs:
+        gcs.next("LOCAL_POSITION_NED")
+        assert gcs.upload(SQUARE).type == ms.ACCEPTED
+        assert gcs.download() == SQUARE
+        cur = gcs.next("MISSION_CURRENT", 3.0)
+        assert (cur.total, cur.mission_state) == (len(SQUARE), 2)  # NOT_STARTED
+        assert gcs.command(400, 1.0).result == 0
+        assert gcs.command(176, 1.0, 4.0, 4.0).result == 0  # DO_SET_MODE AUTO.MISSION
+        for seq, it in enumerate(SQUARE):
+            gcs.next("MISSION_ITEM_REACHED", 60.0, lambda m, seq=seq: m.seq == seq)
+            pos = gcs.next("LOCAL_POSITION_NED", 2.0)
+            if it.command == ms.NAV_WAYPOINT:
+                target = enu_to_ned(ms.position(it, HOME))
+                radius = it.param2 or ms.ACCEPTANCE_M
+                err = math.dist((pos.x, pos.y, pos.z), target)
+                assert err < radius + 0.1, (seq, err)  # 0.1 m: it moved on for up to 0.5 s
+        assert [m.seq for m in gcs.seen if m.get_type() == "MISSION_ITEM_REACHED"] == list(
+            range(len(SQUARE)))  # fmt: skip
+        gcs.next("MISSION_CURRENT", 5.0, lambda m: m.mission_state == 5)  # COMPLETE
+        gcs.next("HEARTBEAT", 30.0, lambda m: not m.base_mode & 128)  # landed: disarmed
+        pos = gcs.next("LOCAL_POSITION_NED")
+        assert math.hypot(pos.x, pos.y) < 0.2 and abs(pos.z) < 0.05
+        texts = [m.text for m in gcs.seen if m.get_type() == "STATUSTEXT"]
+        assert "mission: 6 items accepted" in texts
+        assert "mission complete: landed, disarmed" in texts
+
+
+@pytest.fixture
+def vehicle(tmp_path):
+    with vehicle_stack(tmp_path) as gcs:
+        gcs.next("HEARTBEAT")
+        yield gcs
+
+
+@pytest.mark.parametrize("bad, result", [
+    (ms.Item(ms.FRAME_MISSION, 183), ms.UNSUPPORTED),  # DO_SET_SERVO
+    (at(2, 2, 3)._replace(frame=1), ms.UNSUPPORTED_FRAME),  # LOCAL_NED
+    (at(2, 2, 3, param1=math.nan), ms.INVALID_PARAM1),
+    (at(2, 2, math.nan), ms.INVALID_PARAM7),
+])  # fmt: skip
+def test_an_invalid_item_is_refused_with_its_code_and_the_old_mission_stays(vehicle, bad, result):
+    gcs = vehicle
+    good = [TAKEOFF, at(1, 1, 3)]
+    assert gcs.upload(good).type == ms.ACCEPTED
+    ack = gcs.upload([TAKEOFF, bad, at(3, 3, 3)])
+    assert ack.type == result
+    assert gcs.next("STATUSTEXT", 2.0, lambda m: m.text.startswith("item 1")).severity == 4
+    assert gcs.download() == good
+
+
+def test_the_geofence_refuses_a_mission_that_leaves_it_and_fence_lists_are_unsupported(vehicle):
+    gcs = vehicle
+    gcs.send(mavlink2.MAVLink_param_set_message(1, 1, b"FS_FENCE_RADIUS", 4.5, 9))
+    gcs.next("PARAM_VALUE", 3.0, lambda m: m.param_id == "FS_FENCE_RADIUS" and m.param_value > 4)
+    assert gcs.upload([TAKEOFF, at(4, 0, 3)]).type == ms.ACCEPTED
+    assert gcs.upload([TAKEOFF, at(4, 0, 3), at(8, 0, 3)]).type == ms.DENIED
+    assert "geofence" in gcs.next("STATUSTEXT", 2.0, lambda m: "item 2" in m.text).text
+    spiral = ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=2)  # a = 5 m: outside
+    assert gcs.upload([spiral]).type == ms.DENIED
+    assert len(gcs.download()) == 2
+    assert gcs.upload([TAKEOFF], mission_type=1).type == ms.UNSUPPORTED  # FENCE
+
+
+def test_a_lost_item_is_asked_again_and_an_abandoned_upload_dropped(vehicle):
+    """MISSION_REQUEST_INT again after about 1 s without an answer, five times, then MISSION_ACK
+    OPERATION_CANCELLED; the old mission stays. An item sent again after the final ACK is
+    answered with the same ACK."""
+    gcs = vehicle
+    assert gcs.upload([TAKEOFF]).type == ms.ACCEPTED
+    gcs.send(item_message(0, TAKEOFF))  # our ACK was "lost": the item again
+    assert gcs.next("MISSION_ACK", 2.0).type == ms.ACCEPTED
+    gcs.send(mavlink2.MAVLink_mission_count_message(1, 1, 2, 0))
+    gcs.next("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 0)
+    t0 = time.monotonic()
+    gcs.next("MISSION_REQUEST_INT", 3.0, lambda m: m.seq == 0)  # not answered: asked again
+    assert 0.7 < time.monotonic() - t0 < 2.0
+    gcs.send(item_message(0, TAKEOFF))
+    gcs.next("MISSION_REQUEST_INT", 2.0, lambda m: m.seq == 1)
+    ack = gcs.next("MISSION_ACK", 10.0)  # silence from here on
+    assert ack.type == ms.OPERATION_CANCELLED
+    asked = [m.seq for m in gcs.seen if m.get_type() == "MISSION_REQUEST_INT"]
+    assert asked.count(1) == 1 + 5  # the request and five retries
+    assert "timed out" in gcs.next("STATUSTEXT", 2.0, lambda m: "upload" in m.text).text
+    assert gcs.download() == [TAKEOFF]
+
+
+def test_set_current_and_clear(vehicle):
+    gcs = vehicle
+    assert gcs.upload(SQUARE).type == ms.ACCEPTED
+    gcs.send(mavlink2.MAVLink_mission_set_current_message(1, 1, 3))
+    gcs.next("MISSION_CURRENT", 2.0, lambda m: m.seq == 3)
+    assert gcs.command(224, 2.0).result == 0  # DO_SET_MISSION_CURRENT
+    gcs.next("MISSION_CURRENT", 2.0, lambda m: m.seq == 2)
+    assert gcs.command(224, 9.0).result == 2  # no item 9: DENIED
+    gcs.send(mavlink2.MAVLink_mission_clear_all_message(1, 1, 0))
+    assert gcs.next("MISSION_ACK", 2.0).type == ms.ACCEPTED
+    assert gcs.download() == []
+    gcs.next("MISSION_CURRENT", 3.0, lambda m: m.total == 0 and m.mission_state == 1)
+
+
+def test_reposition_message_intervals_and_return_to_launch(vehicle):
+    """DO_REPOSITION (COMMAND_INT, relative altitude) flies there and holds; GET_MESSAGE_INTERVAL
+    reads the streams' rates; NAV_RETURN_TO_LAUNCH brings the vehicle home, where it lands."""
+    gcs = vehicle
+    assert gcs.command(510, 33.0).result == 0  # GET_MESSAGE_INTERVAL GLOBAL_POSITION_INT
+    assert gcs.next("MESSAGE_INTERVAL", 2.0).interval_us == 100_000
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    gcs.next("STATUSTEXT", 30.0, lambda m: "takeoff complete" in m.text)
+    target = at(3, 2, 4)
+    gcs.send(mavlink2.MAVLink_command_int_message(
+        1, 1, ms.FRAME_GLOBAL_RELATIVE_ALT_INT, 192, 0, 0, -1.0, 0, 0, math.nan, target.x,
+        target.y, 4.0))  # fmt: skip
+    assert gcs.next("COMMAND_ACK", 2.0, lambda m: m.command == 192).result == 0
+    gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: math.dist((m.x, m.y, m.z), (2, 3, -4)) < 0.15)
+    assert gcs.command(20).result == 0  # NAV_RETURN_TO_LAUNCH
+    gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed and disarmed
+    pos = gcs.next("LOCAL_POSITION_NED")
+    assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z) < 0.05

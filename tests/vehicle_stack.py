@@ -1,0 +1,122 @@
+"""Test helpers: a pymavlink ground station and the sitl + controller processes it talks to."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from tests.sitl.px4_client import SitlProcess
+
+
+class Gcs:
+    """A ground station: binds a UDP port, the vehicle sends there; sysid 255, compid 190."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.5)
+        self.port = self.sock.getsockname()[1]
+        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.mav.robust_parsing = True
+        self.vehicle: tuple[str, int] | None = None
+        self.raw_first: bytes | None = None
+        self.seen: list = []  # every message received, in order
+
+    def next(self, name: str | tuple[str, ...], timeout_s: float = 10.0, where=lambda m: True):
+        """The next message of type `name` (or any of several) for which where(m) holds."""
+        names = (name,) if isinstance(name, str) else name
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except TimeoutError:
+                continue
+            self.vehicle = addr
+            self.raw_first = self.raw_first or data
+            for m in self.mav.parse_buffer(data) or []:
+                self.seen.append(m)
+                if m.get_type() in names and where(m):
+                    return m
+        raise TimeoutError(f"no {name} within {timeout_s} s")
+
+    def send(self, msg) -> None:
+        self.sock.sendto(msg.pack(self.mav), self.vehicle)
+
+    def command(self, cmd: int, *params: float, timeout_s: float = 5.0):
+        p = [*params, *([math.nan] * (7 - len(params)))]
+        self.send(mavlink2.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+        return self.next("COMMAND_ACK", timeout_s, lambda m: m.command == cmd)
+
+    def upload(self, items: list, mission_type: int = 0, timeout_s: float = 5.0):
+        """The mission protocol's upload of controller.mission.Item's; the final MISSION_ACK."""
+        self.send(mavlink2.MAVLink_mission_count_message(1, 1, len(items), mission_type))
+        while True:
+            m = self.next(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s)
+            if m.get_type() == "MISSION_ACK":
+                return m
+            assert (m.target_system, m.target_component) == (255, 190)
+            self.send(item_message(m.seq, items[m.seq]))
+
+    def download(self, timeout_s: float = 5.0) -> list:
+        """The vehicle's mission, as controller.mission.Item's."""
+        from controller.mission import Item
+
+        self.send(mavlink2.MAVLink_mission_request_list_message(1, 1, 0))
+        n = self.next("MISSION_COUNT", timeout_s).count
+        out = []
+        for seq in range(n):
+            self.send(mavlink2.MAVLink_mission_request_int_message(1, 1, seq, 0))
+            m = self.next("MISSION_ITEM_INT", timeout_s, lambda m, seq=seq: m.seq == seq)
+            out.append(Item(m.frame, m.command, m.autocontinue, m.param1, m.param2, m.param3,
+                            m.param4, m.x, m.y, m.z))  # fmt: skip
+        self.send(mavlink2.MAVLink_mission_ack_message(1, 1, 0, 0))
+        return out
+
+    def heartbeat(self) -> None:
+        self.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # MAV_TYPE_GCS
+
+
+def item_message(seq: int, it) -> mavlink2.MAVLink_mission_item_int_message:
+    """MISSION_ITEM_INT for item `seq` of a controller.mission.Item."""
+    return mavlink2.MAVLink_mission_item_int_message(
+        1, 1, seq, it.frame, it.command, int(seq == 0), it.autocontinue, it.param1, it.param2,
+        it.param3, it.param4, it.x, it.y, it.z, 0)  # fmt: skip
+
+
+def start_vehicle(tmp_path: Path, port: int, gcs: Gcs, *args: str) -> subprocess.Popen:
+    """`quadlink controller --vehicle` against the simulator at `port`, telemetry to `gcs`."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base", str(port),
+         "--gcs", f"127.0.0.1:{gcs.port}", *args],
+        stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
+    )  # fmt: skip
+
+
+@contextlib.contextmanager
+def vehicle_stack(tmp_path: Path, *args: str, config: str = "") -> Iterator[Gcs]:
+    """sitl + controller processes and a ground station; everything stopped and closed after.
+    `config` is TOML for both processes."""
+    cfg = tmp_path / "stack.toml"
+    cfg.write_text(config)
+    sitl = SitlProcess(tmp_path, config)
+    gcs = Gcs()
+    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--config", str(cfg), *args)
+    try:
+        yield gcs
+    finally:
+        ctl.terminate()
+        try:
+            ctl.wait(5.0)
+        except subprocess.TimeoutExpired:
+            ctl.kill()
+            ctl.wait()
+        sitl.close()
+        gcs.sock.close()
