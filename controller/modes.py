@@ -245,7 +245,9 @@ def update(v: Vehicle, s: tuple[float, ...], t: float
     if v.sub_mode == SUB_TAKEOFF and v.target is not None:
         x, y, z, _ = v.target
         if hypot(s[0] - x, s[1] - y, s[2] - z) < ARRIVED_M and abs(s[8]) < 0.2:
-            return hold(v, s, t), "takeoff complete: holding", []
+            # Hold where the take-off's reference ended: no step back to the vehicle's position.
+            v = v._replace(sub_mode=SUB_LOITER, trajectory=fixed_point(*v.target), t_start=t)
+            return v, "takeoff complete: holding", []
     if v.sub_mode in (SUB_LAND, SUB_RTL) and v.armed and on_ground and t - v.t_start > 1.0:
         return v._replace(armed=False, trajectory=None, sub_mode=SUB_LOITER,
                           landed=True), "landed: disarmed", []  # fmt: skip

@@ -5,10 +5,11 @@ Vehicle link: UDP, MAVLink 2, system id 1 + instance, component 1, HEARTBEAT fro
 MAV_TYPE_QUADROTOR / MAV_AUTOPILOT_GENERIC with PX4's mode encoding. It sends to a configured
 address (the bridge at 127.0.0.1:14590 + instance by default) and answers every sender at the
 address its packets come from. Telemetry runs on wall time, so ground stations see the vehicle
-whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE 20 Hz,
-LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, EXTENDED_SYS_STATE and MISSION_CURRENT 1 Hz
-(MISSION_CURRENT also at every change), HOME_POSITION 0.5 Hz, and while armed DEBUG_FLOAT_ARRAY
-"QL_LAWS" 10 Hz (the laws' internals, DEBUG_FIELDS); MAV_CMD_SET_MESSAGE_INTERVAL changes them
+whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE and ATTITUDE_QUATERNION
+20 Hz, LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, VFR_HUD 4 Hz, EXTENDED_SYS_STATE and
+MISSION_CURRENT 1 Hz (MISSION_CURRENT also at every change), HOME_POSITION 0.5 Hz, and while armed
+POSITION_TARGET_LOCAL_NED (the laws' reference) and DEBUG_FLOAT_ARRAY "QL_LAWS" 10 Hz (the laws'
+internals, DEBUG_FIELDS); MAV_CMD_SET_MESSAGE_INTERVAL changes them
 (-1 stops, 0 restores), MAV_CMD_GET_MESSAGE_INTERVAL reads them.
 Commands (COMMAND_LONG and COMMAND_INT), answered with COMMAND_ACK to the sender within the same
 loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NAV_TAKEOFF
@@ -38,7 +39,7 @@ from controller import modes, params_mav
 from controller.flight import Laws, control_init, control_step, make_laws
 from controller.hil import GroundTruth, HilLink, SensorEstimate
 from controller.mission_link import MissionProtocol
-from controller.references import Trajectory
+from controller.references import Ref, Trajectory
 from sitl.config import Config
 from sitl.frames import (
     Home,
@@ -48,6 +49,7 @@ from sitl.frames import (
     flu_to_frd,
     ned_to_enu,
     ned_to_geodetic,
+    quaternion_from_euler,
 )
 from sitl.params import ConfigError
 
@@ -78,6 +80,8 @@ CAPABILITIES = 2 | 4 | 8 | 128 | 8192
 
 STREAMS = {  # message id: (name, default interval [s])
     0: ("HEARTBEAT", 1.0), 1: ("SYS_STATUS", 1.0), 30: ("ATTITUDE", 0.05),
+    31: ("ATTITUDE_QUATERNION", 0.05), 74: ("VFR_HUD", 0.25),
+    85: ("POSITION_TARGET_LOCAL_NED", 0.1),
     32: ("LOCAL_POSITION_NED", 0.1), 33: ("GLOBAL_POSITION_INT", 0.1),
     245: ("EXTENDED_SYS_STATE", 1.0), 242: ("HOME_POSITION", 2.0), 42: ("MISSION_CURRENT", 1.0),
     350: ("DEBUG_FLOAT_ARRAY", 0.1),
@@ -151,6 +155,7 @@ class VehicleProcess:
         self.boot = time.monotonic()
         self.after_ack: list[Callable[[], None]] = []
         self.internals: tuple[float, ...] | None = None  # the last step's, in DEBUG_FIELDS order
+        self.ref: Ref | None = None  # the last step's reference
         self.setpoint: modes.Setpoint | None = None
         self.setpoint_wall = -math.inf
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
@@ -203,7 +208,7 @@ class VehicleProcess:
                     if clamped != tuple(p):
                         vel = acc = (0.0, 0.0, 0.0)
                     self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi))
-        ref = modes.reference(self.v, s, self.t)
+        ref = self.ref = modes.reference(self.v, s, self.t)
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
@@ -566,7 +571,7 @@ class VehicleProcess:
 
     def send_stream(self, mid: int) -> None:
         v, s, home = self.v, self.s, self.home
-        ms = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
+        ms_boot = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
         if mid == 0:
             base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_AUTO_ENABLED | (
                 MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)  # fmt: skip
@@ -594,6 +599,14 @@ class VehicleProcess:
                 lat, lon, round(home.alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
                 0.0, 0.0, 0.0))  # fmt: skip
             return
+        if mid == 85:
+            if self.ref is not None and v.armed:
+                r = self.ref
+                pva = [enu_to_ned((r.x[i], r.y[i], r.z[i])) for i in range(3)]
+                self.vlink.send(mavlink2.MAVLink_position_target_local_ned_message(
+                    ms_boot, MAV_FRAME_LOCAL_NED, 0x800,  # all but the yaw rate
+                    *pva[0], *pva[1], *pva[2], math.pi / 2 - r.psi[0], 0.0))  # fmt: skip
+            return
         if mid == 350:
             if self.internals is not None and v.armed:
                 data = [*self.internals, *([0.0] * (58 - len(self.internals)))]
@@ -606,15 +619,27 @@ class VehicleProcess:
         p_ned, v_ned = enu_to_ned((s[0], s[1], s[2])), enu_to_ned((s[6], s[7], s[8]))
         if mid == 30:
             o = flu_to_frd(body_rates(s[3], s[4], s[9], s[10], s[11]))
-            self.vlink.send(mavlink2.MAVLink_attitude_message(ms, roll, pitch, yaw, *o))
+            self.vlink.send(mavlink2.MAVLink_attitude_message(ms_boot, roll, pitch, yaw, *o))
+        elif mid == 31:
+            o = flu_to_frd(body_rates(s[3], s[4], s[9], s[10], s[11]))
+            q = quaternion_from_euler(roll, pitch, yaw)
+            self.vlink.send(mavlink2.MAVLink_attitude_quaternion_message(
+                ms_boot, *q, *o, [0.0] * 4))  # fmt: skip
+        elif mid == 74:
+            alt = self.home.alt_m + s[2]
+            hdg = round(math.degrees(yaw)) % 360
+            speed = math.hypot(s[6], s[7])
+            throttle = round(100.0 * sum(self.last_u) / 4.0)
+            self.vlink.send(mavlink2.MAVLink_vfr_hud_message(
+                speed, speed, hdg, throttle, alt, s[8]))  # fmt: skip
         elif mid == 32:
-            self.vlink.send(mavlink2.MAVLink_local_position_ned_message(ms, *p_ned, *v_ned))
+            self.vlink.send(mavlink2.MAVLink_local_position_ned_message(ms_boot, *p_ned, *v_ned))
         elif mid == 33:
             lat, lon, alt = ned_to_geodetic(p_ned, home)
             hdg = round(math.degrees(yaw) % 360.0 * 100) % 36000
             cm = [max(-32768, min(32767, round(c * 100))) for c in v_ned]
             self.vlink.send(mavlink2.MAVLink_global_position_int_message(
-                ms, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
+                ms_boot, round(lat * 1e7), round(lon * 1e7), round(alt * 1000),
                 round(-p_ned[2] * 1000), *cm, hdg))  # fmt: skip
 
     def telemetry(self) -> float:

@@ -10,6 +10,7 @@ import sys
 import numpy as np
 import pytest
 
+from controller.metrics import axis_metrics
 from sitl.config import Config
 from sitl.simulate import simulate
 from tests.sitl.px4_client import SitlProcess
@@ -48,6 +49,35 @@ def test_controller_process_flies_the_fixed_point_as_in_process(tmp_path, contro
     assert np.array_equal(wire[:, 0], local["t"])
     assert np.max(np.abs(wire[:, 1:4] - local.log[:, 1:4])) < bound_m
     assert np.max(np.abs(wire[-1, 1:4] - (15.0, 8.0, 5.0))) < 1.0  # it is flying to the target
+
+
+@pytest.mark.parametrize("scenario", ["fixed-point", "takeoff", "spiral"])
+def test_each_paper_scenario_through_processes_has_the_in_process_metrics(tmp_path, scenario):
+    """The whole scenario, hybrid laws with the boundary layer: every step and tracking metric
+    of x, y, z and psi (controller.metrics) equals the in-process runner's within 1 % or 1 mm
+    (1 mrad), the wire's float32 being the only difference."""
+    cfg = Config()
+    traj, _, t_end = cfg.scenario(scenario)
+    sitl = SitlProcess(tmp_path)
+    try:
+        log = tmp_path / "flight.csv"
+        r = run_controller(sitl.port, "--scenario", scenario, "--controller", "hybrid-bl",
+                           "--log", str(log))  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        wire = read_log(log)
+    finally:
+        sitl.close()
+    local = simulate(cfg, scenario, "hybrid-bl", "none")
+    assert len(wire) == len(local.log) == round(t_end / local.dt)
+    for axis, col in (("x", 1), ("y", 2), ("z", 3), ("psi", 6)):
+        got = axis_metrics(wire[:, 0], wire[:, col], wire[:, 12 + col if col < 4 else 16],
+                           traj.jumps, None, wrap=axis == "psi")  # fmt: skip
+        want = axis_metrics(local["t"], local[axis], local[f"{axis}_d"], traj.jumps, None,
+                            wrap=axis == "psi")  # fmt: skip
+        for name, w in vars(want).items():
+            g = getattr(got, name)
+            assert (np.isnan(g) and np.isnan(w)) or g == pytest.approx(w, rel=0.01, abs=1e-3), (
+                axis, name, g, w)  # fmt: skip
 
 
 def test_controller_on_hil_state_quaternion_flies_within_its_quantisation(tmp_path):

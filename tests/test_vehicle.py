@@ -79,12 +79,7 @@ def test_parameters_list_set_and_refuse(stack):
         got[m.param_index] = m
     values = {m.param_id: m.param_value for m in got.values()}
     assert values["QL_M3"] == 4.0 and values["QL_LAMBDA1"] == 1.0 and values["QL_CTRL"] == 0.0
-
-    def param_set(name: str, value: float):
-        msg = mavlink2.MAVLink_param_set_message(1, 1, name.encode(), value, 9)
-        gcs.sock.sendto(msg.pack(gcs.mav), gcs.vehicle)
-        return gcs.next("PARAM_VALUE", where=lambda m: m.param_id == name)
-
+    param_set = gcs.param_set
     assert param_set("QL_M3", 5.0).param_value == 5.0
     assert param_set("QL_M3", -1.0).param_value == 5.0  # refused: the old value
     text = gcs.next("STATUSTEXT", where=lambda m: "QL_M3" in m.text)
@@ -221,3 +216,34 @@ def test_a_geofence_breach_returns_home(tmp_path):
         gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed, disarmed
         home = gcs.next("LOCAL_POSITION_NED")
         assert math.hypot(home.x, home.y) < 0.3 and abs(home.z) < 0.05
+
+
+def test_streams_and_a_parameter_set_in_flight_changes_the_laws(stack):
+    """ATTITUDE_QUATERNION, VFR_HUD, MISSION_CURRENT unasked; POSITION_TARGET_LOCAL_NED is the
+    laws' reference. QL_CTRL = 1 in the air switches to the PID (its internals are zero) and
+    the vehicle keeps its altitude; QL_CTRL = 0 brings the hybrid laws back."""
+    from controller.vehicle import DEBUG_FIELDS
+
+    gcs = stack
+    q = gcs.next("ATTITUDE_QUATERNION", 3.0)
+    assert math.hypot(q.q1, q.q2, q.q3, q.q4) == pytest.approx(1.0, abs=1e-6)
+    assert gcs.next("VFR_HUD", 3.0).alt == pytest.approx(488.0, abs=0.05)
+    gcs.next("MISSION_CURRENT", 3.0)
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    gcs.next("STATUSTEXT", 30.0, lambda m: "takeoff complete" in m.text)
+    gcs.next("POSITION_TARGET_LOCAL_NED", 3.0, lambda m: abs(m.z + 2.5) < 0.05)
+
+    def internals(m) -> list[float]:
+        row = dict(zip(DEBUG_FIELDS, m.data, strict=False))
+        return [row[k] for k in ("sigma1", "sigma2", "sigma3", "xi1", "xi2")]
+
+    laws = "DEBUG_FLOAT_ARRAY"
+    gcs.next(laws, 3.0, lambda m: any(internals(m)))  # the hybrid laws' sliding surfaces
+    assert gcs.param_set("QL_CTRL", 1.0).param_value == 1.0
+    gcs.next(laws, 3.0, lambda m: not any(internals(m)))  # the PID: none
+    time.sleep(1.0)
+    assert abs(gcs.next("LOCAL_POSITION_NED").z + 2.5) < 0.3  # still holding 2.5 m
+    assert gcs.param_set("QL_CTRL", 0.0).param_value == 0.0
+    gcs.next(laws, 3.0, lambda m: any(internals(m)))

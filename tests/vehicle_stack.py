@@ -80,6 +80,11 @@ class Gcs:
         self.send(mavlink2.MAVLink_mission_ack_message(1, 1, 0, 0))
         return out
 
+    def param_set(self, name: str, value: float):
+        """PARAM_SET (REAL32); the PARAM_VALUE that answers it."""
+        self.send(mavlink2.MAVLink_param_set_message(1, 1, name.encode(), value, 9))
+        return self.next("PARAM_VALUE", 5.0, lambda m: m.param_id == name)
+
     def heartbeat(self) -> None:
         self.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # MAV_TYPE_GCS
 
@@ -91,24 +96,35 @@ def item_message(seq: int, it) -> mavlink2.MAVLink_mission_item_int_message:
         it.param3, it.param4, it.x, it.y, it.z, 0)  # fmt: skip
 
 
-def start_vehicle(tmp_path: Path, port: int, gcs: Gcs, *args: str) -> subprocess.Popen:
-    """`quadlink controller --vehicle` against the simulator at `port`, telemetry to `gcs`."""
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def start_vehicle(tmp_path: Path, port: int, gcs: Gcs | int, *args: str) -> subprocess.Popen:
+    """`quadlink controller --vehicle` against the simulator at `port`, telemetry to `gcs` (a
+    Gcs, or the UDP port where another ground station listens)."""
+    to = gcs if isinstance(gcs, int) else gcs.port
     return subprocess.Popen(
         [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base", str(port),
-         "--gcs", f"127.0.0.1:{gcs.port}", *args],
+         "--gcs", f"127.0.0.1:{to}", *args],
         stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
     )  # fmt: skip
 
 
 @contextlib.contextmanager
-def vehicle_stack(tmp_path: Path, *args: str, config: str = "") -> Iterator[Gcs]:
+def vehicle_stack(tmp_path: Path, *args: str, config: str = "", gcs_port: int | None = None
+                  ) -> Iterator[Gcs]:  # fmt: skip
     """sitl + controller processes and a ground station; everything stopped and closed after.
-    `config` is TOML for both processes."""
+    `config` is TOML for both processes; with `gcs_port` the vehicle sends there instead (to
+    another ground station), and the Gcs hears only what answers its own packets."""
     cfg = tmp_path / "stack.toml"
     cfg.write_text(config)
     sitl = SitlProcess(tmp_path, config)
     gcs = Gcs()
-    ctl = start_vehicle(tmp_path, sitl.port, gcs, "--config", str(cfg), *args)
+    to = gcs if gcs_port is None else gcs_port
+    ctl = start_vehicle(tmp_path, sitl.port, to, "--config", str(cfg), *args)
     try:
         yield gcs
     finally:

@@ -1,0 +1,123 @@
+"""Real ground-station clients from PyPI fly the vehicle (sitl + controller processes on
+127.0.0.1): MAVSDK-Python 4 uploads, downloads and flies a mission to its end and lands;
+MAVProxy loads the parameters and a waypoint file and arms."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import queue
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.vehicle_stack import free_udp_port, vehicle_stack
+
+CLIENTS = Path(__file__).parent / "clients"
+
+
+def test_mavsdk_flies_a_mission_it_uploaded_to_its_end_and_lands(tmp_path):
+    port = free_udp_port()
+    with vehicle_stack(tmp_path, gcs_port=port):
+        run = subprocess.run([sys.executable, str(CLIENTS / "mavsdk_mission.py"), str(port)],
+                             capture_output=True, text=True, timeout=240)  # fmt: skip
+    steps = {}
+    for line in run.stdout.splitlines():
+        if line.startswith("{"):
+            d = json.loads(line)
+            steps[d["step"]] = d
+    assert run.returncode == 0, (steps, run.stderr[-2000:])
+    assert steps["telemetry"]["lat"] == pytest.approx(47.397742, abs=1e-6)
+    assert steps["downloaded"]["same"] and steps["downloaded"]["items"] == 4
+    assert [4, 4] in steps["finished"]["progress"]  # current == total: MAVSDK saw it finish
+    assert abs(steps["landed"]["rel_alt"]) < 0.1
+
+
+class MavProxy:
+    """MAVProxy as a ground station listening on a UDP port, driven through its stdin (its
+    --cmd runs before any vehicle is seen); every output line is kept."""
+
+    def __init__(self, port: int, home: Path) -> None:
+        exe = Path(sys.executable).parent / "mavproxy.py"
+        self.proc = subprocess.Popen(
+            [sys.executable, str(exe), f"--master=udpin:127.0.0.1:{port}", "--no-state",
+             "--default-modules=link,wp,param,arm,cmdlong,misc", "--cmd=set requireexit true"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", "HOME": str(home)},
+        )  # fmt: skip
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.out: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        for line in self.proc.stdout:
+            self.lines.put(line.rstrip("\n"))
+
+    def expect(self, text: str, timeout_s: float = 30.0) -> str:
+        """The first line containing `text` (the prompt may precede it on a non-tty)."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            self.out.append(line)
+            if text in line:
+                return line
+        raise TimeoutError(f"MAVProxy never said {text!r}; it said:\n" + "\n".join(self.out))
+
+    def do(self, command: str) -> None:
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+    def close(self) -> None:
+        """exit, then EOF on stdin (it waits in input()); killed if it lingers. MAVProxy exits
+        with 1 even then (ArduPilot/MAVProxy#1192), so the code is not judged."""
+        with contextlib.suppress(OSError, ValueError):
+            self.do("exit")
+            self.proc.stdin.close()
+        try:
+            self.proc.wait(10.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+WPL = """QGC WPL 110
+0\t1\t0\t16\t0\t0\t0\t0\t47.397742\t8.545594\t488.0\t1
+1\t0\t3\t22\t0\t0\t0\t0\t0\t0\t3.0\t1
+2\t0\t3\t16\t1\t0\t0\t0\t47.3977779\t8.5456471\t3.0\t1
+3\t0\t3\t21\t0\t0\t0\t0\t0\t0\t0\t1
+"""
+
+
+def test_mavproxy_loads_the_parameters_and_a_waypoint_file_and_arms(tmp_path):
+    """MAVProxy's own output says it: every parameter received (over PARAM_REQUEST_LIST after
+    our FTP NAK), the WPL 110 file's items sent and ACCEPTED, an UNSUPPORTED item refused,
+    armed."""
+    from controller.params_mav import parameter_names
+
+    good, bad = tmp_path / "square.txt", tmp_path / "servo.txt"
+    good.write_text(WPL)
+    bad.write_text(WPL.replace("\t16\t1\t0", "\t183\t1\t0"))  # DO_SET_SERVO
+    port = free_udp_port()
+    with vehicle_stack(tmp_path, gcs_port=port):
+        mp = MavProxy(port, tmp_path)
+        try:
+            mp.expect("online system 1")
+            assert f"Received {len(parameter_names())} parameters" in mp.expect("parameters", 20.0)
+            mp.do(f"wp load {bad}")
+            mp.expect("Got MISSION_ACK: TYPE_MISSION: UNSUPPORTED")
+            mp.do(f"wp load {good}")
+            mp.expect("Sent all 4 waypoints")
+            mp.expect("Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
+            mp.do("arm throttle")
+            mp.expect("Got COMMAND_ACK: COMPONENT_ARM_DISARM: ACCEPTED")
+            mp.expect("ARMED")
+        finally:
+            mp.close()
