@@ -4,6 +4,10 @@ PX4 does (one HIL_ACTUATOR_CONTROLS per HIL_SENSOR, answered at once with a hove
 Prints simulated seconds per wall second at 250 Hz, the client's full cycle (its command out to
 the next HIL_SENSOR in: the simulator's step, encoding and two loopback hops), and the
 simulator's own round trip (its HIL_SENSOR out to the answer in), p50 / p99 in microseconds.
+Then the full loop with the real controller process (`quadlink controller`, hybrid laws with
+the boundary layer, the spiral, ODOMETRY state) against the same simulator: simulated seconds
+per wall second from the difference of a long and a 1 s flight (so start-up does not count),
+and the simulator's round trip with the controller's compute in it.
 DESIGN.md's targets: >= 20x real time required, 30x the aim; round trip <= 150 / 400 us.
 
     python bench/bench_sitl.py [--seconds 20]
@@ -13,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import subprocess
 import sys
 import tempfile
 import time
@@ -55,11 +60,16 @@ def main() -> None:
                 t_cmd = time.perf_counter()
             wall = time.perf_counter() - t_start
             c.close()
-            deadline = time.monotonic() + 5.0
-            stats = None
-            while stats is None and time.monotonic() < deadline:
-                stats = re.search(r"p50 (\d+) us, p99 (\d+) us", proc.text())
-                time.sleep(0.05)
+            stats = last_round_trip(proc, 0)
+            walls = []
+            for seconds in (1.0, 1.0 + args.seconds):
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-m", "sitl.cli", "controller", "--port-base",
+                                str(proc.port), "--scenario", "spiral", "--controller",
+                                "hybrid-bl", "--duration", str(seconds)], check=True,
+                               capture_output=True, timeout=300)  # fmt: skip
+                walls.append(time.perf_counter() - t0)
+            loop_stats = last_round_trip(proc, 1)
         finally:
             proc.close()
     print(
@@ -72,9 +82,30 @@ def main() -> None:
     )
     if stats:
         print(
-            f"simulator round trip (HIL_SENSOR out -> command in): p50 {stats.group(1)} us, "
-            f"p99 {stats.group(2)} us (target <= 150 / 400 us)"
+            f"simulator round trip (HIL_SENSOR out -> command in): p50 {stats[0]} us, "
+            f"p99 {stats[1]} us (target <= 150 / 400 us)"
         )
+    print(
+        f"full loop, sitl + controller processes, spiral, hybrid: "
+        f"{args.seconds / (walls[1] - walls[0]):6.1f}x real time (target >= 20x, aim 30x)"
+    )
+    if loop_stats:
+        print(
+            f"simulator round trip with the controller's compute: p50 {loop_stats[0]} us, "
+            f"p99 {loop_stats[1]} us"
+        )
+
+
+def last_round_trip(proc: SitlProcess, after: int) -> tuple[str, str] | None:
+    """The round-trip statistics the simulator logs when a peer leaves: the one after the
+    `after`-th (0 = the first); waits up to 5 s for it."""
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        found = re.findall(r"p50 (\d+) us, p99 (\d+) us", proc.text())
+        if len(found) > after:
+            return found[-1]
+        time.sleep(0.05)
+    return None
 
 
 if __name__ == "__main__":

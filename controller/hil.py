@@ -16,6 +16,7 @@ arrived; the estimate answers each HIL_SENSOR at once. Disarmed, every motor com
 from __future__ import annotations
 
 import logging
+import select
 import socket
 import time
 from collections.abc import Callable
@@ -103,8 +104,27 @@ class HilLink:
             raise ConnectionError("the simulator closed the connection")
         return self.mav.parse_buffer(data) or []
 
+    def pending(self, timeout_s: float) -> bool:
+        """Something arrives within timeout_s."""
+        return bool(select.select([self.sock], [], [], timeout_s)[0])
+
     def close(self) -> None:
         self.sock.close()
+
+
+# A step's state comes in the same write as its HIL_SENSOR. When none follows within this, the
+# sensors came before the state was asked for (the first step): they are answered with the held
+# command instead of leaving the lockstep simulator to wait for its resend timeout.
+STATE_WAIT_S = 0.005
+
+
+def state_requests(msg_id: int, dt_us: int) -> list:
+    """SET_MESSAGE_INTERVAL for the state message the controller reads, every control period,
+    and off for the other one (each costs the simulator an encode and us a decode)."""
+    other = MSG_HIL_STATE_QUATERNION if msg_id == MSG_ODOMETRY else MSG_ODOMETRY
+    return [mavlink2.MAVLink_command_long_message(0, 0, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                                  float(mid), float(us), 0, 0, 0, 0, 0)
+            for mid, us in ((msg_id, dt_us), (other, -1))]  # fmt: skip
 
 
 class GroundTruth:
@@ -206,11 +226,11 @@ def fly(
         source = SensorEstimate(home, field_ned, laws.p.g, dt)
     else:
         source = GroundTruth(state_source, home)
-    link.send(mavlink2.MAVLink_command_long_message(0, 0, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                                                    float(source.msg_id), float(dt_us),
-                                                    0, 0, 0, 0, 0))  # fmt: skip
+    for msg in state_requests(source.msg_id, dt_us):
+        link.send(msg)
     sensor_t: int | None = None  # the sensors waiting for their answer
     c = None
+    u: tuple[float, ...] = (0.0,) * 4  # the last command
     while not stop():
         msgs = link.recv()
         if msgs is None:
@@ -232,12 +252,15 @@ def fly(
             continue
         s = source.state_for(sensor_t)
         if s is None:
-            if isinstance(source, SensorEstimate) and source.e is None:
-                # No estimate before the first fix: answer with the motors off.
+            no_fix = isinstance(source, SensorEstimate) and source.e is None
+            if no_fix or not link.pending(STATE_WAIT_S):
+                # No estimate before the first fix, or no state for these sensors: answer with
+                # the motors off before the first fix, else with the held command.
                 link.send(mavlink2.MAVLink_hil_actuator_controls_message(
-                    **codec.actuator_controls(sensor_t, (0.0,) * 4, False)))  # fmt: skip
+                    **codec.actuator_controls(sensor_t, (0.0,) * 4 if no_fix else u,
+                                              flight.armed and not no_fix)))  # fmt: skip
                 sensor_t = None
-            continue  # otherwise the step's state has not arrived yet
+            continue  # otherwise the step's state is on its way
         if flight.t0_us is None:
             flight.t0_us = sensor_t
         t = (sensor_t - flight.t0_us) * 1e-6

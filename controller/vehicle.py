@@ -37,7 +37,7 @@ from bridge import mavlink_codec as codec
 from controller import mission as ms
 from controller import modes, params_mav
 from controller.flight import Laws, control_init, control_step, make_laws
-from controller.hil import GroundTruth, HilLink, SensorEstimate
+from controller.hil import STATE_WAIT_S, GroundTruth, HilLink, SensorEstimate, state_requests
 from controller.mission_link import MissionProtocol
 from controller.references import Ref, Trajectory
 from sitl.config import Config
@@ -391,7 +391,10 @@ class VehicleProcess:
         if c == MAV_CMD_NAV_TAKEOFF:
             if self.s is None:
                 return MAV_RESULT_DENIED
-            alt = DEFAULT_TAKEOFF_M if not _finite(p7) else p7 - self.home.alt_m
+            relative = m.get_type() == "COMMAND_INT" and m.frame in ms.RELATIVE_FRAMES
+            alt = p7 if relative else p7 - self.home.alt_m  # COMMAND_LONG: AMSL, as PX4
+            if not _finite(p7):
+                alt = DEFAULT_TAKEOFF_M
             if self.failsafe.fence_alt_m > 0.0:
                 alt = min(alt, self.failsafe.fence_alt_m)
             self.v, why = modes.takeoff(self.v, self.s, self.t, alt)
@@ -665,8 +668,14 @@ class VehicleProcess:
         while not stop():
             wait = self.telemetry()
             self.mission.poll()
+            if self.sensor_t is not None:  # sensors waiting for their state
+                wait = min(wait, STATE_WAIT_S)
             watch = [self.vlink] + ([self.hil.sock] if self.hil is not None else [])
             ready, _, _ = select.select(watch, [], [], wait)
+            if (self.hil is not None and self.sensor_t is not None and self.hil.sock not in ready
+                    and time.monotonic() - self.last_sensor_wall >= STATE_WAIT_S):  # fmt: skip
+                self.answer(self.sensor_t, self.last_u, self.v.armed)  # no state came: hold
+                self.sensor_t = None
             if self.vlink in ready:
                 self.on_gcs(self.vlink.recv())
             if self.hil is not None and self.hil.sock in ready:
@@ -690,9 +699,8 @@ class VehicleProcess:
             return
         self.hil.send(mavlink2.MAVLink_heartbeat_message(
             MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC, 0, 0, MAV_STATE_STANDBY, 3))  # fmt: skip
-        self.hil.send(mavlink2.MAVLink_command_long_message(
-            0, 0, MAV_CMD_SET_MESSAGE_INTERVAL, 0, float(self.source.msg_id),
-            float(self.dt_us), 0, 0, 0, 0, 0))  # fmt: skip
+        for msg in state_requests(self.source.msg_id, self.dt_us):
+            self.hil.send(msg)
 
     def simulator_lost(self, why: str) -> None:
         """The motors can do nothing useful without the simulator: disarm, tell everyone."""

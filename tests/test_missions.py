@@ -136,15 +136,19 @@ def test_set_current_and_clear(vehicle):
 
 
 def test_reposition_message_intervals_and_return_to_launch(vehicle):
-    """DO_REPOSITION (COMMAND_INT, relative altitude) flies there and holds; GET_MESSAGE_INTERVAL
-    reads the streams' rates; NAV_RETURN_TO_LAUNCH brings the vehicle home, where it lands."""
+    """NAV_TAKEOFF and DO_REPOSITION as COMMAND_INT with relative altitudes fly there and hold;
+    GET_MESSAGE_INTERVAL reads the streams' rates; NAV_RETURN_TO_LAUNCH brings the vehicle home,
+    where it lands."""
     gcs = vehicle
     assert gcs.command(510, 33.0).result == 0  # GET_MESSAGE_INTERVAL GLOBAL_POSITION_INT
     assert gcs.next("MESSAGE_INTERVAL", 2.0).interval_us == 100_000
     gcs.next("LOCAL_POSITION_NED")
     assert gcs.command(400, 1.0).result == 0
-    assert gcs.command(22).result == 0
+    gcs.send(mavlink2.MAVLink_command_int_message(
+        1, 1, ms.FRAME_GLOBAL_RELATIVE_ALT_INT, 22, 0, 0, *[math.nan] * 4, 0, 0, 3.0))  # fmt: skip
+    assert gcs.next("COMMAND_ACK", 2.0, lambda m: m.command == 22).result == 0
     gcs.next("STATUSTEXT", 30.0, lambda m: "takeoff complete" in m.text)
+    assert gcs.next("POSITION_TARGET_LOCAL_NED", 2.0).z == pytest.approx(-3.0, abs=1e-3)
     target = at(3, 2, 4)
     gcs.send(mavlink2.MAVLink_command_int_message(
         1, 1, ms.FRAME_GLOBAL_RELATIVE_ALT_INT, 192, 0, 0, -1.0, 0, 0, math.nan, target.x,

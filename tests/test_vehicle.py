@@ -199,6 +199,8 @@ def test_ground_station_loss_returns_home_and_lands(tmp_path):
         # Silence.
         text = gcs.next("STATUSTEXT", 20.0, lambda m: "ground station lost" in m.text)
         assert "return" in text.text
+        alive()  # back: said so; the return goes on
+        gcs.next("STATUSTEXT", 5.0, lambda m: "ground station back" in m.text)
         gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed, disarmed
         home = gcs.next("LOCAL_POSITION_NED")
         assert abs(home.x) < 0.3 and abs(home.y) < 0.3 and abs(home.z) < 0.05
