@@ -1,4 +1,4 @@
-"""`quadlink` command line: simulate, report, sitl, controller. I/O shell only.
+"""`quadlink` command line: simulate, report, sitl, controller, bridge. I/O shell only.
 
 Every error a user can cause (an unknown scenario, a bad duration, a bad config file) ends in one
 line on stderr and exit status 2, never a traceback.
@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from bridge import cli as bridge_cli
 from controller.flight import STATE_SOURCES
 from sitl.config import SCENARIOS, load_config
 from sitl.disturbances import KINDS
@@ -220,6 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="s to wait for the simulator to listen",
     )
     ctl.set_defaults(func=cmd_controller)
+
+    bridge_cli.add_parser(sub)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
     rep.add_argument("--config", default=None)

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from bridge.params import BridgeConfig, ZenohConfig
 from controller.params import Failsafe, PidGains, Table2
 from controller.references import Trajectory, fixed_point, spiral, takeoff
 from sitl.disturbances import DisturbanceConfig
@@ -163,6 +164,8 @@ class Config:
     sitl: SitlConfig = field(default_factory=SitlConfig)
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
     failsafe: Failsafe = field(default_factory=Failsafe)
+    bridge: BridgeConfig = field(default_factory=BridgeConfig)
+    zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     controller_model: Table1 | None = None
 
     @property
@@ -187,7 +190,7 @@ class Config:
 _TABLES = {
     "plant": Table1, "rotor": Rotors, "gains": Table2, "pid": PidGains, "sim": SimConfig,
     "disturbance": DisturbanceConfig, "sitl": SitlConfig, "sensor_noise": SensorNoise,
-    "failsafe": Failsafe,
+    "failsafe": Failsafe, "bridge": BridgeConfig, "zenoh": ZenohConfig,
 }  # fmt: skip
 _SCENARIO_TABLES = {
     "fixed_point": FixedPointScenario, "takeoff": TakeoffScenario, "spiral": SpiralScenario,

@@ -40,9 +40,13 @@ def param(
     lo_open: bool = False,
     choices: tuple[str, ...] | None = None,
     doc: str = "",
+    strings: bool = False,
 ) -> Any:
-    """A dataclass field with a unit, a valid range [lo, hi] (lo excluded if lo_open) or choices."""
-    meta = {"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc}
+    """A dataclass field with a unit, a valid range [lo, hi] (lo excluded if lo_open) or choices;
+    strings: a list of strings of any length (a tuple default is otherwise a fixed-length list of
+    numbers)."""
+    meta = {"unit": unit, "lo": lo, "hi": hi, "lo_open": lo_open, "choices": choices, "doc": doc,
+            "strings": strings}  # fmt: skip
     if isinstance(default, list | tuple):
         return field(default_factory=lambda: tuple(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -84,6 +88,9 @@ def validate(obj: Any, where: str) -> None:
             choices = meta.get("choices")
             if choices and value not in choices:
                 raise ConfigError(f"{key} = {value!r}: must be one of {list(choices)}")
+        elif isinstance(default, tuple) and meta.get("strings"):
+            if not isinstance(value, tuple) or not all(isinstance(v, str) for v in value):
+                raise ConfigError(f"{key} = {value!r}: must be a list of strings")
         elif isinstance(default, tuple):
             if not isinstance(value, tuple) or len(value) != len(default):
                 raise ConfigError(f"{key} = {value!r}: must be a list of {len(default)} numbers")

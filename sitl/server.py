@@ -53,6 +53,7 @@ from bridge import mavlink_codec as codec
 from sitl.config import Config
 from sitl.disturbances import make_disturbance
 from sitl.dynamics import State
+from sitl.faults import FaultLog
 from sitl.frames import to_wire
 from sitl.plant import acceleration, plant_advance
 from sitl.sensors import gps_reading, imu_readings
@@ -75,26 +76,6 @@ FIRST_ANSWER_WAIT_S = 1.0  # the first sensors of a connection wait this long fo
 RESEND_AFTER_S = 0.05  # an overdue answer after bad bytes (TCP): resynchronise and resend
 UDP_RESEND_AFTER_S = 0.5  # an overdue answer over UDP (a datagram may be lost): resend
 SEND_TIMEOUT_S = 2.0  # a peer that does not read for this long is gone
-
-
-class FaultLog:
-    """Counts faults by kind; logs the first of a kind at once, then at most every period_s."""
-
-    def __init__(self, period_s: float = 5.0, clock: Callable[[], float] = time.monotonic
-                 ) -> None:  # fmt: skip
-        self.counts: dict[str, int] = {}
-        self._last: dict[str, float] = {}
-        self.period_s, self.clock = period_s, clock
-
-    def __call__(self, kind: str, detail: str) -> bool:
-        """Count one `kind` fault; True when it was logged (and should be reported)."""
-        n = self.counts[kind] = self.counts.get(kind, 0) + 1
-        now = self.clock()
-        if n == 1 or now - self._last.get(kind, -math.inf) >= self.period_s:
-            self._last[kind] = now
-            log.warning("%s: %s (count %d)", kind, detail, n)
-            return True
-        return False
 
 
 class TcpLink:
@@ -602,7 +583,7 @@ class Simulator:
 
     def __init__(self, cfg: Config) -> None:
         self.cfg = cfg
-        self.faults = FaultLog()
+        self.faults = FaultLog(log=log)
         self.flight = Flight()
         self.sessions = 0
         self._stop = False

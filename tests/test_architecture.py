@@ -14,6 +14,7 @@ PURE = [
     "controller.allocation", "controller.references", "controller.pid", "controller.metrics",
     "sitl.frames", "sitl.sensors", "bridge.mavlink_codec", "controller.flight",
     "controller.estimator", "controller.modes", "controller.params_mav", "controller.mission",
+    "bridge.routing", "bridge.params",
 ]  # fmt: skip
 FORBIDDEN = {
     "socket",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import re
 import socket
 import subprocess
 import sys
@@ -19,12 +20,12 @@ from tests.sitl.px4_client import SitlProcess
 class Gcs:
     """A ground station: binds a UDP port, the vehicle sends there; sysid 255, compid 190."""
 
-    def __init__(self) -> None:
+    def __init__(self, sysid: int = 255) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.5)
         self.port = self.sock.getsockname()[1]
-        self.mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
+        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=190)
         self.mav.robust_parsing = True
         self.vehicle: tuple[str, int] | None = None
         self.raw_first: bytes | None = None
@@ -62,7 +63,7 @@ class Gcs:
             m = self.next(("MISSION_REQUEST_INT", "MISSION_ACK"), timeout_s)
             if m.get_type() == "MISSION_ACK":
                 return m
-            assert (m.target_system, m.target_component) == (255, 190)
+            assert (m.target_system, m.target_component) == (self.mav.srcSystem, 190)
             self.send(item_message(m.seq, items[m.seq]))
 
     def download(self, timeout_s: float = 5.0) -> list:
@@ -136,3 +137,75 @@ def vehicle_stack(tmp_path: Path, *args: str, config: str = "", gcs_port: int | 
             ctl.wait()
         sitl.close()
         gcs.sock.close()
+
+
+class BridgeProcess:
+    """`quadlink bridge` on a free vehicle-link port; `config` is its TOML. Stopped on close()."""
+
+    def __init__(self, tmp_path: Path, config: str = "", *args: str) -> None:
+        cfg = tmp_path / f"bridge_{time.monotonic_ns()}.toml"
+        cfg.write_text(config)
+        self.log = tmp_path / f"bridge_{time.monotonic_ns()}.log"
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "sitl.cli", "bridge", "--config", str(cfg), "--port-base", "0",
+             *args], stdout=subprocess.DEVNULL, stderr=self.log.open("w"),
+        )  # fmt: skip
+        deadline = time.monotonic() + 20.0
+        self.port = None
+        while self.port is None:
+            m = re.search(r"bridge ready: vehicle link udp://[\d.]+:(\d+)", self.log.read_text())
+            if m:
+                self.port = int(m.group(1))
+            elif self.proc.poll() is not None or time.monotonic() > deadline:
+                self.close()
+                raise RuntimeError(f"bridge did not start: {self.log.read_text()}")
+            else:
+                time.sleep(0.05)
+
+    def text(self) -> str:
+        return self.log.read_text()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(10.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@contextlib.contextmanager
+def bridged_stack(tmp_path: Path, gcs: list[Gcs], config: str = "", *args: str
+                  ) -> Iterator[BridgeProcess]:  # fmt: skip
+    """sitl + bridge + controller processes: the controller's vehicle link goes to the bridge,
+    whose [bridge] gcs is gcs[0] and offboard gcs[1] (if given). `config` is TOML for all."""
+    table = f'[bridge]\ngcs = "127.0.0.1:{gcs[0].port}"\n'
+    table += f'offboard = "127.0.0.1:{gcs[1].port}"\n' if len(gcs) > 1 else 'offboard = ""\n'
+    full = table + config
+    sitl = SitlProcess(tmp_path, full)
+    bridge = None
+    ctl = None
+    try:
+        bridge = BridgeProcess(tmp_path, full)
+        cfg = tmp_path / "stack.toml"
+        cfg.write_text(full)
+        ctl = start_vehicle(tmp_path, sitl.port, bridge.port, "--config", str(cfg), *args)
+        yield bridge
+    finally:
+        if ctl is not None:
+            ctl.terminate()
+            try:
+                ctl.wait(5.0)
+            except subprocess.TimeoutExpired:
+                ctl.kill()
+                ctl.wait()
+        if bridge is not None:
+            bridge.close()
+        sitl.close()

@@ -1,0 +1,83 @@
+"""`quadlink bridge`: the MAVLink router and, unless [bridge] zenoh = false, the Zenoh gateway,
+until SIGINT or SIGTERM. I/O shell."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+
+from sitl.config import load_config, with_overrides
+from sitl.params import ConfigError
+
+log = logging.getLogger("quadlink.bridge")
+
+
+def cmd_bridge(args: argparse.Namespace) -> int:
+    """Route MAVLink between the vehicle and ground stations; publish it on Zenoh."""
+    from bridge.router import Router
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
+    cfg = load_config(args.config)
+    changes = {k: v for k, v in (("vehicle_port_base", args.port_base), ("gcs", args.gcs),
+                                 ("offboard", args.offboard)) if v is not None}  # fmt: skip
+    if args.no_zenoh:
+        changes["zenoh"] = False
+    if args.endpoint:
+        changes["endpoints"] = (*cfg.bridge.endpoints, *args.endpoint)
+    cfg = with_overrides(cfg, bridge=changes)
+    instance = cfg.sitl.instance if args.instance is None else args.instance
+    try:
+        router = Router(cfg.bridge, instance)
+    except OSError as e:
+        raise ConfigError(f"cannot open the bridge's sockets: {e}") from None
+    stopped: list[bool] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopped.append(True))
+    gateway = None
+    try:
+        if cfg.bridge.zenoh:
+            from bridge.gateway import Gateway
+
+            gateway = Gateway(cfg, instance, router)
+        host, port = router.address("vehicle")
+        log.info("bridge ready: vehicle link udp://%s:%d%s", host, port,
+                 "; zenoh gateway on" if gateway else "")  # fmt: skip
+        while not stopped:
+            woken = router.poll(0.2, gateway.wake_r if gateway else None)
+            if gateway is not None:
+                gateway.service(woken)
+    finally:
+        if gateway is not None:
+            gateway.close()
+        router.close()
+        for name, st in router.stats().items():
+            log.info("link %s: %s", name, st)
+    return 0
+
+
+def add_parser(sub) -> None:
+    """The `bridge` subcommand of `quadlink`."""
+    br = sub.add_parser("bridge", help="route MAVLink to ground stations; publish it on Zenoh")
+    br.add_argument("--config", default=None, help="TOML file (default: the paper's values)")
+    br.add_argument("--instance", type=int, default=None, help="ports 14590 + i, 14540 + i")
+    br.add_argument(
+        "--port-base",
+        type=int,
+        default=None,
+        help="the vehicle link's port base (default 14590; 0: any free)",
+    )
+    br.add_argument("--gcs", default=None, help="host:port ground stations listen on "
+                    "(default 127.0.0.1:14550; empty: none)")  # fmt: skip
+    br.add_argument("--offboard", default=None, help="host:port + instance MAVSDK listens on "
+                    "(default 127.0.0.1:14540)")  # fmt: skip
+    br.add_argument(
+        "--endpoint",
+        action="append",
+        default=[],
+        help="another endpoint: udp:H:P, udp-listen:H:P or tcp-listen:H:P",
+    )
+    br.add_argument("--no-zenoh", action="store_true", help="routing only, no Zenoh gateway")
+    br.set_defaults(func=cmd_bridge)
