@@ -42,6 +42,7 @@ import zenoh
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge.router import Link, Router
+from bridge.wire import pack
 from bridge.zsession import key_prefix, open_session
 from sitl.config import Config
 
@@ -166,7 +167,7 @@ class Gateway:
                 msg = self.inject.get_nowait()
             except queue.Empty:
                 break
-            msg.pack(self.mav)
+            pack(msg, self.mav)
             self.router.route(self.link, msg)
         now = time.monotonic()
         if now >= self.next_links:
@@ -302,11 +303,14 @@ class Gateway:
             name = str(query.key_expr).rsplit("/", 1)[-1]
             payload = query.payload.to_bytes() if query.payload is not None else b"{}"
             try:
-                result = self.command(name, payload)
-            except CommandError as e:
-                query.reply_err(json.dumps({"ok": False, "error": str(e)}).encode())
-                continue
-            query.reply(query.key_expr, json.dumps(result).encode())
+                try:
+                    result = self.command(name, payload)
+                except CommandError as e:
+                    query.reply_err(json.dumps({"ok": False, "error": str(e)}).encode())
+                    continue
+                query.reply(query.key_expr, json.dumps(result).encode())
+            finally:
+                query.drop()  # finalises the query: the asker has its reply now, not at timeout
 
     def _put_loop(self) -> None:
         while not self.stop.is_set():

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge import mavlink_codec as codec
+from bridge.wire import pack
 from controller.estimator import (
     Estimate,
     EstimatorGains,
@@ -91,7 +92,7 @@ class HilLink:
             return None
 
     def send(self, msg) -> None:
-        self.sock.sendall(msg.pack(self.mav))
+        self.sock.sendall(pack(msg, self.mav))
 
     def recv(self) -> list | None:
         """The messages the next chunk completes ([] for part of a frame); None when nothing

@@ -198,11 +198,13 @@ class Run(NamedTuple):
 
 
 class Event(NamedTuple):
-    """What the vehicle tells ground stations: 'current' (seq), 'reached' (seq), 'done',
-    'landed' (the mission ended on the ground: disarm)."""
+    """What the vehicle tells ground stations: 'current' (seq), 'reached' (seq, and for a
+    position item how far the vehicle was from it [m]), 'done', 'landed' (the mission ended on
+    the ground: disarm)."""
 
     kind: str
     seq: int = -1
+    error_m: float = float("nan")
 
 
 def _yaw(it: Item, psi: float) -> float:
@@ -304,9 +306,14 @@ def step(run: Run, s: Sequence[float], t: float) -> tuple[Run, list[Event]]:
     events: list[Event] = []
     if run.phase == "fly" and _arrived(run, s, t):
         it = run.items[run.current]
-        events.append(Event("reached", run.current))
         end = run.target
         assert end is not None
+        miss = hypot(s[0] - end[0], s[1] - end[1], s[2] - end[2])
+        if it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
+            miss = hypot(s[0] - end[0], s[1] - end[1])  # on the ground: the horizontal miss
+        events.append(
+            Event("reached", run.current, miss if it.command in POSITION_COMMANDS else float("nan"))
+        )
         if it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
             run = run._replace(phase="done", end=(s[0], s[1], 0.0, end[3]), target=None)
             return run, [*events, Event("done"), Event("landed")]

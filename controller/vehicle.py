@@ -34,6 +34,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge import mavlink_codec as codec
+from bridge.wire import pack
 from controller import mission as ms
 from controller import modes, params_mav
 from controller.flight import Laws, control_init, control_step, make_laws
@@ -110,7 +111,7 @@ class VehicleLink:
         return self.sock.fileno()
 
     def send(self, msg) -> None:
-        data = msg.pack(self.mav)
+        data = pack(msg, self.mav)
         for peer in self.peers:
             with contextlib.suppress(OSError):  # a ground station not there yet
                 self.sock.sendto(data, peer)
@@ -558,7 +559,8 @@ class VehicleProcess:
                 self.send_stream(MSG_MISSION_CURRENT)
             elif e.kind == "reached":
                 self.vlink.send(mavlink2.MAVLink_mission_item_reached_message(e.seq))
-                self.statustext(MAV_SEVERITY_INFO, f"mission: item {e.seq} reached")
+                off = f", {e.error_m:.2f} m off" if math.isfinite(e.error_m) else ""
+                self.statustext(MAV_SEVERITY_INFO, f"mission: item {e.seq} reached{off}")
 
     def _report(self, refusal: str | None, done: str) -> int:
         if refusal is not None:

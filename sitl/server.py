@@ -50,6 +50,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge import mavlink_codec as codec
+from bridge.wire import pack
 from sitl.config import Config
 from sitl.disturbances import make_disturbance
 from sitl.dynamics import State
@@ -188,7 +189,7 @@ class Session:
     # ------------------------------------------------------------ wire
     def send(self, name: str, fields: dict) -> None:
         """Encode one message into the outgoing buffer (flush() sends it)."""
-        self.out += getattr(mavlink2, f"MAVLink_{name}_message")(**fields).pack(self.mav)
+        self.out += pack(getattr(mavlink2, f"MAVLink_{name}_message")(**fields), self.mav)
 
     def flush(self) -> None:
         """Send the buffered messages, then any STATUSTEXT, in one write; a failed or blocked
@@ -204,7 +205,7 @@ class Session:
     def statustext(self, severity: int, text: str) -> None:
         """STATUSTEXT to the peer (50 characters, as MAVLink allows), after the current burst."""
         msg = mavlink2.MAVLink_statustext_message(severity, text[:50].encode(), 0, 0)
-        self.texts += msg.pack(self.mav)
+        self.texts += pack(msg, self.mav)
 
     def fault(self, kind: str, detail: str) -> None:
         """Count, log (rate-limited) and report a fault to the peer."""
@@ -269,7 +270,7 @@ class Session:
             )
             conn.settimeout(0.5)
             with contextlib.suppress(OSError):
-                conn.sendall(msg.pack(self.mav))
+                conn.sendall(pack(msg, self.mav))
 
     def parse(self, data: bytes) -> None:
         """Feed bytes to the MAVLink parser and handle every message they complete."""

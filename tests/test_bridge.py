@@ -4,8 +4,12 @@ routing, bad input survived and counted, and the Zenoh gateway (telemetry, info,
 
 from __future__ import annotations
 
+import itertools
 import json
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -14,6 +18,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from bridge.params import ZenohConfig
 from bridge.zsession import open_session
 from tests.vehicle_stack import Gcs, bridged_stack, free_tcp_port
+
+CLIENTS = Path(__file__).parent / "clients"
 
 
 @pytest.fixture
@@ -81,3 +87,159 @@ def test_bad_input_is_counted_and_routing_goes_on(tmp_path, zport):
         assert bridge.proc.poll() is None
         for kind in ("bad frame", "truncated frame", "flood"):
             assert kind in bridge.text()
+
+
+def get_json(z: zenoh.Session, key: str, payload: bytes | None = None, timeout_s: float = 5.0):
+    """The first reply to a get: (ok, JSON)."""
+    for reply in z.get(key, payload=payload, timeout=timeout_s):
+        if reply.ok is not None:
+            return True, json.loads(reply.ok.payload.to_bytes())
+        return False, json.loads(reply.err.payload.to_bytes())
+    raise TimeoutError(f"no reply to {key}")
+
+
+def test_zenoh_telemetry_streams_at_its_rates_and_commands_reach_the_vehicle(tmp_path, zport):
+    """During a real take-off: ATTITUDE decoded at about 20 Hz and telemetry/state at about
+    10 Hz; arm, takeoff and mode by get are acknowledged by the vehicle; arm by put has its
+    result published; a malformed command gets an error and sends nothing; the bridge's
+    liveliness token and the latest status are there for a late monitor."""
+    gcs = Gcs()
+    with bridged_stack(tmp_path, [gcs], zenoh_config(zport)):
+        gcs.next("LOCAL_POSITION_NED")
+        with monitor(zport) as z:
+            tokens = list(z.liveliness().get("quadlink/vehicle0/alive/*", timeout=2.0))
+            assert [str(t.ok.key_expr) for t in tokens] == ["quadlink/vehicle0/alive/bridge"]
+            got: dict[str, list[float]] = {"att": [], "state": []}
+            subs = [
+                z.declare_subscriber(
+                    "quadlink/vehicle0/mavlink/1/1/ATTITUDE",
+                    lambda s: got["att"].append(time.monotonic()),
+                ),
+                z.declare_subscriber(
+                    "quadlink/vehicle0/telemetry/state",
+                    lambda s: got["state"].append(time.monotonic()),
+                ),
+            ]
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/arm", b'{"arm": true}')
+            assert ok and res == {"ok": True, "result": "ACCEPTED", "command": 400}
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/takeoff", b'{"altitude": 2.0}')
+            assert ok and res["result"] == "ACCEPTED"
+            gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -1.8)
+            time.sleep(2.0)
+            for s in subs:
+                s.undeclare()
+            rate = {k: (len(v) - 1) / (v[-1] - v[0]) for k, v in got.items()}
+            assert 15.0 < rate["att"] < 25.0 and 7.0 < rate["state"] < 13.0, rate
+            state = json.loads(
+                next(
+                    iter(z.get("quadlink/vehicle0/telemetry/state", timeout=2.0))
+                ).ok.payload.to_bytes()
+            )
+            assert state["position_ned"][2] < -1.8
+            ok, status = get_json(z, "quadlink/vehicle0/telemetry/status")
+            assert ok and status["armed"] is True
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/mode", b'{"mode": "land"}')
+            assert ok and res["result"] == "ACCEPTED"
+            gcs.next("HEARTBEAT", 30.0, lambda m: not m.base_mode & 128)  # landed, disarmed
+            results = []
+            sub = z.declare_subscriber(
+                "quadlink/vehicle0/cmd_result/arm",
+                lambda s: results.append(json.loads(s.payload.to_bytes())),
+            )
+            time.sleep(0.3)
+            z.put("quadlink/vehicle0/cmd/arm", b'{"arm": true}')
+            deadline = time.monotonic() + 5.0
+            while not results and time.monotonic() < deadline:
+                time.sleep(0.05)
+            sub.undeclare()
+            assert results and results[0]["result"] == "ACCEPTED"
+            gcs.next("HEARTBEAT", 3.0, lambda m: m.base_mode & 128)
+            n_before = sum(m.get_type() == "COMMAND_ACK" for m in gcs.seen)
+            for bad in (b"not json", b'{"arm": "yes"}', b"[1, 2]"):
+                ok, res = get_json(z, "quadlink/vehicle0/cmd/arm", bad)
+                assert not ok and "arm" in res["error"]
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/selfdestruct", b"{}")
+            assert not ok and "unknown command" in res["error"]
+            time.sleep(0.3)
+            gcs.next("HEARTBEAT")
+            assert sum(m.get_type() == "COMMAND_ACK" for m in gcs.seen) == n_before
+
+
+def test_a_mission_uploaded_over_zenoh_is_accepted(tmp_path, zport):
+    from controller import mission as ms
+
+    gcs = Gcs()
+    with bridged_stack(tmp_path, [gcs], zenoh_config(zport)):
+        gcs.next("HEARTBEAT")
+        items = [{"command": ms.NAV_TAKEOFF, "frame": 6, "z": 3.0},
+                 {"command": ms.NAV_LAND, "frame": 6}]  # fmt: skip
+        with monitor(zport) as z:
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/mission",
+                               json.dumps({"items": items}).encode())  # fmt: skip
+            assert ok and res == {"ok": True, "result": "ACCEPTED"}
+            bad = [{"command": 183, "frame": 2}]  # DO_SET_SERVO
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/mission",
+                               json.dumps({"items": bad}).encode())  # fmt: skip
+            assert ok and res == {"ok": False, "result": "UNSUPPORTED"}
+        assert [it.command for it in gcs.download()] == [ms.NAV_TAKEOFF, ms.NAV_LAND]
+
+
+class ZenohRouter:
+    """tests/clients/zenoh_router.py on `port`, stopped on close()."""
+
+    def __init__(self, port: int) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, str(CLIENTS / "zenoh_router.py"), f"tcp/127.0.0.1:{port}"],
+            stdout=subprocess.PIPE, text=True)  # fmt: skip
+        assert "router ready" in self.proc.stdout.readline()
+
+    def close(self) -> None:
+        self.proc.terminate()
+        try:
+            self.proc.wait(5.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def test_a_zenoh_router_outage_does_not_disturb_routing_and_the_gateway_reconnects(tmp_path):
+    """Bridge and monitor are clients of a router (as under docker compose). With the router
+    gone the ground station still gets every HEARTBEAT; with it back, the monitor gets
+    telemetry again."""
+    port = free_tcp_port()
+    zcfg = f'[zenoh]\nmode = "client"\nlisten = []\nconnect = ["tcp/127.0.0.1:{port}"]\n'
+    router = ZenohRouter(port)
+    gcs = Gcs()
+    client = ZenohConfig(mode="client", listen=(), connect=(f"tcp/127.0.0.1:{port}",))
+    try:
+        with bridged_stack(tmp_path, [gcs], zcfg) as bridge:
+            gcs.next("HEARTBEAT")
+
+            def telemetry_arrives(timeout_s: float) -> bool:
+                with open_session(client, listens=False) as z:
+                    seen = []
+                    sub = z.declare_subscriber("quadlink/vehicle0/mavlink/1/1/ATTITUDE",
+                                               lambda s: seen.append(1))  # fmt: skip
+                    deadline = time.monotonic() + timeout_s
+                    while not seen and time.monotonic() < deadline:
+                        time.sleep(0.05)
+                    sub.undeclare()
+                    return bool(seen)
+
+            assert telemetry_arrives(5.0)
+            router.close()
+            t0, i0 = time.monotonic(), len(gcs.seen)
+            beats = 0
+            while time.monotonic() - t0 < 4.0:
+                gcs.next("HEARTBEAT", 2.0)
+                beats += 1
+            assert beats >= 3  # 1 Hz while Zenoh is down
+            seqs = [m.get_seq() for m in gcs.seen[i0:] if m.get_srcSystem() == 1]
+            assert len(seqs) > 100  # and not one frame lost: the vehicle's sequence is whole
+            gaps = [(a, b) for a, b in itertools.pairwise(seqs) if (b - a) % 256 != 1]
+            assert not gaps, (gaps, [m.get_type() for m in gcs.seen[i0 : i0 + 40]])
+            router = ZenohRouter(port)
+            assert telemetry_arrives(15.0)  # the gateway's session found the router again
+            assert bridge.proc.poll() is None
+    finally:
+        router.close()

@@ -45,12 +45,14 @@ def test_a_four_waypoint_mission_is_flown_item_by_item_lands_and_disarms(tmp_pat
         assert gcs.command(176, 1.0, 4.0, 4.0).result == 0  # DO_SET_MODE AUTO.MISSION
         for seq, it in enumerate(SQUARE):
             gcs.next("MISSION_ITEM_REACHED", 60.0, lambda m, seq=seq: m.seq == seq)
-            pos = gcs.next("LOCAL_POSITION_NED", 2.0)
+            # The vehicle's own measure at that instant, and ours from telemetry just after.
+            text = gcs.next("STATUSTEXT", 2.0, lambda m, seq=seq: f"item {seq} reached" in m.text)
             if it.command == ms.NAV_WAYPOINT:
-                target = enu_to_ned(ms.position(it, HOME))
                 radius = it.param2 or ms.ACCEPTANCE_M
-                err = math.dist((pos.x, pos.y, pos.z), target)
-                assert err < radius + 0.1, (seq, err)  # 0.1 m: it moved on for up to 0.5 s
+                assert float(text.text.split(", ")[1].split(" m")[0]) < radius, text.text
+                pos = gcs.next("LOCAL_POSITION_NED", 2.0)
+                target = enu_to_ned(ms.position(it, HOME))
+                assert math.dist((pos.x, pos.y, pos.z), target) < radius + 0.3
         assert [m.seq for m in gcs.seen if m.get_type() == "MISSION_ITEM_REACHED"] == list(
             range(len(SQUARE)))  # fmt: skip
         gcs.next("MISSION_CURRENT", 5.0, lambda m: m.mission_state == 5)  # COMPLETE

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from bridge.wire import pack
 from tests.sitl.px4_client import SitlProcess
 
 
@@ -49,7 +50,7 @@ class Gcs:
         raise TimeoutError(f"no {name} within {timeout_s} s")
 
     def send(self, msg) -> None:
-        self.sock.sendto(msg.pack(self.mav), self.vehicle)
+        self.sock.sendto(pack(msg, self.mav), self.vehicle)
 
     def command(self, cmd: int, *params: float, timeout_s: float = 5.0):
         p = [*params, *([math.nan] * (7 - len(params)))]

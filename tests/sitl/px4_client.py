@@ -14,6 +14,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from bridge.wire import pack
+
 MAV_AUTOPILOT_PX4 = 12
 MAV_AUTOPILOT_GENERIC = 0
 
@@ -101,7 +103,7 @@ class Px4LikeClient:
             self.set_interval(115, state_interval_us)
 
     def send(self, msg) -> None:
-        self.sock.sendall(msg.pack(self.mav))
+        self.sock.sendall(pack(msg, self.mav))
 
     def send_raw(self, data: bytes) -> None:
         self.sock.sendall(data)
