@@ -1,12 +1,15 @@
-"""`quadlink bridge`: the MAVLink router and, unless [bridge] zenoh = false, the Zenoh gateway,
-until SIGINT or SIGTERM. I/O shell."""
+"""`quadlink bridge` (the MAVLink router and, unless [bridge] zenoh = false, the Zenoh gateway),
+`quadlink record` (Zenoh to MCAP) and `quadlink plot` (a record's figures). I/O shell."""
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import signal
 import sys
+import time
+from pathlib import Path
 
 from sitl.config import load_config, with_overrides
 from sitl.params import ConfigError
@@ -81,3 +84,67 @@ def add_parser(sub) -> None:
     )
     br.add_argument("--no-zenoh", action="store_true", help="routing only, no Zenoh gateway")
     br.set_defaults(func=cmd_bridge)
+
+
+def _vehicle(cfg, instance: int | None) -> str:
+    i = cfg.sitl.instance if instance is None else instance
+    return cfg.bridge.vehicle or f"vehicle{i}"
+
+
+def cmd_record(args: argparse.Namespace) -> int:
+    """Record one vehicle's raw frames and telemetry from Zenoh into an MCAP file."""
+    from bridge.record import Recorder
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
+    cfg = load_config(args.config)
+    vehicle = args.vehicle or _vehicle(cfg, args.instance)
+    stopped: list[bool] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopped.append(True))
+    rec = Recorder(Path(args.out), cfg.zenoh, vehicle)
+    log.info("recording quadlink/%s to %s", vehicle, args.out)
+    t_end = time.monotonic() + args.duration if args.duration else float("inf")
+    try:
+        while not stopped and time.monotonic() < t_end:
+            time.sleep(0.05)
+    finally:
+        summary = rec.close()
+    lost = sum(v["lost"] for v in summary["loss"].values())
+    frames = sum(v["frames"] for v in summary["loss"].values())
+    print(json.dumps(summary))
+    print(f"recorded {frames} frames; {lost} missing by their MAVLink sequence numbers",
+          file=sys.stderr)  # fmt: skip
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """The in-process runner's figures from a flight record."""
+    from bridge.record import run_from_record
+    from sitl.output import write_figures
+
+    try:
+        run = run_from_record(Path(args.record))
+    except (OSError, ValueError) as e:
+        raise ConfigError(str(e)) from None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = write_figures(run, out, load_config(args.config).rotor.omega_max)
+    print(f"{len(run.log)} samples over {run.log[-1, 0]:.1f} s: " + ", ".join(map(str, paths)))
+    return 0
+
+
+def add_record_parsers(sub) -> None:
+    """The `record` and `plot` subcommands of `quadlink`."""
+    rec = sub.add_parser("record", help="record a vehicle's MAVLink and telemetry (Zenoh -> MCAP)")
+    rec.add_argument("out", help="the .mcap file to write")
+    rec.add_argument("--config", default=None, help="TOML file ([zenoh], [bridge])")
+    rec.add_argument("--instance", type=int, default=None)
+    rec.add_argument("--vehicle", default=None, help="<vehicle> of the key expressions")
+    rec.add_argument("--duration", type=float, default=None, help="s; default until Ctrl-C")
+    rec.set_defaults(func=cmd_record)
+    plot = sub.add_parser("plot", help="the paper's figures from a flight record (.mcap)")
+    plot.add_argument("record")
+    plot.add_argument("--out", default="out/record", help="directory for the PNG files")
+    plot.add_argument("--config", default=None)
+    plot.set_defaults(func=cmd_plot)

@@ -223,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     ctl.set_defaults(func=cmd_controller)
 
     bridge_cli.add_parser(sub)
+    bridge_cli.add_record_parsers(sub)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
     rep.add_argument("--config", default=None)

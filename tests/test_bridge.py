@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import zenoh
 from pymavlink.dialects.v20 import common as mavlink2
@@ -243,3 +244,56 @@ def test_a_zenoh_router_outage_does_not_disturb_routing_and_the_gateway_reconnec
             assert bridge.proc.poll() is None
     finally:
         router.close()
+
+
+@pytest.mark.slow
+def test_a_60_s_flight_at_250_hz_is_recorded_without_loss_and_replays(tmp_path, zport):
+    """The spiral in real time for 60 s with ATTITUDE, LOCAL_POSITION_NED,
+    POSITION_TARGET_LOCAL_NED and QL_LAWS at 250 Hz: `quadlink record` gets every frame the
+    controller numbered (no gap in its MAVLink sequence), and `quadlink plot` draws the paper's
+    figures from the record, the spiral tracked in them (the record samples within 4 ms of each
+    other: at the spiral's 10 m/s that is 4 cm)."""
+    config = zenoh_config(zport) + ("[sitl]\nlockstep = false\n"
+                                    "[scenario.spiral]\nduration_s = 60.0\n")  # fmt: skip
+    gcs = Gcs()
+    out = tmp_path / "flight.mcap"
+    with bridged_stack(tmp_path, [gcs], config, "--scenario", "spiral", "--controller",
+                       "hybrid-bl"):  # fmt: skip
+        cfg = tmp_path / "rec.toml"
+        cfg.write_text(zenoh_config(zport))
+        rec = subprocess.Popen([sys.executable, "-m", "sitl.cli", "record", str(out), "--config",
+                                str(cfg)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)  # fmt: skip
+        try:
+            gcs.next("LOCAL_POSITION_NED")
+            for mid in (30, 32, 85, 350):  # attitude, position, reference, laws at 250 Hz
+                assert gcs.command(511, float(mid), 4000.0).result == 0
+            time.sleep(1.0)  # the recorder's subscriptions are in place
+            assert gcs.command(400, 1.0).result == 0
+            assert gcs.command(300).result == 0  # MISSION_START: the spiral
+            time.sleep(61.0)
+        finally:
+            rec.terminate()
+            stdout, stderr = rec.communicate(timeout=30)
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    vehicle = summary["loss"]["quadlink/vehicle0/mavlink_raw/vehicle/rx"]
+    assert vehicle["lost"] == 0 and vehicle["bad"] == 0, (vehicle, stderr[-2000:])
+    assert vehicle["frames"] > 60 * 250 * 4  # four 250 Hz streams and the rest
+    plot = subprocess.run(
+        [sys.executable, "-m", "sitl.cli", "plot", str(out), "--out", str(tmp_path / "fig")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert plot.returncode == 0, plot.stderr
+    for name in ("positions.png", "sliding_surfaces.png", "control_inputs.png", "path_3d.png"):
+        assert (tmp_path / "fig" / name).stat().st_size > 10_000
+    from bridge.record import run_from_record
+
+    run = run_from_record(out)
+    t0 = run["t"][np.argmax(np.abs(run["x_d"] - run["x_d"][0]) > 0.5)]  # the spiral starts
+    # After the 5 m step to the spiral's start has settled (it took 4 to 8 s in real time).
+    flying = (run["t"] > t0 + 10.0) & (run["t"] < t0 + 55.0)
+    assert np.ptp(run["x_d"][flying]) > 9.0  # a = 5 m
+    # In process the spiral's RMSE after 5 s is 0.045 m; from these records 0.035-0.04 m.
+    assert np.sqrt(np.mean((run["x"] - run["x_d"])[flying] ** 2)) < 0.1

@@ -1,0 +1,161 @@
+"""Flight records: Zenoh to MCAP (`quadlink record`), and back to the paper's figures
+(`quadlink plot`). I/O shell.
+
+A record holds the raw MAVLink frames of every endpoint as the bridge received them (topics
+quadlink/<vehicle>/mavlink_raw/<endpoint>/rx, message encoding "mavlink2", the MCAP sequence
+being the frame's MAVLink sequence number) and the curated telemetry JSON (topics
+quadlink/<vehicle>/telemetry/<stream>, encoding "json"), each stamped with the time it arrived.
+It proves itself lossless: the recorder follows every sender's sequence numbers and writes what
+is missing into the metadata record "quadlink.loss" (and prints it). Foxglove opens the file; the
+JSON topics plot there without a plugin.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap.writer import Writer
+from pymavlink.dialects.v20 import common as mavlink2
+
+from bridge.params import ZenohConfig
+from bridge.routing import LinkStats
+from bridge.zsession import key_prefix, open_session
+
+log = logging.getLogger("quadlink.record")
+
+RAW_ENCODING = "mavlink2"
+
+
+class Recorder:
+    """Subscribes to one vehicle's raw frames and telemetry and writes them to an MCAP file."""
+
+    def __init__(self, path: Path, z: ZenohConfig, vehicle: str) -> None:
+        self.path, self.prefix = Path(path), key_prefix(vehicle)
+        self.f = self.path.open("wb")
+        self.w = Writer(self.f)
+        self.w.start(profile="", library="quadlink")
+        self.channels: dict[str, int] = {}
+        self.q: queue.Queue = queue.Queue()
+        self.stats: dict[str, LinkStats] = {}  # per raw topic: frames and sequence gaps
+        self.parsers: dict[str, mavlink2.MAVLink] = {}
+        self.counts: dict[str, int] = {}
+        self.first_ns: int | None = None
+        self.session = open_session(z, listens=False)
+        self.subs = [self.session.declare_subscriber(f"{self.prefix}/{k}", self._on_sample)
+                     for k in ("mavlink_raw/*/rx", "telemetry/*")]  # fmt: skip
+        self.stop = threading.Event()
+        self.writer = threading.Thread(target=self._write_loop, daemon=True, name="mcap")
+        self.writer.start()
+
+    def _on_sample(self, sample) -> None:
+        self.q.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+
+    def _channel(self, topic: str) -> int:
+        ch = self.channels.get(topic)
+        if ch is None:
+            enc = RAW_ENCODING if "/mavlink_raw/" in topic else "json"
+            ch = self.channels[topic] = self.w.register_channel(topic, enc, 0)
+        return ch
+
+    def _write_loop(self) -> None:
+        while not (self.stop.is_set() and self.q.empty()):
+            try:
+                topic, data, t_ns = self.q.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            self.first_ns = self.first_ns or t_ns
+            seq = 0
+            if "/mavlink_raw/" in topic:
+                mav = self.parsers.setdefault(topic, mavlink2.MAVLink(None))
+                mav.robust_parsing = True
+                st = self.stats.setdefault(topic, LinkStats())
+                for m in mav.parse_buffer(data) or []:
+                    if isinstance(m, mavlink2.MAVLink_bad_data):
+                        st.crc_errors += 1
+                        continue
+                    seq = m.get_seq()
+                    st.received(m.get_srcSystem(), m.get_srcComponent(), seq, len(data))
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+            self.w.add_message(self._channel(topic), t_ns, data, t_ns, seq)
+
+    def loss(self) -> dict[str, Any]:
+        """Frames and frames missing (by MAVLink sequence) per raw topic."""
+        return {t: {"frames": st.rx_frames, "lost": st.seq_gaps, "bad": st.crc_errors}
+                for t, st in self.stats.items()}  # fmt: skip
+
+    def close(self) -> dict[str, Any]:
+        """Drain, write the loss summary, finish the file; the summary."""
+        for s in self.subs:
+            s.undeclare()
+        self.stop.set()
+        self.writer.join(10.0)
+        summary = {"loss": self.loss(), "messages": self.counts}
+        self.w.add_metadata("quadlink.loss", {k: json.dumps(v) for k, v in self.loss().items()})
+        self.w.finish()
+        self.f.close()
+        self.session.close()
+        return summary
+
+
+def read_frames(path: Path, topic_filter: Callable[[str], bool] = lambda t: True):
+    """(topic, log_time [s], decoded message) for every raw frame in a record, in order."""
+    parsers: dict[str, mavlink2.MAVLink] = {}
+    with Path(path).open("rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            if channel.message_encoding != RAW_ENCODING or not topic_filter(channel.topic):
+                continue
+            mav = parsers.setdefault(channel.topic, mavlink2.MAVLink(None))
+            mav.robust_parsing = True
+            for m in mav.parse_buffer(message.data) or []:
+                if not isinstance(m, mavlink2.MAVLink_bad_data):
+                    yield channel.topic, message.log_time * 1e-9, m
+
+
+def run_from_record(path: Path):
+    """The flight in a record as a sitl.simulate.Run, so the in-process runner's figures draw
+    it: one row per DEBUG_FLOAT_ARRAY "QL_LAWS" (its sim time, the laws' internals and rotor
+    speeds), with the latest LOCAL_POSITION_NED, ATTITUDE and POSITION_TARGET_LOCAL_NED before
+    it (NED turned back into the paper's frame). Columns a record does not carry are NaN."""
+    from controller.references import fixed_point
+    from controller.vehicle import DEBUG_FIELDS
+    from sitl.frames import euler_from_frd_ned, ned_to_enu
+    from sitl.simulate import COLUMNS, Run
+
+    latest: dict[str, Any] = {}
+    rows = []
+    for _, _, m in read_frames(path, lambda t: t.endswith("/vehicle/rx")):
+        name = m.get_type()
+        if name in ("LOCAL_POSITION_NED", "ATTITUDE", "POSITION_TARGET_LOCAL_NED"):
+            latest[name] = m
+        elif name == "DEBUG_FLOAT_ARRAY" and m.name == "QL_LAWS" and len(latest) == 3:
+            laws = dict(zip(DEBUG_FIELDS, m.data, strict=False))
+            p, a, r = latest["LOCAL_POSITION_NED"], latest["ATTITUDE"], \
+                latest["POSITION_TARGET_LOCAL_NED"]  # fmt: skip
+            phi, theta, psi = euler_from_frd_ned(a.roll, a.pitch, a.yaw)
+            row = dict.fromkeys(COLUMNS, float("nan"))
+            row.update(zip(("x", "y", "z"), ned_to_enu((p.x, p.y, p.z)), strict=True))
+            row.update(zip(("x_dot", "y_dot", "z_dot"), ned_to_enu((p.vx, p.vy, p.vz)),
+                           strict=True))  # fmt: skip
+            row.update(phi=phi, theta=theta, psi=psi, psi_d=np.pi / 2 - r.yaw, t=m.time_usec * 1e-6)
+            row.update(zip(("x_d", "y_d", "z_d"), ned_to_enu((r.x, r.y, r.z)), strict=True))
+            for k in ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "phi_d", "theta_d",
+                      "w1", "w2", "w3", "w4"):  # fmt: skip
+                row[k] = laws[k]
+            for i in range(1, 5):
+                row[f"U{i}"] = row[f"U{i}_cmd"] = laws[f"U{i}"]
+            rows.append([row[c] for c in COLUMNS])
+    if not rows:
+        raise ValueError(f"{path}: no QL_LAWS frames with state and reference before them")
+    log_ = np.array(rows)
+    log_[:, 0] -= log_[0, 0]
+    dt = float(np.median(np.diff(log_[:, 0]))) if len(rows) > 1 else 0.0
+    return Run("record", "from the vehicle", "unknown", fixed_point(0, 0, 0, 0), dt, log_, None)
