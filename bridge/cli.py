@@ -1,5 +1,6 @@
 """`quadlink bridge` (the MAVLink router and, unless [bridge] zenoh = false, the Zenoh gateway),
-`quadlink record` (Zenoh to MCAP) and `quadlink plot` (a record's figures). I/O shell."""
+`quadlink record` (Zenoh to MCAP), `quadlink plot` (a record's figures), `quadlink monitor` and
+`quadlink foxglove` (live views). I/O shell."""
 
 from __future__ import annotations
 
@@ -99,9 +100,7 @@ def cmd_record(args: argparse.Namespace) -> int:
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
     cfg = load_config(args.config)
     vehicle = args.vehicle or _vehicle(cfg, args.instance)
-    stopped: list[bool] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stopped.append(True))
+    stopped = _signals()
     rec = Recorder(Path(args.out), cfg.zenoh, vehicle)
     log.info("recording quadlink/%s to %s", vehicle, args.out)
     t_end = time.monotonic() + args.duration if args.duration else float("inf")
@@ -148,3 +147,47 @@ def add_record_parsers(sub) -> None:
     plot.add_argument("--out", default="out/record", help="directory for the PNG files")
     plot.add_argument("--config", default=None)
     plot.set_defaults(func=cmd_plot)
+
+
+def _signals() -> list[bool]:
+    stopped: list[bool] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stopped.append(True))
+    return stopped
+
+
+def cmd_monitor(args: argparse.Namespace) -> int:
+    """The live terminal view of one vehicle, from Zenoh."""
+    from bridge.monitor import run_monitor
+
+    cfg = load_config(args.config)
+    plain = args.plain or not sys.stdout.isatty()
+    run_monitor(cfg.zenoh, args.vehicle or _vehicle(cfg, args.instance), args.duration, plain,
+                _signals())  # fmt: skip
+    return 0
+
+
+def cmd_foxglove(args: argparse.Namespace) -> int:
+    """Serve one vehicle's telemetry to Foxglove over WebSocket, from Zenoh."""
+    from bridge.monitor import run_foxglove
+
+    cfg = load_config(args.config)
+    run_foxglove(cfg.zenoh, args.vehicle or _vehicle(cfg, args.instance), args.host, args.port,
+                 _signals())  # fmt: skip
+    return 0
+
+
+def add_monitor_parsers(sub) -> None:
+    """The `monitor` and `foxglove` subcommands of `quadlink`."""
+    mon = sub.add_parser("monitor", help="live terminal view of a vehicle (from Zenoh)")
+    fox = sub.add_parser("foxglove", help="Foxglove WebSocket server of a vehicle (from Zenoh)")
+    for p in (mon, fox):
+        p.add_argument("--config", default=None, help="TOML file ([zenoh], [bridge])")
+        p.add_argument("--instance", type=int, default=None)
+        p.add_argument("--vehicle", default=None, help="<vehicle> of the key expressions")
+    mon.add_argument("--duration", type=float, default=None, help="s; default until Ctrl-C")
+    mon.add_argument("--plain", action="store_true", help="print once a second, no redraw")
+    mon.set_defaults(func=cmd_monitor)
+    fox.add_argument("--host", default="127.0.0.1")
+    fox.add_argument("--port", type=int, default=8765, help="0: any free port")
+    fox.set_defaults(func=cmd_foxglove)

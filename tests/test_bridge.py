@@ -297,3 +297,67 @@ def test_a_60_s_flight_at_250_hz_is_recorded_without_loss_and_replays(tmp_path, 
     assert np.ptp(run["x_d"][flying]) > 9.0  # a = 5 m
     # In process the spiral's RMSE after 5 s is 0.045 m; from these records 0.035-0.04 m.
     assert np.sqrt(np.mean((run["x"] - run["x_d"])[flying] ** 2)) < 0.1
+
+
+def test_the_monitor_and_foxglove_show_a_flight_from_zenoh_alone(tmp_path, zport):
+    """`quadlink monitor --plain` prints the armed vehicle's position, its links and rates;
+    `quadlink foxglove` advertises the telemetry and the poses to a WebSocket client speaking
+    Foxglove's protocol, and streams /state to it."""
+    import struct
+
+    from websockets.sync.client import connect
+
+    gcs = Gcs()
+    with bridged_stack(tmp_path, [gcs], zenoh_config(zport)):
+        gcs.next("LOCAL_POSITION_NED")
+        assert gcs.command(400, 1.0).result == 0
+        assert gcs.command(22).result == 0
+        cfg = tmp_path / "mon.toml"
+        cfg.write_text(zenoh_config(zport))
+        mon = subprocess.run([sys.executable, "-m", "sitl.cli", "monitor", "--plain",
+                              "--duration", "3", "--config", str(cfg)], capture_output=True,
+                             text=True, timeout=60)  # fmt: skip
+        assert mon.returncode == 0, mon.stderr
+        last = mon.stdout.strip().split("\n\n")[-1]
+        assert "ARMED" in last and ("mode takeoff" in last or "mode hold" in last), last
+        assert "position " in last and "vehicle:" in last and "ATTITUDE" in last, last
+        port = free_tcp_port()
+        fox = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "sitl.cli",
+                "foxglove",
+                "--port",
+                str(port),
+                "--config",
+                str(cfg),
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        try:
+            assert "foxglove: ws://" in fox.stdout.readline()
+            with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
+                         open_timeout=10) as ws:  # fmt: skip
+                channels: dict[str, int] = {}
+                deadline = time.monotonic() + 10.0
+                want = {"/state", "/pose", "/links"}
+                while not want <= set(channels) and time.monotonic() < deadline:
+                    msg = ws.recv(timeout=5.0)
+                    if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                        channels.update({c["topic"]: c["id"]
+                                         for c in json.loads(msg)["channels"]})  # fmt: skip
+                assert want <= set(channels), channels
+                ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                    {"id": 7, "channelId": channels["/state"]}]}))  # fmt: skip
+                while True:
+                    msg = ws.recv(timeout=5.0)
+                    if isinstance(msg, bytes) and msg[0] == 1:  # MessageData
+                        sub_id, _ = struct.unpack_from("<IQ", msg, 1)
+                        state = json.loads(msg[13:])
+                        break
+                assert sub_id == 7 and len(state["position_ned"]) == 3
+        finally:
+            fox.terminate()
+            fox.wait(10.0)
