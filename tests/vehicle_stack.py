@@ -23,6 +23,8 @@ class Gcs:
 
     def __init__(self, sysid: int = 255) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # Room for a second of 250 Hz streams unread: each datagram costs about 1 kB of buffer.
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.5)
         self.port = self.sock.getsockname()[1]
