@@ -185,11 +185,12 @@ def free_tcp_port() -> int:
 
 
 @contextlib.contextmanager
-def bridged_stack(tmp_path: Path, gcs: list[Gcs], config: str = "", *args: str
-                  ) -> Iterator[BridgeProcess]:  # fmt: skip
+def bridged_stack(tmp_path: Path, gcs: list[Gcs], config: str = "", *args: str,
+                  bridge_table: str = "") -> Iterator[BridgeProcess]:  # fmt: skip
     """sitl + bridge + controller processes: the controller's vehicle link goes to the bridge,
-    whose [bridge] gcs is gcs[0] and offboard gcs[1] (if given). `config` is TOML for all."""
-    table = f'[bridge]\ngcs = "127.0.0.1:{gcs[0].port}"\n'
+    whose [bridge] gcs is gcs[0] and offboard gcs[1] (if given), plus `bridge_table`'s keys.
+    `config` is TOML for all (without a [bridge] table)."""
+    table = f'[bridge]\ngcs = "127.0.0.1:{gcs[0].port}"\n' + bridge_table
     table += f'offboard = "127.0.0.1:{gcs[1].port}"\n' if len(gcs) > 1 else 'offboard = ""\n'
     full = table + config
     sitl = SitlProcess(tmp_path, full)
