@@ -1,6 +1,7 @@
 """`quadlink bridge` (the MAVLink router and, unless [bridge] zenoh = false, the Zenoh gateway),
 `quadlink record` (Zenoh to MCAP), `quadlink plot` (a record's figures), `quadlink monitor` and
-`quadlink foxglove` (live views). I/O shell."""
+`quadlink foxglove` (live views), `quadlink mission run` (a mission file flown and judged).
+I/O shell."""
 
 from __future__ import annotations
 
@@ -191,3 +192,41 @@ def add_monitor_parsers(sub) -> None:
     fox.add_argument("--host", default="127.0.0.1")
     fox.add_argument("--port", type=int, default=8765, help="0: any free port")
     fox.set_defaults(func=cmd_foxglove)
+
+
+def cmd_mission(args: argparse.Namespace) -> int:
+    """Fly a mission file against a MAVLink vehicle; exit 0 when it passed, 1 when it failed."""
+    from bridge.mission_runner import MissionRun
+    from bridge.missions import MissionFileError, read_mission
+
+    try:
+        items = read_mission(Path(args.file))
+    except MissionFileError as e:
+        raise ConfigError(str(e)) from None
+    if not items:
+        raise ConfigError(f"{args.file}: no mission items")
+    run = MissionRun(args.connect, say=lambda text: print(text, flush=True))
+    try:
+        outcome = run.fly(items, args.timeout, args.tolerance)
+    finally:
+        run.close()
+    return 0 if outcome.ok else 1
+
+
+def add_mission_parser(sub) -> None:
+    """The `mission` subcommand of `quadlink`."""
+    m = sub.add_parser("mission", help="fly a mission file (.plan, WPL 110) and judge it")
+    msub = m.add_subparsers(dest="action", required=True)
+    run = msub.add_parser("run", help="upload, arm, fly, pass or fail")
+    run.add_argument("file", help="a QGroundControl .plan or a WPL 110 file")
+    run.add_argument("--connect", default="udpin:0.0.0.0:14540",
+                     help="pymavlink URL of the vehicle (default: where the bridge sends "
+                     "offboard traffic, udpin:0.0.0.0:14540)")  # fmt: skip
+    run.add_argument("--timeout", type=float, default=300.0, help="s for the whole mission")
+    run.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        help="m: fail if the vehicle reached a position item further off",
+    )
+    run.set_defaults(func=cmd_mission)

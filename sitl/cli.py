@@ -1,5 +1,5 @@
 """`quadlink` command line: simulate, report, sitl, controller, bridge, record, plot, monitor,
-foxglove. I/O shell only.
+foxglove, mission, up. I/O shell only.
 
 Every error a user can cause (an unknown scenario, a bad duration, a bad config file) ends in one
 line on stderr and exit status 2, never a traceback.
@@ -226,6 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
     bridge_cli.add_parser(sub)
     bridge_cli.add_record_parsers(sub)
     bridge_cli.add_monitor_parsers(sub)
+    bridge_cli.add_mission_parser(sub)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
     rep.add_argument("--config", default=None)

@@ -1,0 +1,183 @@
+"""`quadlink mission run FILE`: fly a mission file against any MAVLink vehicle and judge it.
+I/O shell (pymavlink's mavutil, so any of its connection URLs works: udpin:, udpout:, tcp:).
+
+It connects, waits for the vehicle's HEARTBEAT and a position, uploads the mission (MISSION_COUNT,
+MISSION_REQUEST_INT, MISSION_ITEM_INT, MISSION_ACK), arms, switches to AUTO.MISSION (DO_SET_MODE
+1, 4, 4: PX4's encoding), and follows MISSION_ITEM_REACHED and MISSION_CURRENT until
+mission_state COMPLETE (and, when the mission ends on the ground, until the vehicle disarms).
+It passes when every item was reached, in order, within the timeout and, for positions, within
+`tolerance_m` of the item when the vehicle says how far off it was (quadlink's STATUSTEXT
+"item N reached, D m off"). It fails with the reason otherwise: the upload refused (with the
+vehicle's own words), arming refused, an item not reached in time.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from typing import NamedTuple
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported (DESIGN.md, pitfalls)
+
+from pymavlink import mavutil
+
+from controller.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, Item
+
+GCS_SYSID, GCS_COMPID = 246, 190
+MISSION_STATE_COMPLETE = 5
+
+
+class Outcome(NamedTuple):
+    """How a mission went: passed, why not, each reached item's (seq, miss [m] or NaN), the
+    time it took [s]."""
+
+    ok: bool
+    reason: str
+    reached: list[tuple[int, float]]
+    duration_s: float
+
+
+class MissionRun:
+    """One mission flown over one MAVLink connection."""
+
+    def __init__(self, url: str, say: Callable[[str], None] = print) -> None:
+        self.conn = mavutil.mavlink_connection(url, source_system=GCS_SYSID,
+                                               source_component=GCS_COMPID)  # fmt: skip
+        self.say = say
+        self.target = (1, 1)
+        self.last_hb = 0.0
+        self.warnings: list[str] = []
+        self.texts: list[str] = []
+
+    def heartbeat(self) -> None:
+        if time.monotonic() - self.last_hb >= 1.0:
+            self.last_hb = time.monotonic()
+            self.conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, AUTOPILOT_INVALID
+
+    def recv(self, types: Sequence[str], timeout_s: float, where=lambda m: True):
+        """The next message of one of `types` for which where(m) holds; None on timeout."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.heartbeat()
+            m = self.conn.recv_match(blocking=True, timeout=0.2)
+            if m is None:
+                continue
+            name = m.get_type()
+            if name == "STATUSTEXT":
+                self.texts.append(m.text)
+                if m.severity <= 4:
+                    self.warnings.append(m.text)
+            if name in types and where(m):
+                return m
+        return None
+
+    def connect(self, timeout_s: float) -> bool:
+        self.heartbeat()
+        hb = self.recv(["HEARTBEAT"], timeout_s, lambda m: m.type == 2 and m.autopilot != 8)
+        if hb is None:
+            return False
+        self.target = (hb.get_srcSystem(), hb.get_srcComponent())
+        self.conn.target_system, self.conn.target_component = self.target
+        return self.recv(["GLOBAL_POSITION_INT", "LOCAL_POSITION_NED"], timeout_s) is not None
+
+    def command(self, cmd: int, *params: float) -> int | None:
+        """COMMAND_LONG (sent again after 1 s, three times); the MAV_RESULT, None if none."""
+        p = [*params, *([math.nan] * (7 - len(params)))]
+        for _ in range(3):
+            self.conn.mav.command_long_send(*self.target, cmd, 0, *p)
+            ack = self.recv(["COMMAND_ACK"], 1.0, lambda m: m.command == cmd)
+            if ack is not None:
+                return ack.result
+        return None
+
+    def upload(self, items: Sequence[Item]) -> tuple[int | None, str]:
+        """The mission protocol's upload; (MAV_MISSION_RESULT or None, the vehicle's reason)."""
+        self.warnings.clear()
+        for _ in range(3):
+            self.conn.mav.mission_count_send(*self.target, len(items), 0)
+            while True:
+                m = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 2.0)
+                if m is None:
+                    break  # nothing for 2 s: start over
+                if m.get_type() == "MISSION_ACK":
+                    self.recv(["STATUSTEXT"], 0.3)  # the reason comes right after a refusal
+                    return m.type, "; ".join(self.warnings)
+                if 0 <= m.seq < len(items):
+                    it = items[m.seq]
+                    self.conn.mav.mission_item_int_send(
+                        *self.target, m.seq, it.frame, it.command, int(m.seq == 0),
+                        it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x, it.y,
+                        it.z, 0)  # fmt: skip
+        return None, "no MISSION_ACK"
+
+    def fly(self, items: Sequence[Item], timeout_s: float, tolerance_m: float | None,
+            connect_timeout_s: float = 30.0) -> Outcome:  # fmt: skip
+        """Upload, arm, start and follow the mission; its outcome."""
+        t0 = time.monotonic()
+
+        def fail(reason: str, reached=()) -> Outcome:
+            self.say(f"FAIL: {reason}")
+            return Outcome(False, reason, list(reached), time.monotonic() - t0)
+
+        if not self.connect(connect_timeout_s):
+            return fail(f"no vehicle (HEARTBEAT and position) within {connect_timeout_s:g} s")
+        self.say(f"vehicle {self.target[0]}/{self.target[1]}: uploading {len(items)} items")
+        result, why = self.upload(items)
+        if result != 0:
+            name = "no answer" if result is None else mavutil.mavlink.enums[
+                "MAV_MISSION_RESULT"][result].name.removeprefix("MAV_MISSION_")  # fmt: skip
+            return fail(f"upload refused: {name}" + (f" ({why})" if why else ""))
+        if (r := self.command(400, 1.0)) != 0:
+            return fail(f"arming refused (result {r}): {'; '.join(self.warnings[-2:])}")
+        if (r := self.command(176, 1.0, 4.0, 4.0)) != 0:
+            return fail(f"AUTO.MISSION refused (result {r})")
+        self.say("armed, AUTO.MISSION")
+        reached: list[tuple[int, float]] = []
+        ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
+        deadline = t0 + timeout_s
+        complete = False
+        while time.monotonic() < deadline:
+            m = self.recv(["MISSION_ITEM_REACHED", "MISSION_CURRENT", "HEARTBEAT"],
+                          deadline - time.monotonic())  # fmt: skip
+            if m is None:
+                break
+            name = m.get_type()
+            if name == "MISSION_ITEM_REACHED" and all(s != m.seq for s, _ in reached):
+                text = self.recv(["STATUSTEXT"], 1.0, lambda t, s=m.seq: f"item {s} reached"
+                                 in t.text)  # fmt: skip
+                miss = math.nan
+                if text is not None and " m off" in text.text:
+                    miss = float(text.text.split(", ")[-1].split(" m")[0])
+                reached.append((m.seq, miss))
+                self.say(f"item {m.seq} reached" + (f", {miss:.2f} m off" if miss == miss else ""))
+            elif name == "MISSION_CURRENT" and m.mission_state == MISSION_STATE_COMPLETE:
+                complete = True
+            elif (name == "HEARTBEAT" and m.get_srcSystem() == self.target[0] and complete
+                  and (not ends_landed or not m.base_mode & 128)):  # fmt: skip
+                break
+        if not complete:
+            nxt = len(reached)
+            return fail(f"item {nxt} not reached within {timeout_s:g} s", reached)
+        if [s for s, _ in reached] != list(range(len(items))):
+            return fail(f"items reached out of order: {[s for s, _ in reached]}", reached)
+        if tolerance_m is not None:
+            off = [(s, d) for s, d in reached if d == d and d > tolerance_m]
+            if off:
+                return fail(f"items beyond {tolerance_m} m: {off}", reached)
+        if ends_landed and complete and not self.landed(deadline):
+            return fail("the mission ended but the vehicle did not disarm", reached)
+        self.say(f"PASS: {len(items)} items in {time.monotonic() - t0:.1f} s")
+        return Outcome(True, "", reached, time.monotonic() - t0)
+
+    def landed(self, deadline: float) -> bool:
+        hb = self.recv(
+            ["HEARTBEAT"],
+            max(0.0, deadline - time.monotonic()) + 2.0,
+            lambda m: m.get_srcSystem() == self.target[0] and not m.base_mode & 128,
+        )
+        return hb is not None
+
+    def close(self) -> None:
+        self.conn.close()

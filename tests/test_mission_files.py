@@ -1,0 +1,78 @@
+"""Mission files and `quadlink mission run`: the files under missions/ (the paper's three
+scenarios, a .plan square and a WPL 110 zigzag) flown through the whole stack (sitl + controller
++ bridge processes) pass; a mission the vehicle will not fly fails with its reason; bad files
+are refused with the place of the fault."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bridge.missions import MissionFileError, read_mission, read_plan, read_wpl
+from controller import mission as ms
+from tests.vehicle_stack import Gcs, bridged_stack, free_tcp_port
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+
+
+def test_the_mission_files_read_into_items():
+    square = read_mission(MISSIONS / "square.plan")
+    assert [it.command for it in square] == [22, 16, 16, 16, 16, 21]
+    assert square[1].x == pytest.approx(473977420, abs=1) and square[1].param2 == 0.5
+    zigzag = read_mission(MISSIONS / "zigzag.waypoints")
+    assert [it.command for it in zigzag] == [22, 178, 16, 16, 19, 20]  # home line dropped
+    spiral = read_mission(MISSIONS / "spiral.plan")
+    assert (spiral[0].command, spiral[0].param1) == (ms.QL_SCENARIO, 2.0)
+
+
+@pytest.mark.parametrize("text, where", [
+    ("{}", "not a QGroundControl plan"),
+    ('{"mission": {"items": [{"type": "ComplexItem"}]}}', "item 0 is a ComplexItem"),
+    ('{"mission": {"items": [{"type": "SimpleItem", "command": 16, "frame": 3, "params": [1]}]}}',
+     "item 0"),
+])  # fmt: skip
+def test_a_bad_plan_is_refused_with_the_place_of_its_fault(text, where):
+    with pytest.raises(MissionFileError, match=where):
+        read_plan(text, "bad.plan")
+
+
+def test_a_bad_wpl_file_is_refused_with_its_line():
+    with pytest.raises(MissionFileError, match="first line"):
+        read_wpl("hello", "x")
+    with pytest.raises(MissionFileError, match="line 3: 12 columns"):
+        read_wpl("QGC WPL 110\n0 1 0 16 0 0 0 0 0 0 0 1\n1 0 3 16 0 0\n", "x")
+
+
+def fly(tmp_path, mission: Path, *args: str, config: str = "", bridge_table: str = ""):
+    """`quadlink mission run` through sitl + controller + bridge; the completed process."""
+    gcs = Gcs()
+    port = free_tcp_port()
+    table = f'endpoints = ["udp-listen:127.0.0.1:{port}"]\nzenoh = false\n' + bridge_table
+    with bridged_stack(tmp_path, [gcs], config, "--controller", "hybrid-bl",
+                       bridge_table=table):  # fmt: skip
+        return subprocess.run([sys.executable, "-m", "sitl.cli", "mission", "run", str(mission),
+                               "--connect", f"udpout:127.0.0.1:{port}", *args],
+                              capture_output=True, text=True, timeout=240)  # fmt: skip
+
+
+@pytest.mark.parametrize("name", ["fixed_point.plan", "takeoff.plan", "spiral.plan",
+                                  "square.plan", "zigzag.waypoints"])  # fmt: skip
+def test_every_mission_file_flies_through_the_stack_and_passes(tmp_path, name):
+    run = fly(tmp_path, MISSIONS / name, "--tolerance", "0.5", "--timeout", "200")
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "PASS" in run.stdout
+
+
+def test_a_mission_beyond_the_geofence_fails_with_the_vehicles_reason(tmp_path):
+    run = fly(tmp_path, MISSIONS / "square.plan", "--timeout", "30",
+              config="[failsafe]\nfence_radius_m = 3.0\n")  # fmt: skip
+    assert run.returncode == 1
+    assert "upload refused: DENIED" in run.stdout and "outside the geofence" in run.stdout
+
+
+def test_a_mission_that_cannot_finish_in_time_fails_with_the_item_it_was_on(tmp_path):
+    run = fly(tmp_path, MISSIONS / "square.plan", "--timeout", "3")
+    assert run.returncode == 1 and "not reached within 3 s" in run.stdout
