@@ -122,39 +122,26 @@ def read_frames(path: Path, topic_filter: Callable[[str], bool] = lambda t: True
 
 def run_from_record(path: Path):
     """The flight in a record as a sitl.simulate.Run, so the in-process runner's figures draw
-    it: one row per DEBUG_FLOAT_ARRAY "QL_LAWS" (its sim time, the laws' internals and rotor
-    speeds), with the latest LOCAL_POSITION_NED, ATTITUDE and POSITION_TARGET_LOCAL_NED before
-    it (NED turned back into the paper's frame). Columns a record does not carry are NaN."""
+    it: one row per DEBUG_FLOAT_ARRAY "QL_LAWS" from the vehicle, which carries the laws'
+    internals, rotor speeds, state and reference of one sim instant (its time_usec; t = 0 at
+    the first). Columns a record does not carry are NaN."""
     from controller.references import fixed_point
     from controller.vehicle import DEBUG_FIELDS
-    from sitl.frames import euler_from_frd_ned, ned_to_enu
     from sitl.simulate import COLUMNS, Run
 
-    latest: dict[str, Any] = {}
     rows = []
     for _, _, m in read_frames(path, lambda t: t.endswith("/vehicle/rx")):
-        name = m.get_type()
-        if name in ("LOCAL_POSITION_NED", "ATTITUDE", "POSITION_TARGET_LOCAL_NED"):
-            latest[name] = m
-        elif name == "DEBUG_FLOAT_ARRAY" and m.name == "QL_LAWS" and len(latest) == 3:
-            laws = dict(zip(DEBUG_FIELDS, m.data, strict=False))
-            p, a, r = latest["LOCAL_POSITION_NED"], latest["ATTITUDE"], \
-                latest["POSITION_TARGET_LOCAL_NED"]  # fmt: skip
-            phi, theta, psi = euler_from_frd_ned(a.roll, a.pitch, a.yaw)
-            row = dict.fromkeys(COLUMNS, float("nan"))
-            row.update(zip(("x", "y", "z"), ned_to_enu((p.x, p.y, p.z)), strict=True))
-            row.update(zip(("x_dot", "y_dot", "z_dot"), ned_to_enu((p.vx, p.vy, p.vz)),
-                           strict=True))  # fmt: skip
-            row.update(phi=phi, theta=theta, psi=psi, psi_d=np.pi / 2 - r.yaw, t=m.time_usec * 1e-6)
-            row.update(zip(("x_d", "y_d", "z_d"), ned_to_enu((r.x, r.y, r.z)), strict=True))
-            for k in ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "phi_d", "theta_d",
-                      "w1", "w2", "w3", "w4"):  # fmt: skip
-                row[k] = laws[k]
-            for i in range(1, 5):
-                row[f"U{i}"] = row[f"U{i}_cmd"] = laws[f"U{i}"]
-            rows.append([row[c] for c in COLUMNS])
+        if m.get_type() != "DEBUG_FLOAT_ARRAY" or m.name != "QL_LAWS":
+            continue
+        laws = dict(zip(DEBUG_FIELDS, m.data, strict=False))
+        row = dict.fromkeys(COLUMNS, float("nan"))
+        row.update({k: v for k, v in laws.items() if k in row and not k.startswith("U")})
+        for i in range(1, 5):
+            row[f"U{i}"] = row[f"U{i}_cmd"] = laws[f"U{i}"]
+        row["t"] = m.time_usec * 1e-6
+        rows.append([row[c] for c in COLUMNS])
     if not rows:
-        raise ValueError(f"{path}: no QL_LAWS frames with state and reference before them")
+        raise ValueError(f"{path}: no QL_LAWS frames from the vehicle")
     log_ = np.array(rows)
     log_[:, 0] -= log_[0, 0]
     dt = float(np.median(np.diff(log_[:, 0]))) if len(rows) > 1 else 0.0

@@ -14,7 +14,8 @@ Supported (anything else is refused at upload with MAV_MISSION_UNSUPPORTED):
 - DO_CHANGE_SPEED (178): p1 type (0/1 ground, 2 climb, 3 descent), p2 speed [m/s] (-1: no
   change); the legs after it.
 - QL_SCENARIO = MAV_CMD_USER_1 (31010): p1 scenario (0 fixed point, 1 take-off, 2 spiral); the
-  paper's scenario as configured, in the frame of home, for its configured duration.
+  paper's scenario as configured, in the frame of home, for its configured duration, then a
+  smooth stop (controller.references.braked) so the next item starts from rest.
 
 Frames: GLOBAL (0) and GLOBAL_INT (5) AMSL, GLOBAL_RELATIVE_ALT (3) and _INT (6) relative to home;
 MISSION (2) for items without a position. Yaw is PX4's heading (0 north, clockwise); NaN keeps the
@@ -31,7 +32,7 @@ from collections.abc import Callable, Sequence
 from math import atan2, cos, hypot, isfinite, pi, radians, sin
 from typing import NamedTuple
 
-from controller.references import Ref, Trajectory, fixed_point, waypoints
+from controller.references import Ref, Trajectory, braked, fixed_point, waypoints
 from sitl.frames import Home, geodetic_to_ned, ned_to_enu
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
@@ -251,8 +252,8 @@ def _begin(run: Run, seq: int, t: float) -> tuple[Run, list[Event]]:
     if it.command == QL_SCENARIO:
         assert run.scenario is not None, "a scenario item needs the configured scenarios"
         traj, duration = run.scenario(int(it.param1))
-        r = traj.r(duration)
-        traj = Trajectory(traj.name, traj.r, traj.jumps, duration)
+        traj = braked(traj, duration)  # then the mission goes on from rest
+        r = traj.r(traj.end)
         target = (r.x[0], r.y[0], r.z[0], r.psi[0])
     elif it.command == NAV_TAKEOFF:
         target = (x0, y0, altitude(it, run.home), psi)
@@ -317,8 +318,6 @@ def step(run: Run, s: Sequence[float], t: float) -> tuple[Run, list[Event]]:
         if it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
             run = run._replace(phase="done", end=(s[0], s[1], 0.0, end[3]), target=None)
             return run, [*events, Event("done"), Event("landed")]
-        if it.command == QL_SCENARIO:  # the scenario's reference may end moving: stop there
-            end = (s[0], s[1], s[2], end[3])
         hold_s = it.param1 if it.command in HOLDS else 0.0
         run = run._replace(phase="hold", hold_until=t + hold_s, end=end, target=end)
     if run.phase == "hold" and t >= run.hold_until:

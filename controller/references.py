@@ -154,3 +154,31 @@ def waypoints(
         return Ref(hold(last[0]), hold(last[1]), hold(last[2]), (last[3], 0.0, 0.0))
 
     return Trajectory("waypoints", r, end=max(0.0, t0 - hold_s))
+
+
+def braked(traj: Trajectory, duration: float, a_max: float = 2.0) -> Trajectory:
+    """`traj` until `duration` [s], then a stop: a quintic per axis from traj's position,
+    velocity and acceleration at `duration` to rest, over T = max(1 s, 1.5 |v| / a_max), ending
+    v T / 2 further on. Position, velocity and acceleration stay continuous (a mission that
+    flies a paper scenario goes on from rest, not from the scenario's last speed)."""
+    r0 = traj.r(duration)
+    axes0 = (r0.x, r0.y, r0.z)
+    speed = hypot(*(a[1] for a in axes0))
+    T = max(1.0, 1.5 * speed / a_max)
+    coeffs = []
+    for p0, v0, a0, _, _ in axes0:
+        d = v0 * T / 2.0  # p1 - p0
+        coeffs.append((p0, v0, a0 / 2.0, (20.0 * d - 12.0 * v0 * T - 3.0 * a0 * T**2) / (2 * T**3),
+                       (-30.0 * d + 16.0 * v0 * T + 3.0 * a0 * T**2) / (2 * T**4),
+                       (12.0 * d - 6.0 * v0 * T - a0 * T**2) / (2 * T**5)))  # fmt: skip
+    psi = (r0.psi[0], 0.0, 0.0)
+
+    def r(t: float) -> Ref:
+        if t <= duration:
+            return traj.r(t)
+        u = min(t - duration, T)
+        ax = [tuple(_poly_derivatives(c, u, 4)) if t - duration < T else
+              (_poly_derivatives(c, T, 0)[0], 0.0, 0.0, 0.0, 0.0) for c in coeffs]  # fmt: skip
+        return Ref(ax[0], ax[1], ax[2], psi)  # type: ignore[arg-type]
+
+    return Trajectory(traj.name, r, traj.jumps, duration + T)

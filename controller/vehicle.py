@@ -88,8 +88,11 @@ STREAMS = {  # message id: (name, default interval [s])
     350: ("DEBUG_FLOAT_ARRAY", 0.1),
 }  # fmt: skip
 # DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
+# With them the state and reference they acted on (the paper's frame), all of one sim instant
+# (time_usec), so a record rebuilds the paper's figures without pairing wall-time streams.
 DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U4", "phi_d",
-                "theta_d", "psi_d", "w1", "w2", "w3", "w4")  # fmt: skip
+                "theta_d", "psi_d", "w1", "w2", "w3", "w4", "x", "y", "z", "phi", "theta", "psi",
+                "x_d", "y_d", "z_d", "psi_d")  # fmt: skip
 
 
 def _finite(*vals: float) -> bool:
@@ -213,7 +216,8 @@ class VehicleProcess:
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
-        self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w)
+        self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w, *s[:6],
+                          ref.x[0], ref.y[0], ref.z[0], ref.psi[0])  # fmt: skip
         self.last_u = tuple(w / self.laws.rotors.omega_max for w in out.w)
         self.answer(t_us, self.last_u, True)
 
@@ -550,8 +554,13 @@ class VehicleProcess:
         return True
 
     def on_mission_events(self, events: list[ms.Event]) -> None:
-        """MISSION_CURRENT at every change, MISSION_ITEM_REACHED and a STATUSTEXT per item."""
+        """MISSION_CURRENT at every change, MISSION_ITEM_REACHED and a STATUSTEXT per item. A paper
+        scenario item starts the laws afresh (bumpless on its reference), as `quadlink simulate`
+        starts them, so the scenario flies as it does in process."""
         run = self.v.run
+        if run is not None and any(e.kind == "current" and run.items[e.seq].command ==
+                                   ms.QL_SCENARIO for e in events):  # fmt: skip
+            self.c = None
         if run is None or not run.reports:
             return
         for e in events:

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from bridge import cli as bridge_cli
+from bridge import up as up_cli
 from controller.flight import STATE_SOURCES
 from sitl.config import SCENARIOS, load_config
 from sitl.disturbances import KINDS
@@ -227,6 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     bridge_cli.add_record_parsers(sub)
     bridge_cli.add_monitor_parsers(sub)
     bridge_cli.add_mission_parser(sub)
+    up_cli.add_parser(sub)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
     rep.add_argument("--config", default=None)

@@ -160,8 +160,8 @@ def test_a_mission_ending_in_return_to_launch_lands_at_home():
 
 
 def test_a_scenario_item_flies_the_papers_reference_from_home():
-    traj, duration = scenario(0)  # fixed point
-    log, seen, v = fly([ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=0)], duration + 1.0)
+    traj, duration = scenario(0)  # fixed point; the item ends 1 s after it (its stop)
+    log, seen, v = fly([ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=0)], duration + 2.0)
     assert [e.kind for _, e, _ in seen if e.kind in ("reached", "done")] == ["reached", "done"]
     r = traj.r(0.0)
     assert log[-1, 1:4] == pytest.approx((r.x[0], r.y[0], r.z[0]), abs=0.05)

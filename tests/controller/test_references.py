@@ -3,6 +3,8 @@ attitude feedforward's derivatives are those of the attitude it gives."""
 
 from __future__ import annotations
 
+from math import hypot
+
 import numpy as np
 import pytest
 
@@ -91,3 +93,21 @@ def test_bumpless_start_puts_the_attitude_reference_on_the_vehicle():
     assert phi_ff[0] + c.f_phi[0] == pytest.approx(0.1)
     assert theta_ff[0] + c.f_theta[0] == pytest.approx(-0.2)
     assert phi_ff[1] + c.f_phi[1] == pytest.approx(0.3)
+
+
+def test_a_braked_trajectory_stops_continuously_in_position_velocity_and_acceleration():
+    from controller.references import braked, spiral
+
+    traj = spiral(5.0, 3.0, 2.0, 0.4, 0.2)
+    b = braked(traj, 20.0)
+    eps = 1e-6
+    for k in range(3):  # x, y, z continuous at the switch in pos, vel, acc
+        before, after = b.r(20.0 - eps)[k], b.r(20.0 + eps)[k]
+        assert all(abs(before[i] - after[i]) < 1e-4 for i in range(3))
+    end = b.r(b.end)
+    assert all(abs(end[k][i]) < 1e-9 for k in range(3) for i in (1, 2))  # at rest
+    assert b.r(b.end + 5.0)[0][0] == end.x[0]  # and stays
+    ts = np.linspace(0.0, b.end - 20.0, 200)
+    peak = max(hypot(*(b.r(20.0 + t)[k][2] for k in range(3))) for t in ts)
+    a0 = hypot(*(traj.r(20.0)[k][2] for k in range(3)))  # the spiral's own, about 18 m/s^2
+    assert peak <= a0 + 0.5  # the stop asks for no more than the spiral did

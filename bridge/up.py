@@ -1,0 +1,242 @@
+"""`quadlink up`: the whole stack on one machine, the README's main command. I/O shell.
+
+It starts `quadlink sitl`, `quadlink bridge` and `quadlink controller --vehicle` as separate
+processes (the commands docker compose runs), waits until each is ready (the simulator listening,
+the bridge's sockets open, the vehicle's HEARTBEAT through the bridge: health, not sleeps),
+records the flight from Zenoh, flies a mission (the paper's spiral by default, or a .plan / WPL
+110 file) with the mission runner over its own bridge endpoint while printing its progress, then
+prints the flight's metrics and writes the figures and the record. Ground stations can connect
+the whole time (UDP 14550 and 14540 + instance, as PX4 SITL). Ctrl-C or a child that dies stops
+everything, with the reason; no process or port is left behind. `--no-mission` keeps the vehicle
+waiting for a ground station until Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from controller import mission as ms
+from controller.flight import CONTROLLERS
+from sitl.config import load_config
+from sitl.params import ConfigError
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+READY_TIMEOUT_S = 30.0
+STREAMS_HZ = 50.0  # attitude, position, reference and the laws, for the record's figures
+
+
+def default_mission() -> list[ms.Item]:
+    """The paper's spiral as configured, then a landing where it ends (missions/spiral.plan)."""
+    return [ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=2.0),
+            ms.Item(ms.FRAME_GLOBAL_RELATIVE_ALT, ms.NAV_LAND, param4=float("nan"))]  # fmt: skip
+
+
+class Child:
+    """One process of the stack, its log in `log`."""
+
+    def __init__(self, name: str, argv: list[str], log: Path) -> None:
+        self.name, self.log = name, log
+        self.proc = subprocess.Popen([sys.executable, "-m", "sitl.cli", *argv],
+                                     stdout=subprocess.DEVNULL, stderr=log.open("w"))  # fmt: skip
+
+    def wait_for(self, pattern: str, timeout_s: float) -> re.Match:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            m = re.search(pattern, self.log.read_text())
+            if m:
+                return m
+            if self.proc.poll() is not None:
+                raise ChildDied(self)
+            time.sleep(0.05)
+        raise ConfigError(f"{self.name} not ready within {timeout_s:g} s; see {self.log}")
+
+    def last_line(self) -> str:
+        lines = self.log.read_text().strip().splitlines()
+        return lines[-1] if lines else "(no output)"
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+
+
+class ChildDied(RuntimeError):
+    def __init__(self, child: Child) -> None:
+        super().__init__(f"{child.name} exited with status {child.proc.returncode}: "
+                         f"{child.last_line()}")  # fmt: skip
+
+
+def _port_free(kind: int, port: int) -> bool:
+    with socket.socket(socket.AF_INET, kind) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def say(text: str) -> None:
+    print(f"quadlink up: {text}", flush=True)
+
+
+def cmd_up(args: argparse.Namespace) -> int:
+    """Run the stack; fly the mission unless --no-mission. 0 when the mission passed."""
+    from bridge.mission_runner import MissionRun
+    from bridge.missions import MissionFileError, read_mission
+
+    cfg = load_config(args.config)
+    i = cfg.sitl.instance if args.instance is None else args.instance
+    try:
+        items = read_mission(Path(args.mission)) if args.mission else default_mission()
+    except MissionFileError as e:
+        raise ConfigError(str(e)) from None
+    for kind, port, what in ((socket.SOCK_STREAM, cfg.sitl.port_base + i, "the simulator"),
+                             (socket.SOCK_DGRAM, cfg.bridge.vehicle_port_base + i,
+                              "the bridge's vehicle link")):  # fmt: skip
+        if not _port_free(kind, port):
+            raise ConfigError(f"port {port} ({what}) is in use: another quadlink or PX4 SITL? "
+                              "Stop it, or use --instance N")  # fmt: skip
+    out = Path(args.out)
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    common = [*(["--config", args.config] if args.config else []), "--instance", str(i)]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        runner_port = s.getsockname()[1]  # the mission runner's own bridge endpoint
+    stopped: list[str] = []
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda n, _f: stopped.append(signal.Signals(n).name))
+    children: list[Child] = []
+    recorder = None
+    outcome = None
+    try:
+        sitl = Child("sitl", ["sitl", *common, *([] if args.fast else ["--realtime"])],
+                     out / "logs" / "sitl.log")  # fmt: skip
+        children.append(sitl)
+        sitl.wait_for(r"listening on tcp://", READY_TIMEOUT_S)
+        bridge = Child("bridge", ["bridge", *common, "--endpoint",
+                                  f"udp-listen:127.0.0.1:{runner_port}"],
+                       out / "logs" / "bridge.log")  # fmt: skip
+        children.append(bridge)
+        bridge.wait_for(r"bridge ready", READY_TIMEOUT_S)
+        if cfg.bridge.zenoh:
+            from bridge.record import Recorder
+
+            vehicle = cfg.bridge.vehicle or f"vehicle{i}"
+            recorder = Recorder(out / "flight.mcap", cfg.zenoh, vehicle)
+        children.append(Child("controller", ["controller", "--vehicle", *common,
+                                             "--controller", args.controller],
+                              out / "logs" / "controller.log"))  # fmt: skip
+        pids = ", ".join(f"{c.name} {c.proc.pid}" for c in children)
+        say(f"running ({pids}; logs in {out / 'logs'}); ground stations: UDP 14550, MAVSDK "
+            f"udpin://0.0.0.0:{14540 + i}")  # fmt: skip
+        result: list = []
+        if not args.no_mission:
+            run = MissionRun(f"udpout:127.0.0.1:{runner_port}", say=say)
+
+            def fly() -> None:
+                try:
+                    if run.connect(READY_TIMEOUT_S):
+                        for mid in (30, 32, 85, 350):
+                            run.command(511, float(mid), 1e6 / STREAMS_HZ)
+                    result.append(run.fly(items, args.timeout, args.tolerance))
+                except Exception as e:  # the reason goes to the user, not a traceback
+                    result.append(e)
+
+            flyer = threading.Thread(target=fly, daemon=True)
+            flyer.start()
+        else:
+            say("--no-mission: the vehicle waits for a ground station; Ctrl-C to stop")
+        while not stopped and not (result and not args.no_mission):
+            for c in children:
+                if c.proc.poll() is not None:
+                    raise ChildDied(c)
+            time.sleep(0.1)
+        if stopped:
+            say(f"stopped by {stopped[0]}")
+            return 0 if args.no_mission else 130
+        outcome = result[0]
+        run.close()
+        if isinstance(outcome, Exception):
+            say(f"the mission runner failed: {outcome!r}")
+            outcome = None
+    except ChildDied as e:
+        say(f"stopping: {e}")
+        return 1
+    finally:
+        for c in reversed(children):
+            c.stop()
+        summary = recorder.close() if recorder is not None else None
+    if summary is not None:
+        _report(out, summary, args, items)
+    return 0 if outcome is not None and outcome.ok else 1
+
+
+def _report(out: Path, summary: dict, args: argparse.Namespace, items: list[ms.Item]) -> None:
+    """The flight's figures, from the record; its metrics (over the paper scenario when the
+    mission starts with one: its configured duration from the first armed sample)."""
+    from dataclasses import replace
+
+    from bridge.record import run_from_record
+    from sitl.output import metrics_of, metrics_table, write_figures
+
+    lost = sum(v["lost"] for v in summary["loss"].values())
+    frames = sum(v["frames"] for v in summary["loss"].values())
+    say(f"record {out / 'flight.mcap'}: {frames} frames, {lost} missing by sequence number")
+    try:
+        run = run_from_record(out / "flight.mcap")
+    except ValueError as e:
+        say(f"no figures: {e}")
+        return
+    cfg = load_config(args.config)
+    paths = write_figures(run, out, cfg.rotor.omega_max)
+    if items[0].command == ms.QL_SCENARIO:
+        name = ms.SCENARIOS[int(items[0].param1)]
+        duration = cfg.scenario(name)[2]
+        run = replace(run, log=run.log[run.log[:, 0] <= duration], scenario=name)
+        say(f"metrics of the {name}, its {duration:g} s, from {len(run.log)} samples:")
+    print(metrics_table(metrics_of(run)), flush=True)
+    say("figures: " + ", ".join(p.name for p in paths) + f" in {out}")
+
+
+def add_parser(sub) -> None:
+    """The `up` subcommand of `quadlink`."""
+    up = sub.add_parser("up", help="the whole stack: sitl, bridge, controller; fly a mission")
+    up.add_argument(
+        "mission",
+        nargs="?",
+        default=None,
+        help="a .plan or WPL 110 file (default: the paper's spiral, then land)",
+    )
+    up.add_argument(
+        "--no-mission",
+        action="store_true",
+        help="fly nothing: wait for ground stations until Ctrl-C",
+    )
+    up.add_argument(
+        "--fast",
+        action="store_true",
+        help="lockstep as fast as it goes (default: real time, for people)",
+    )
+    up.add_argument("--controller", default="hybrid-bl", choices=CONTROLLERS,
+                    help="default hybrid-bl: the paper's laws with the boundary layer (with sign() "
+                    "the spiral saturates the rotors 38 %% of the time)")  # fmt: skip
+    up.add_argument("--config", default=None, help="TOML file for every process")
+    up.add_argument("--instance", type=int, default=None)
+    up.add_argument("--out", default="out/up", help="record, figures and logs go here")
+    up.add_argument("--timeout", type=float, default=300.0, help="s for the mission")
+    up.add_argument(
+        "--tolerance", type=float, default=None, help="m: fail if an item was reached further off"
+    )
+    up.set_defaults(func=cmd_up)

@@ -1,0 +1,95 @@
+"""`quadlink up`: the whole stack flies the default mission (the paper's spiral, then a landing)
+to completion and reports the in-process runner's metrics from the record; a child that dies
+stops the others with its reason; Ctrl-C stops everything; no process or port is left."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+from tests.vehicle_stack import free_tcp_port
+
+
+def config(tmp_path) -> str:
+    path = tmp_path / "up.toml"
+    path.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_tcp_port()}"]\n')
+    return str(path)
+
+
+def ports_free(instance: int) -> bool:
+    tcp, udp = (socket.SOCK_STREAM, 4560 + instance), (socket.SOCK_DGRAM, 14590 + instance)
+    for kind, port in (tcp, udp):
+        with socket.socket(socket.AF_INET, kind) as s:
+            try:
+                s.bind(("127.0.0.1", port))
+            except OSError:
+                return False
+    return True
+
+
+def up(tmp_path, instance: int, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "sitl.cli", "up", "--fast", "--instance",
+                             str(instance), "--config", config(tmp_path), "--out",
+                             str(tmp_path / "up"), *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+
+
+def pids(line: str) -> dict[str, int]:
+    return {name: int(pid) for name, pid in re.findall(r"(sitl|bridge|controller) (\d+)", line)}
+
+
+def alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
+def test_up_flies_the_default_mission_and_reports_the_in_process_metrics(tmp_path):
+    proc = up(tmp_path, 40)
+    out, _ = proc.communicate(timeout=240)
+    assert proc.returncode == 0, out
+    assert "PASS: 2 items" in out and "0 missing by sequence number" in out
+    x = re.search(r"^x\s+\S+\s+\S+\s+\S+ %\s+\S+\s+\S+\s+(\S+)", out, re.M)
+    assert x and float(x.group(1)) < 0.1, out  # RMSE after 5 s; in process 0.045 m
+    for name in ("flight.mcap", "positions.png", "path_3d.png", "logs/controller.log"):
+        assert (tmp_path / "up" / name).stat().st_size > 0
+    children = pids(next(ln for ln in out.splitlines() if "running (" in ln))
+    assert set(children) == {"sitl", "bridge", "controller"}
+    assert not any(alive(p) for p in children.values()) and ports_free(40)
+
+
+def test_a_child_that_dies_stops_the_stack_with_its_reason(tmp_path):
+    proc = up(tmp_path, 41, "--no-mission")
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while "running (" not in line and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+        children = pids(line)
+        os.kill(children["controller"], signal.SIGKILL)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    assert "stopping: controller exited with status -9" in out
+    assert not any(alive(p) for p in children.values()) and ports_free(41)
+
+
+def test_ctrl_c_stops_a_stack_waiting_for_ground_stations(tmp_path):
+    proc = up(tmp_path, 42, "--no-mission")
+    line = ""
+    while "running (" not in line:
+        line = proc.stdout.readline()
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and "stopped by SIGINT" in out
+    assert not any(alive(p) for p in pids(line).values()) and ports_free(42)
