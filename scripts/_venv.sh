@@ -7,13 +7,13 @@ py="${PYTHON:-python3}"
 stamp="$venv/.quadlink-installed"
 # Reinstall when pyproject.toml changes or a top-level package appears (an editable install
 # maps the packages that existed when it ran).
-want="$( (cat "$root/pyproject.toml"; cd "$root" && ls -d */__init__.py) | sha256sum | cut -d' ' -f1)"
+want="$( (cat "$root/pyproject.toml" "$root/constraints.txt"; cd "$root" && ls -d */__init__.py) | sha256sum | cut -d' ' -f1)"
 if [ ! -x "$venv/bin/python" ]; then
   "$py" -m venv "$venv"
 fi
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   "$venv/bin/python" -m pip install --quiet --upgrade pip
-  "$venv/bin/python" -m pip install --quiet -e "$root[dev]"
+  "$venv/bin/python" -m pip install --quiet -c "$root/constraints.txt" -e "$root[dev]"
   echo "$want" > "$stamp"
 fi
 export PATH="$venv/bin:$PATH"

@@ -1,5 +1,5 @@
 """`quadlink` command line: simulate, report, sitl, controller, bridge, record, plot, monitor,
-foxglove, mission, up. I/O shell only.
+foxglove, mission, up, health. I/O shell only.
 
 Every error a user can cause (an unknown scenario, a bad duration, a bad config file) ends in one
 line on stderr and exit status 2, never a traceback.
@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import NoReturn
 
 from bridge import cli as bridge_cli
+from bridge import health as health_cli
 from bridge import up as up_cli
 from controller.flight import STATE_SOURCES
 from sitl.config import SCENARIOS, load_config
@@ -229,6 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     bridge_cli.add_monitor_parsers(sub)
     bridge_cli.add_mission_parser(sub)
     up_cli.add_parser(sub)
+    health_cli.add_parser(sub)
 
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
     rep.add_argument("--config", default=None)

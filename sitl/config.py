@@ -9,6 +9,7 @@ config/paper.toml writes them out. Unknown tables or keys and bad values raise C
 
 from __future__ import annotations
 
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
@@ -225,7 +226,10 @@ def config_from_dict(doc: Mapping[str, Any]) -> Config:
 
 
 def load_config(path: str | Path | None) -> Config:
-    """Read a TOML configuration file (None: the paper's defaults)."""
+    """Read a TOML configuration file (None: the file QUADLINK_CONFIG names, else the paper's
+    defaults; containers set QUADLINK_CONFIG)."""
+    if path is None:
+        path = os.environ.get("QUADLINK_CONFIG") or None
     if path is None:
         return Config()
     try:

@@ -46,15 +46,18 @@ def test_a_bad_wpl_file_is_refused_with_its_line():
         read_wpl("QGC WPL 110\n0 1 0 16 0 0 0 0 0 0 0 1\n1 0 3 16 0 0\n", "x")
 
 
-def fly(tmp_path, mission: Path, *args: str, config: str = "", bridge_table: str = ""):
-    """`quadlink mission run` through sitl + controller + bridge; the completed process."""
+def fly(tmp_path, mission: Path, *args: str, config: str = "", bridge_table: str = "",
+        transport: str = "udp"):  # fmt: skip
+    """`quadlink mission run` through sitl + controller + bridge (to a udp-listen or a
+    tcp-listen endpoint of the bridge); the completed process."""
     gcs = Gcs()
     port = free_tcp_port()
-    table = f'endpoints = ["udp-listen:127.0.0.1:{port}"]\nzenoh = false\n' + bridge_table
+    table = f'endpoints = ["{transport}-listen:127.0.0.1:{port}"]\nzenoh = false\n' + bridge_table
+    url = f"udpout:127.0.0.1:{port}" if transport == "udp" else f"tcp:127.0.0.1:{port}"
     with bridged_stack(tmp_path, [gcs], config, "--controller", "hybrid-bl",
                        bridge_table=table):  # fmt: skip
         return subprocess.run([sys.executable, "-m", "sitl.cli", "mission", "run", str(mission),
-                               "--connect", f"udpout:127.0.0.1:{port}", *args],
+                               "--connect", url, *args],
                               capture_output=True, text=True, timeout=240)  # fmt: skip
 
 
@@ -76,3 +79,9 @@ def test_a_mission_beyond_the_geofence_fails_with_the_vehicles_reason(tmp_path):
 def test_a_mission_that_cannot_finish_in_time_fails_with_the_item_it_was_on(tmp_path):
     run = fly(tmp_path, MISSIONS / "square.plan", "--timeout", "3")
     assert run.returncode == 1 and "not reached within 3 s" in run.stdout
+
+
+def test_a_mission_flies_over_the_bridges_tcp_endpoint(tmp_path):
+    """The README's docker example: a client that connects actively (TCP, as to port 5760)."""
+    run = fly(tmp_path, MISSIONS / "square.plan", "--tolerance", "0.5", transport="tcp")
+    assert run.returncode == 0, run.stdout + run.stderr

@@ -1,0 +1,32 @@
+# One image for every role of the stack (docker-compose.yml picks the command): sitl, bridge,
+# controller, monitor, foxglove, record, mission. Non-root; dependencies pinned by
+# constraints.txt, the same file scripts/_venv.sh installs the tests with.
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    QUADLINK_CONFIG=/config/quadlink.toml
+
+WORKDIR /app
+COPY pyproject.toml README.md constraints.txt ./
+COPY sitl ./sitl
+COPY controller ./controller
+COPY bridge ./bridge
+COPY missions ./missions
+COPY config ./config
+# The project and its runtime dependencies at the versions the tests ran (no dev extra here).
+RUN python -m pip install -c constraints.txt . \
+    && useradd --create-home --uid 1000 quadlink \
+    && mkdir -p /config /out \
+    && cp config/compose.toml /config/quadlink.toml \
+    && chown -R quadlink /out /config
+USER quadlink
+WORKDIR /out
+
+# Each service overrides this with its own role's check (docker-compose.yml).
+HEALTHCHECK --interval=5s --timeout=3s --start-period=10s --retries=3 \
+    CMD ["quadlink", "health", "--process"]
+ENTRYPOINT ["quadlink"]
+CMD ["--help"]

@@ -1,0 +1,84 @@
+# quadlink under docker compose: the eclipse/zenoh router, the simulator, the bridge, the
+# controller, and monitors under the "monitor" profile. Every quadlink service runs the same
+# image (Dockerfile) with its own command; configuration is config/compose.toml, mounted, and
+# QUADLINK_CONFIG. QGroundControl on a Linux host sees the vehicle on UDP 14550 without setup
+# (the bridge sends to host.docker.internal, which extra_hosts maps to the host gateway); for
+# macOS and Windows see the README.
+#
+#   docker compose up                     # zenoh, sitl, bridge, controller
+#   docker compose --profile monitor up   # and the Foxglove live view on ws://localhost:8765
+
+name: quadlink
+
+x-quadlink: &quadlink
+  build: .
+  image: quadlink:0.1.0
+  environment:
+    QUADLINK_CONFIG: /config/quadlink.toml
+  volumes:
+    - ./config/compose.toml:/config/quadlink.toml:ro
+  restart: unless-stopped
+
+services:
+  zenoh:
+    image: eclipse/zenoh:1.10.2  # the router of the eclipse-zenoh version in constraints.txt
+    command: ["--no-multicast-scouting"]
+    ports:
+      - "7447:7447"
+    restart: unless-stopped
+
+  sitl:
+    <<: *quadlink
+    command: ["sitl", "--realtime"]
+    healthcheck:
+      test: ["CMD", "quadlink", "health", "--tcp-listen", "4560"]
+      interval: 5s
+      timeout: 3s
+      retries: 5
+
+  bridge:
+    <<: *quadlink
+    command: ["bridge"]
+    depends_on:
+      - zenoh
+    extra_hosts:
+      - "host.docker.internal:host-gateway"
+    ports:
+      - "5760:5760"  # ground stations that connect actively over TCP
+    healthcheck:
+      test: ["CMD", "quadlink", "health", "--udp-bound", "14590"]
+      interval: 5s
+      timeout: 3s
+      retries: 5
+
+  controller:
+    <<: *quadlink
+    command: ["controller", "--vehicle", "--host", "sitl", "--gcs", "bridge:14590"]
+    depends_on:
+      sitl:
+        condition: service_healthy
+      bridge:
+        condition: service_healthy
+    healthcheck:
+      test: ["CMD", "quadlink", "health", "--tcp-connected", "4560"]
+      interval: 5s
+      timeout: 3s
+      retries: 5
+
+  foxglove:
+    <<: *quadlink
+    profiles: ["monitor"]
+    command: ["foxglove", "--host", "0.0.0.0", "--port", "8765"]
+    depends_on:
+      - zenoh
+    ports:
+      - "8765:8765"
+
+  monitor:
+    <<: *quadlink
+    profiles: ["monitor"]
+    command: ["monitor"]
+    depends_on:
+      - zenoh
+    tty: true
+    restart: "no"
