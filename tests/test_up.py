@@ -11,8 +11,13 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
+
+import pytest
 
 from tests.vehicle_stack import free_tcp_port
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 
 
 def config(tmp_path) -> str:
@@ -93,3 +98,23 @@ def test_ctrl_c_stops_a_stack_waiting_for_ground_stations(tmp_path):
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0 and "stopped by SIGINT" in out
     assert not any(alive(p) for p in pids(line).values()) and ports_free(42)
+
+
+@pytest.mark.parametrize("name, scenario", [("fixed_point.plan", "fixed-point"),
+                                            ("takeoff.plan", "takeoff")])  # fmt: skip
+def test_up_flies_each_paper_scenario_file_with_the_in_process_metrics(tmp_path, name, scenario):
+    """The scenario's metrics from the record of the whole stack against `quadlink simulate`'s
+    (the record samples the flight at the telemetry's rate, so within 0.05 m and 0.3 s)."""
+    from sitl.config import Config
+    from sitl.output import metrics_of
+    from sitl.simulate import simulate
+
+    proc = up(tmp_path, 43, str(MISSIONS / name))
+    out, _ = proc.communicate(timeout=240)
+    assert proc.returncode == 0, out
+    want = metrics_of(simulate(Config(), scenario, "hybrid-bl", "none")).axes
+    for axis in ("x", "y", "z"):
+        row = re.search(rf"^{axis}\s+(\S+)\s+(\S+)\s+(\S+) %\s+(\S+)\s+(\S+)\s+(\S+)", out, re.M)
+        assert row, out
+        rmse = float(row.group(5))
+        assert abs(rmse - want[axis].rmse) < 0.05 + 0.05 * want[axis].rmse, (axis, rmse, out)
