@@ -63,13 +63,7 @@ class Child:
         return lines[-1] if lines else "(no output)"
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        stop(self.proc)
 
 
 class ChildDied(RuntimeError):
@@ -78,7 +72,19 @@ class ChildDied(RuntimeError):
                          f"{child.last_line()}")  # fmt: skip
 
 
-def _port_free(kind: int, port: int) -> bool:
+def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
+    """SIGTERM, then SIGKILL after timeout_s; always reaped."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def port_free(kind: int, port: int) -> bool:
+    """Nothing is bound to `port` (socket.SOCK_STREAM or SOCK_DGRAM) on 127.0.0.1."""
     with socket.socket(socket.AF_INET, kind) as s:
         try:
             s.bind(("127.0.0.1", port))
@@ -105,7 +111,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     for kind, port, what in ((socket.SOCK_STREAM, cfg.sitl.port_base + i, "the simulator"),
                              (socket.SOCK_DGRAM, cfg.bridge.vehicle_port_base + i,
                               "the bridge's vehicle link")):  # fmt: skip
-        if not _port_free(kind, port):
+        if not port_free(kind, port):
             raise ConfigError(f"port {port} ({what}) is in use: another quadlink or PX4 SITL? "
                               "Stop it, or use --instance N")  # fmt: skip
     out = Path(args.out)

@@ -17,6 +17,7 @@ import zenoh
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge.params import ZenohConfig
+from bridge.up import stop
 from bridge.zsession import open_session
 from tests.vehicle_stack import Gcs, bridged_stack, free_tcp_port
 
@@ -197,12 +198,7 @@ class ZenohRouter:
         assert "router ready" in self.proc.stdout.readline()
 
     def close(self) -> None:
-        self.proc.terminate()
-        try:
-            self.proc.wait(5.0)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
+        stop(self.proc)
 
 
 def test_a_zenoh_router_outage_does_not_disturb_routing_and_the_gateway_reconnects(tmp_path):

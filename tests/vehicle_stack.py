@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from bridge.up import stop
 from bridge.wire import pack
 from tests.sitl.px4_client import SitlProcess
 
@@ -132,12 +133,7 @@ def vehicle_stack(tmp_path: Path, *args: str, config: str = "", gcs_port: int | 
     try:
         yield gcs
     finally:
-        ctl.terminate()
-        try:
-            ctl.wait(5.0)
-        except subprocess.TimeoutExpired:
-            ctl.kill()
-            ctl.wait()
+        stop(ctl)
         sitl.close()
         gcs.sock.close()
 
@@ -169,13 +165,7 @@ class BridgeProcess:
         return self.log.read_text()
 
     def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
+        stop(self.proc, 10.0)
 
 
 def free_tcp_port() -> int:
@@ -204,12 +194,7 @@ def bridged_stack(tmp_path: Path, gcs: list[Gcs], config: str = "", *args: str,
         yield bridge
     finally:
         if ctl is not None:
-            ctl.terminate()
-            try:
-                ctl.wait(5.0)
-            except subprocess.TimeoutExpired:
-                ctl.kill()
-                ctl.wait()
+            stop(ctl)
         if bridge is not None:
             bridge.close()
         sitl.close()

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from bridge.up import stop
 from bridge.wire import pack
 
 MAV_AUTOPILOT_PX4 = 12
@@ -58,13 +59,7 @@ class SitlProcess:
 
     def close(self) -> None:
         """SIGTERM, then SIGKILL after 5 s; always reaped."""
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5.0)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(5.0)
+        stop(self.proc)
         self._log_f.close()
 
 
