@@ -21,8 +21,9 @@ x-quadlink: &quadlink
 
 services:
   zenoh:
-    image: eclipse/zenoh:1.10.2  # the router of the eclipse-zenoh version in constraints.txt
-    command: ["--no-multicast-scouting"]
+    # The router of the eclipse-zenoh version in constraints.txt, with its defaults (zenohd
+    # listens on tcp/7447; multicast does not cross Docker's bridge network anyway).
+    image: eclipse/zenoh:1.10.2
     ports:
       - "7447:7447"
     restart: unless-stopped
