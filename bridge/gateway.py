@@ -42,8 +42,9 @@ import zenoh
 from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge.router import Link, Router
-from bridge.wire import pack
+from bridge.wire import pack, receiver
 from bridge.zsession import key_prefix, open_session
+from controller.vehicle import DEBUG_FIELDS
 from sitl.config import Config
 
 log = logging.getLogger("quadlink.gateway")
@@ -91,8 +92,7 @@ class Gateway:
         self.prefix = key_prefix(self.vehicle)
         self.session = open_session(cfg.zenoh, listens=True)
         self.mav = mavlink2.MAVLink(None, srcSystem=cfg.bridge.sysid, srcComponent=BRIDGE_COMPID)
-        self.rx = mavlink2.MAVLink(None)  # parses what the router hands to us
-        self.rx.robust_parsing = True
+        self.rx = receiver()  # parses what the router hands to us
         self.link = router.add_internal("zenoh", self._deliver)
         router.tap = self._tap
         router.tap_tx = self._tap_tx
@@ -259,8 +259,6 @@ class Gateway:
                 },
             )
         elif name == "DEBUG_FLOAT_ARRAY" and m.name == "QL_LAWS":
-            from controller.vehicle import DEBUG_FIELDS
-
             self._stream(
                 "laws",
                 {"t": t, "time_usec": m.time_usec, **dict(zip(DEBUG_FIELDS, m.data, strict=False))},

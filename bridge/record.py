@@ -28,6 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge.params import ZenohConfig
 from bridge.routing import LinkStats
+from bridge.wire import receiver
 from bridge.zsession import key_prefix, open_session
 
 log = logging.getLogger("quadlink.record")
@@ -75,8 +76,7 @@ class Recorder:
             self.first_ns = self.first_ns or t_ns
             seq = 0
             if "/mavlink_raw/" in topic:
-                mav = self.parsers.setdefault(topic, mavlink2.MAVLink(None))
-                mav.robust_parsing = True
+                mav = self.parsers.get(topic) or self.parsers.setdefault(topic, receiver())
                 st = self.stats.setdefault(topic, LinkStats())
                 for m in mav.parse_buffer(data) or []:
                     if isinstance(m, mavlink2.MAVLink_bad_data):
@@ -113,8 +113,7 @@ def read_frames(path: Path, topic_filter: Callable[[str], bool] = lambda t: True
         for _, channel, message in make_reader(f).iter_messages():
             if channel.message_encoding != RAW_ENCODING or not topic_filter(channel.topic):
                 continue
-            mav = parsers.setdefault(channel.topic, mavlink2.MAVLink(None))
-            mav.robust_parsing = True
+            mav = parsers.get(channel.topic) or parsers.setdefault(channel.topic, receiver())
             for m in mav.parse_buffer(message.data) or []:
                 if not isinstance(m, mavlink2.MAVLink_bad_data):
                     yield channel.topic, message.log_time * 1e-9, m

@@ -27,17 +27,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from bridge.params import BridgeConfig, parse_endpoint, parse_host_port
 from bridge.routing import LinkStats, TokenBucket, destinations
+from bridge.wire import receiver
 from sitl.faults import FaultLog
 
 log = logging.getLogger("quadlink.bridge")
 
 FLOOD_BURST = 500  # frames a client may send at once before max_rx_rate applies
-
-
-def _parser() -> mavlink2.MAVLink:
-    mav = mavlink2.MAVLink(None)
-    mav.robust_parsing = True
-    return mav
 
 
 @dataclass(eq=False)
@@ -52,7 +47,7 @@ class Link:
     is_vehicle: bool = False
     stats: LinkStats = field(default_factory=LinkStats)
     seen: set[tuple[int, int]] = field(default_factory=set)
-    mav: mavlink2.MAVLink = field(default_factory=_parser)
+    mav: mavlink2.MAVLink = field(default_factory=receiver)
     bucket: TokenBucket | None = None
     last_rx: float = field(default_factory=time.monotonic)
 
@@ -242,7 +237,7 @@ class Router:
         if datagram and link.mav.buf_len() > 0:
             link.stats.truncated += 1
             self.faults("truncated frame", f"{link.name}: {link.mav.buf_len()} bytes left over")
-            link.mav = _parser()  # a datagram's leftover never joins the next one
+            link.mav = receiver()  # a datagram's leftover never joins the next one
         for m in msgs:
             if isinstance(m, mavlink2.MAVLink_bad_data):
                 link.stats.crc_errors += 1

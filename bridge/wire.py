@@ -9,6 +9,15 @@ from __future__ import annotations
 
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink2
+
+
+def receiver() -> mavlink2.MAVLink:
+    """A MAVLink 2 parser that skips garbage instead of raising (one per stream it reads)."""
+    mav = mavlink2.MAVLink(None)
+    mav.robust_parsing = True
+    return mav
+
 
 def pack(msg: Any, mav: Any) -> bytes:
     """The frame of `msg` from `mav`'s system; advances mav's sequence number."""
