@@ -232,60 +232,62 @@ def fly(
     sensor_t: int | None = None  # the sensors waiting for their answer
     c = None
     u: tuple[float, ...] = (0.0,) * 4  # the last command
+    untrue: int | None = None  # the estimator's last row, waiting for its step's ground truth
+
+    def send(t_us: int, u: tuple[float, ...], armed: bool) -> None:
+        link.send(mavlink2.MAVLink_hil_actuator_controls_message(
+            **codec.actuator_controls(t_us, u, armed)))  # fmt: skip
+
     while not stop():
         msgs = link.recv()
         if msgs is None:
             log.warning("waiting for HIL_SENSOR from the simulator (nothing for 2 s)")
             continue
+        # Message by message, not read by read: a loop behind the simulator (real time on a
+        # busy machine) gets several steps in one read, and each is controlled in turn.
         for m in msgs:
             name = m.get_type()
             source.on_message(m)
+            if untrue is not None and isinstance(source, SensorEstimate):
+                truth = source.truth.pop(untrue, None)  # ODOMETRY follows the HIL_SENSOR
+                if truth is not None:
+                    flight.rows[-1] = (*flight.rows[-1][:-6], *truth[:6])
+                    source.truth = {k: v for k, v in source.truth.items() if k > untrue}
+                    untrue = None
             if name == "HIL_SENSOR":
                 if sensor_t is not None:  # no state came for the previous sensors: motors off
-                    link.send(mavlink2.MAVLink_hil_actuator_controls_message(
-                        **codec.actuator_controls(sensor_t, (0.0,) * 4, False)))  # fmt: skip
+                    send(sensor_t, (0.0,) * 4, False)
                 sensor_t = m.time_usec
             elif name == "COMMAND_ACK" and m.result != 0:
                 log.warning("simulator refused command %d (result %d)", m.command, m.result)
             elif name == "STATUSTEXT":
                 log.warning("simulator: %s", m.text)
-        if sensor_t is None:
-            continue
-        s = source.state_for(sensor_t)
-        if s is None:
+            s = None if sensor_t is None else source.state_for(sensor_t)
+            if s is None:
+                continue
+            if flight.t0_us is None:
+                flight.t0_us = sensor_t
+            t = (sensor_t - flight.t0_us) * 1e-6
+            if t >= flight.duration_s - 0.5 * dt:
+                return flight  # as the in-process runner: duration_s / dt periods answered
+            ref = flight.trajectory.r(t)
+            if c is None:
+                c = control_init(laws, s, ref)
+            out, c = control_step(laws, s, ref, c, dt)
+            u = tuple(w / laws.rotors.omega_max for w in out.w) if flight.armed else (0.0,) * 4
+            send(sensor_t, u, flight.armed)
+            estimated = isinstance(source, SensorEstimate)
+            truth = (float("nan"),) * 6 if estimated else s[:6]  # an estimate's comes later
+            flight.rows.append(
+                (t, *s, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *u, *truth)
+            )  # fmt: skip
+            untrue = sensor_t if estimated else None
+            sensor_t = None
+        if sensor_t is not None:
             no_fix = isinstance(source, SensorEstimate) and source.e is None
             if no_fix or not link.pending(STATE_WAIT_S):
                 # No estimate before the first fix, or no state for these sensors: answer with
                 # the motors off before the first fix, else with the held command.
-                link.send(mavlink2.MAVLink_hil_actuator_controls_message(
-                    **codec.actuator_controls(sensor_t, (0.0,) * 4 if no_fix else u,
-                                              flight.armed and not no_fix)))  # fmt: skip
+                send(sensor_t, (0.0,) * 4 if no_fix else u, flight.armed and not no_fix)
                 sensor_t = None
-            continue  # otherwise the step's state is on its way
-        if flight.t0_us is None:
-            flight.t0_us = sensor_t
-        t = (sensor_t - flight.t0_us) * 1e-6
-        if t >= flight.duration_s - 0.5 * dt:
-            break  # as the in-process runner: duration_s / dt periods, the last one answered
-        ref = flight.trajectory.r(t)
-        if c is None:
-            c = control_init(laws, s, ref)
-        out, c = control_step(laws, s, ref, c, dt)
-        u = tuple(w / laws.rotors.omega_max for w in out.w) if flight.armed else (0.0,) * 4
-        link.send(mavlink2.MAVLink_hil_actuator_controls_message(
-            **codec.actuator_controls(sensor_t, u, flight.armed)))  # fmt: skip
-        truth = source.truth.pop(sensor_t, None) if isinstance(source, SensorEstimate) else s
-        flight.rows.append(
-            (
-                t,
-                *s,
-                ref.x[0],
-                ref.y[0],
-                ref.z[0],
-                ref.psi[0],
-                *u,
-                *(truth[:6] if truth is not None else (float("nan"),) * 6),
-            )
-        )
-        sensor_t = None
     return flight

@@ -172,6 +172,8 @@ class VehicleProcess:
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
+        """Message by message, not read by read: a controller behind the simulator (real time
+        on a busy machine) gets several steps in one read, and each is controlled in turn."""
         for m in msgs:
             self.source.on_message(m)
             if m.get_type() == "HIL_SENSOR":
@@ -179,8 +181,12 @@ class VehicleProcess:
                     self.answer(self.sensor_t, self.last_u, self.v.armed)  # hold the command
                 self.sensor_t = m.time_usec
                 self.last_sensor_wall = time.monotonic()
-        if self.sensor_t is None:
-            return
+            if self.sensor_t is not None:
+                self.control()
+
+    def control(self) -> None:
+        """The laws for the waiting sensors, once their state is in; answered."""
+        assert self.sensor_t is not None
         s = self.source.state_for(self.sensor_t)
         if s is None:
             if isinstance(self.source, SensorEstimate) and self.source.e is None:
@@ -665,7 +671,10 @@ class VehicleProcess:
                 continue
             if now >= self.next_due[mid]:
                 self.send_stream(mid)
-                self.next_due[mid] = now + interval
+                # On schedule, so a late wake-up does not lower the rate; a stall is not
+                # made up for with a burst.
+                due = self.next_due[mid] + interval
+                self.next_due[mid] = due if due > now else now + interval
             wait = min(wait, self.next_due[mid] - now)
         return max(0.0, wait)
 

@@ -4,16 +4,25 @@ through the socket matches the in-process simulation within the wire's quantisat
 from __future__ import annotations
 
 import csv
+import socket
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink2
 
+from bridge import mavlink_codec as codec
+from bridge.up import stop
 from controller.metrics import axis_metrics
 from sitl.config import Config
+from sitl.frames import to_wire
+from sitl.sensors import SensorNoise, imu_readings
 from sitl.simulate import simulate
 from tests.sitl.px4_client import SitlProcess
+from tests.vehicle_stack import Gcs, start_vehicle
+
+MAV_MODE_FLAG_SAFETY_ARMED = 128
 
 
 def run_controller(port: int, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
@@ -139,3 +148,100 @@ def test_controller_flies_on_its_own_estimate(tmp_path, noise):
     after = rows[:, 0] > 2.0
     rmse = np.sqrt(np.mean((est[after] - truth[after]) ** 2, axis=0))
     assert np.all(rmse < (0.05 if not noise else 0.3))
+
+
+class BurstSimulator:
+    """The simulator's end of the HIL link, driven by the test: it can send several steps'
+    messages in one write, as a controller that fell behind in real time reads them. The
+    messages are the sitl's own encodings (bridge.mavlink_codec) of a vehicle at rest."""
+
+    def __init__(self) -> None:
+        self.listener = socket.create_server(("127.0.0.1", 0))
+        self.port = self.listener.getsockname()[1]
+        self.listener.settimeout(20.0)
+        self.mav = mavlink2.MAVLink(None, 1, 51)
+        self.mav.robust_parsing = True
+        self.answers: list = []
+        self.conn: socket.socket | None = None
+
+    def accept(self) -> None:
+        self.conn, _ = self.listener.accept()
+        self.conn.settimeout(10.0)
+
+    def send_steps(self, steps: list[tuple[int, float]]) -> None:
+        """HIL_SENSOR then ODOMETRY for each (time_usec, climb rate) in one write."""
+        out = bytearray()
+        for t_us, z_dot in steps:
+            s = (*(0.0,) * 8, z_dot, 0.0, 0.0, 0.0)  # sitl.dynamics.State order
+            w = to_wire(s, (0.0, 0.0, 0.0), 9.81)
+            r = imu_readings(w, (0.2097, 0.0110, 0.4300), 488.0, SensorNoise(), None)
+            for msg in (mavlink2.MAVLink_hil_sensor_message(**codec.hil_sensor(t_us, r)),
+                        mavlink2.MAVLink_odometry_message(**codec.odometry(t_us, w))):  # fmt: skip
+                out += msg.pack(self.mav)
+        assert self.conn is not None
+        self.conn.sendall(out)
+
+    def answer(self):
+        """The next HIL_ACTUATOR_CONTROLS."""
+        assert self.conn is not None
+        while not self.answers:
+            data = self.conn.recv(65536)
+            assert data, "the controller closed the link"
+            for m in self.mav.parse_buffer(data) or []:
+                if m.get_type() == "HIL_ACTUATOR_CONTROLS":
+                    self.answers.append(m)
+        return self.answers.pop(0)
+
+    def close(self) -> None:
+        if self.conn is not None:
+            self.conn.close()
+        self.listener.close()
+
+
+@pytest.mark.parametrize("vehicle", [False, True], ids=["scripted", "vehicle"])
+def test_steps_read_together_are_each_controlled(tmp_path, vehicle):
+    """Behind the simulator (real time on a busy machine) the controller reads two steps in
+    one read: the laws run for each, so each answer is computed from its own state. (They used
+    to answer the first with the held command: a skipped step of the laws, flown on for a
+    period, that tripled the real-time spiral's tracking error.)"""
+    sim = BurstSimulator()
+    gcs = Gcs()
+    args = ["--scenario", "fixed-point", "--controller", "hybrid"]
+    if vehicle:
+        ctl = start_vehicle(tmp_path, sim.port, gcs, *args)
+    else:
+        ctl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "controller", "--port-base",
+                                str(sim.port), *args], stdout=subprocess.DEVNULL,
+                               stderr=(tmp_path / "ctl.log").open("w"))  # fmt: skip
+    try:
+        sim.accept()
+        t_us, dt_us = 0, 4000
+
+        def step(*climb_rates: float) -> list:
+            nonlocal t_us
+            steps = [(t_us + (i + 1) * dt_us, v) for i, v in enumerate(climb_rates)]
+            t_us = steps[-1][0]
+            sim.send_steps(steps)
+            return [sim.answer() for _ in steps]
+
+        step(0.0)
+        if vehicle:  # the vehicle arms on the ground (its pre-arm checks need live sensors)
+            gcs.next("HEARTBEAT")
+            gcs.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, *(0.0,) * 6))
+            for _ in range(250):
+                held = step(0.0)[0]
+                if held.mode & MAV_MODE_FLAG_SAFETY_ARMED:
+                    break
+            assert held.mode & MAV_MODE_FLAG_SAFETY_ARMED, (tmp_path / "ctl.log").read_text()
+        held = step(0.0)[0]
+        first, second = step(0.5, 1.0)  # two steps at once, each climbing faster
+        assert [first.time_usec, second.time_usec] == [t_us - dt_us, t_us]
+        for a in (first, second):
+            assert a.mode & MAV_MODE_FLAG_SAFETY_ARMED
+        # The vehicle climbs: the first answer is its own, not the command held from rest.
+        assert list(first.controls[:4]) != list(held.controls[:4])
+        assert list(second.controls[:4]) != list(first.controls[:4])
+    finally:
+        stop(ctl)
+        sim.close()
+        gcs.sock.close()
