@@ -21,7 +21,11 @@ States (DESIGN.md): LISTEN -> CONNECTED -> FREEWHEEL -> LOCKSTEP.
   meanwhile, and the disturbance's clock is the simulator's.)
 - Real time (lockstep off): wall-clock pacing at speed_factor, the last command held; after
   actuator_timeout_s without a good command the motors stop (STATUSTEXT, counted) and the
-  vehicle falls to the ground.
+  vehicle falls to the ground. The socket is read before every step, so a simulator behind the
+  clock still steps on the newest answer; more than one period behind (a stalled process), it
+  slips, letting simulated time fall behind the wall clock, rather than stepping on without
+  the peer. A step whose held command answers older sensors than its own is late: the session's
+  late steps and slip are logged when it ends.
 When the peer closes, vanishes or stops reading (a send blocked for SEND_TIMEOUT_S), the
 simulator returns to LISTEN; the next connection starts a fresh flight (on_reconnect = "fresh")
 or resumes this one ("resume"); a second autopilot while one is served is told so and closed.
@@ -172,6 +176,10 @@ class Session:
         # Sensor out -> its answer in, per lockstep step: the last 100 000 (about 7 min at 250 Hz).
         self.round_trips_us: deque[float] = deque(maxlen=100_000)
         self.commands = 0
+        self.answered_us = -1  # time_usec of the held command
+        self.late_steps = 0  # real time: steps whose held command answers older sensors
+        self.late_run = self.longest_late_run = 0  # consecutive late steps: now, the longest
+        self.slipped_s = 0.0  # real time: how far simulated time fell behind the wall clock
         self.noise = cfg.sensor_noise
         self.rng = None if self.noise.off else np.random.default_rng(self.noise.seed)
         self.epoch_us = round(time.time() * 1e6) - flight.t_us  # for SYSTEM_TIME only
@@ -222,6 +230,10 @@ class Session:
                     f"; {self.commands} steps commanded, round trip sensor out -> command in "
                     f"p50 {rt[len(rt) // 2]:.0f} us, p99 {rt[int(len(rt) * 0.99)]:.0f} us"
                 )
+            if not self.cfg.sitl.lockstep:
+                stats += (f"; real time: {self.late_steps} late steps (at most "
+                          f"{self.longest_late_run} in a row), "
+                          f"slipped {self.slipped_s:.3f} s")  # fmt: skip
             log.info("peer gone (%s)%s; back to listening", reason, stats)
 
     def receive(self, timeout_s: float) -> None:
@@ -362,6 +374,7 @@ class Session:
                 f"HIL_ACTUATOR_CONTROLS.controls[0..3] = {list(m.controls)[:4]}: clamped",
             )
         self.last_command_wall = time.monotonic()
+        self.answered_us = m.time_usec
         if self.failsafe:
             self.failsafe = False
             log.info("actuator commands are back: failsafe cleared")
@@ -545,12 +558,14 @@ class Session:
                 next_heartbeat = time.monotonic() + 1.0
 
     def real_time(self) -> None:
-        """Wall-clock pacing at the speed factor, last command held, actuator-timeout failsafe."""
+        """Wall-clock pacing at the speed factor, last command held, actuator-timeout failsafe;
+        late steps counted, a stall slipped (module docstring)."""
         sc = self.cfg.sitl
         period = self.period_wall_s()
         next_tick = time.monotonic()
         next_heartbeat = next_tick + 1.0
         while self.open and not self.stop():
+            self.receive(0.0)  # behind the clock the wait below is skipped: read anyway
             while self.inbox:
                 if self.apply(self.inbox.pop(0)):
                     self.commands += 1
@@ -561,13 +576,20 @@ class Session:
                 self.faults("actuator timeout", f"no good HIL_ACTUATOR_CONTROLS for "
                             f"{sc.actuator_timeout_s:g} s: motors off")  # fmt: skip
                 self.statustext(MAV_SEVERITY_CRITICAL, "sitl: actuator timeout, motors off")
+            if self.answered_us != self.flight.t_us and not self.failsafe:
+                self.late_steps += 1
+                self.late_run += 1
+                self.longest_late_run = max(self.longest_late_run, self.late_run)
+            else:
+                self.late_run = 0
             self.step()
             self.send_sensors()
             if now >= next_heartbeat:
                 self.heartbeat()
                 next_heartbeat += 1.0
             next_tick += period
-            if next_tick < now - 10 * period:  # fell far behind (a slow machine): do not burst
+            if next_tick < now - period:  # stalled: a burst of steps would fly without the peer
+                self.slipped_s += now - next_tick
                 next_tick = now
             while self.open and time.monotonic() < next_tick:
                 self.receive(next_tick - time.monotonic())

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import random
+import re
 import time
 from math import sqrt
 
@@ -278,6 +279,26 @@ def test_real_time_failsafe_stops_the_motors_and_the_vehicle_lands(sitl):
     assert alts[-1] == HOME_ALT_MM  # on the ground, not below it
     assert "real time x4" in proc.text() and "actuator timeout" in proc.text()
     c.close()
+
+
+def test_real_time_counts_the_steps_flown_on_an_older_answer(sitl):
+    """A peer that answers each HIL_SENSOR with the previous one's time is always a step behind:
+    every step it commands is late, and the simulator says so when the peer goes."""
+    proc = sitl("[sitl]\ninitial = [0.0, 0.0, 5.0, 0.0]\n", ("--realtime",))
+    c = Px4LikeClient(proc.port)
+    previous = None
+    for _ in range(100):
+        s = c.next("HIL_SENSOR")
+        c.actuators(s.time_usec if previous is None else previous, (U_HOVER,) * 4)
+        previous = s.time_usec
+    c.close()
+    deadline = time.monotonic() + 10.0
+    while "late steps" not in proc.text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    m = re.search(r"(\d+) steps commanded.*real time: (\d+) late steps", proc.text())
+    assert m, proc.text()
+    commanded, late = int(m.group(1)), int(m.group(2))
+    assert commanded >= 99 and late >= commanded - 1
 
 
 def test_px4_sim_speed_factor_is_honoured(tmp_path, monkeypatch):
