@@ -293,8 +293,12 @@ def test_a_60_s_flight_at_250_hz_is_recorded_without_loss_and_replays(tmp_path, 
     # After the 5 m step to the spiral's start has settled (it took 4 to 8 s in real time).
     flying = (run["t"] > t0 + 10.0) & (run["t"] < t0 + 55.0)
     assert np.ptp(run["x_d"][flying]) > 9.0  # a = 5 m
-    # In process the spiral's RMSE after 5 s is 0.045 m; from these records 0.035-0.04 m.
-    assert np.sqrt(np.mean((run["x"] - run["x_d"])[flying] ** 2)) < 0.1
+    # In process the spiral's RMSE after 5 s is 0.045 m; from these records 0.035-0.045 m, also
+    # with two busy loops competing for the two cores (5 % late steps, as the sitl logs).
+    rmse = np.sqrt(np.mean((run["x"] - run["x_d"])[flying] ** 2))
+    late = [ln for f in tmp_path.glob("sitl_*.log") for ln in f.read_text().splitlines()
+            if "late steps" in ln]  # fmt: skip
+    assert rmse < 0.1, late
 
 
 def test_the_monitor_and_foxglove_show_a_flight_from_zenoh_alone(tmp_path, zport):
