@@ -184,9 +184,22 @@ def cmd_up(args: argparse.Namespace) -> int:
         for c in reversed(children):
             c.stop()
         summary = recorder.close() if recorder is not None else None
+        if children and not args.fast:
+            _timing(children[0].log)
     if summary is not None:
         _report(out, summary, args, items)
     return 0 if outcome is not None and outcome.ok else 1
+
+
+def _timing(sitl_log: Path) -> None:
+    """How well the machine kept real time, from the sitl's end-of-session line: late steps fly
+    on a command computed for older sensors, and tracking suffers when they come in runs."""
+    m = re.search(r"(\d+) steps commanded.*real time: (\d+) late steps \(at most (\d+) in a "
+                  r"row\), slipped ([\d.]+) s", sitl_log.read_text())  # fmt: skip
+    if m:
+        steps, late, run, slip = m.groups()
+        say(f"real time: {late} of {steps} steps flew on the command for older sensors (at "
+            f"most {run} in a row); the simulator slipped {slip} s behind the clock")  # fmt: skip
 
 
 def _report(out: Path, summary: dict, args: argparse.Namespace, items: list[ms.Item]) -> None:

@@ -32,9 +32,9 @@ def ports_free(instance: int) -> bool:
         socket.SOCK_DGRAM, 14590 + instance)  # fmt: skip
 
 
-def up(tmp_path, instance: int, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "sitl.cli", "up", "--fast", "--instance",
-                             str(instance), "--config", config(tmp_path), "--out",
+def up(tmp_path, instance: int, *args: str, fast: bool = True) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "sitl.cli", "up", *(["--fast"] if fast else []),
+                             "--instance", str(instance), "--config", config(tmp_path), "--out",
                              str(tmp_path / "up"), *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)  # fmt: skip
 
@@ -84,7 +84,9 @@ def test_a_child_that_dies_stops_the_stack_with_its_reason(tmp_path):
 
 
 def test_ctrl_c_stops_a_stack_waiting_for_ground_stations(tmp_path):
-    proc = up(tmp_path, 42, "--no-mission")
+    """In real time, as a ground station's user runs it; at the end it says how well the
+    machine kept up (the sitl's late steps)."""
+    proc = up(tmp_path, 42, "--no-mission", fast=False)
     line = ""
     while "running (" not in line:
         line = proc.stdout.readline()
@@ -92,6 +94,8 @@ def test_ctrl_c_stops_a_stack_waiting_for_ground_stations(tmp_path):
     proc.send_signal(signal.SIGINT)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0 and "stopped by SIGINT" in out
+    late = re.search(r"real time: (\d+) of (\d+) steps flew on the command for older", out)
+    assert late and int(late.group(2)) > 0, out
     assert not any(alive(p) for p in pids(line).values()) and ports_free(42)
 
 
