@@ -13,6 +13,9 @@ from dataclasses import dataclass
 from math import cos, floor, hypot, inf, sin
 from typing import NamedTuple
 
+import numpy as np
+from numpy.polynomial import polynomial as P
+
 Axis = tuple[float, float, float, float, float]
 
 
@@ -156,29 +159,58 @@ def waypoints(
     return Trajectory("waypoints", r, end=max(0.0, t0 - hold_s))
 
 
-def braked(traj: Trajectory, duration: float, a_max: float = 2.0) -> Trajectory:
-    """`traj` until `duration` [s], then a stop: a quintic per axis from traj's position,
-    velocity and acceleration at `duration` to rest, over T = max(1 s, 1.5 |v| / a_max), ending
-    v T / 2 further on. Position, velocity and acceleration stay continuous (a mission that
-    flies a paper scenario goes on from rest, not from the scenario's last speed)."""
-    r0 = traj.r(duration)
-    axes0 = (r0.x, r0.y, r0.z)
-    speed = hypot(*(a[1] for a in axes0))
+BRAKE_ACC = 5.0  # m/s^2: a stop from speed v lasts max(1 s, 1.5 v / BRAKE_ACC)
+
+
+def _stop_axis(p0: float, v0: float, a0: float, j0: float, T: float) -> list[float]:
+    """Coefficients of the septic on u in [0, T] that starts at (p0, v0, a0, j0), is at rest at T
+    (velocity, acceleration and jerk zero) and ends where the integral of its snap squared is
+    least (the end is linear in the septic's free coefficients, so the best end solves a
+    quadratic)."""
+    head = np.array([p0, v0, a0 / 2.0, j0 / 6.0])
+    end_rows = np.array([[T**4, T**5, T**6, T**7], [4 * T**3, 5 * T**4, 6 * T**5, 7 * T**6],
+                         [12 * T**2, 20 * T**3, 30 * T**4, 42 * T**5],
+                         [24 * T, 60 * T**2, 120 * T**3, 210 * T**4]])  # fmt: skip
+    at_T = _poly_derivatives(head.tolist(), T, 3)
+
+    def coeffs(d: float) -> np.ndarray:
+        rhs = np.array([p0 + d - at_T[0], -at_T[1], -at_T[2], -at_T[3]])
+        return np.concatenate([head, np.linalg.solve(end_rows, rhs)])
+
+    c0 = coeffs(0.0)
+    c1 = coeffs(1.0) - c0  # per metre of end
+    s0, s1 = P.polyder(c0, 4), P.polyder(c1, 4)
+    d = -P.polyval(T, P.polyint(P.polymul(s0, s1))) / P.polyval(T, P.polyint(P.polymul(s1, s1)))
+    return [float(c) for c in coeffs(d)]
+
+
+def stop(r0: Ref, a_max: float = BRAKE_ACC) -> Trajectory:
+    """From r0 to rest, t >= 0: per axis a septic matching r0's position, velocity,
+    acceleration and jerk at t = 0 and at rest at T = max(1 s, 1.5 |v0| / a_max) (_stop_axis).
+    Jerk continuity keeps the attitude reference's rate continuous (the feedforward uses jerk
+    and snap, paper-notes 7): stops continuous only to acceleration could flip the vehicle out
+    of the paper's spiral at 64 deg of tilt. psi holds r0's. From the spiral at 10 m/s it stops
+    within 15 m in 3 s."""
+    speed = hypot(r0.x[1], r0.y[1], r0.z[1])
     T = max(1.0, 1.5 * speed / a_max)
-    coeffs = []
-    for p0, v0, a0, _, _ in axes0:
-        d = v0 * T / 2.0  # p1 - p0
-        coeffs.append((p0, v0, a0 / 2.0, (20.0 * d - 12.0 * v0 * T - 3.0 * a0 * T**2) / (2 * T**3),
-                       (-30.0 * d + 16.0 * v0 * T + 3.0 * a0 * T**2) / (2 * T**4),
-                       (12.0 * d - 6.0 * v0 * T - a0 * T**2) / (2 * T**5)))  # fmt: skip
+    coeffs = [_stop_axis(a[0], a[1], a[2], a[3], T) for a in (r0.x, r0.y, r0.z)]
+    rest = Ref(*(hold(_poly_derivatives(c, T, 0)[0]) for c in coeffs), (r0.psi[0], 0.0, 0.0))
     psi = (r0.psi[0], 0.0, 0.0)
 
     def r(t: float) -> Ref:
-        if t <= duration:
-            return traj.r(t)
-        u = min(t - duration, T)
-        ax = [tuple(_poly_derivatives(c, u, 4)) if t - duration < T else
-              (_poly_derivatives(c, T, 0)[0], 0.0, 0.0, 0.0, 0.0) for c in coeffs]  # fmt: skip
-        return Ref(ax[0], ax[1], ax[2], psi)  # type: ignore[arg-type]
+        if t >= T:
+            return rest
+        return Ref(*(tuple(_poly_derivatives(c, max(t, 0.0), 4)) for c in coeffs), psi)  # type: ignore[arg-type]
 
-    return Trajectory(traj.name, r, traj.jumps, duration + T)
+    return Trajectory("stop", r, (), T)
+
+
+def braked(traj: Trajectory, duration: float, a_max: float = BRAKE_ACC) -> Trajectory:
+    """`traj` until `duration` [s], then stop(traj's reference at `duration`): a mission that
+    flies a paper scenario goes on from rest, not from the scenario's last speed."""
+    brake = stop(traj.r(duration), a_max)
+
+    def r(t: float) -> Ref:
+        return traj.r(t) if t <= duration else brake.r(t - duration)
+
+    return Trajectory(traj.name, r, traj.jumps, duration + brake.end)

@@ -95,19 +95,45 @@ def test_bumpless_start_puts_the_attitude_reference_on_the_vehicle():
     assert phi_ff[1] + c.f_phi[1] == pytest.approx(0.3)
 
 
-def test_a_braked_trajectory_stops_continuously_in_position_velocity_and_acceleration():
+@pytest.mark.parametrize("t_stop", [10.0, 10.4, 20.0])
+def test_a_braked_trajectory_stops_continuously_through_jerk(t_stop):
+    """From the paper's spiral at any phase: position, velocity, acceleration and jerk are
+    continuous where the stop begins, it ends at rest and stays, within 15 m, asking for no more
+    acceleration than the spiral itself (a omega^2 = 20 m/s^2)."""
     from controller.references import braked, spiral
 
     traj = spiral(5.0, 3.0, 2.0, 0.4, 0.2)
-    b = braked(traj, 20.0)
+    b = braked(traj, t_stop)
     eps = 1e-6
-    for k in range(3):  # x, y, z continuous at the switch in pos, vel, acc
-        before, after = b.r(20.0 - eps)[k], b.r(20.0 + eps)[k]
-        assert all(abs(before[i] - after[i]) < 1e-4 for i in range(3))
+    for k in range(3):
+        before, after = b.r(t_stop - eps)[k], b.r(t_stop + eps)[k]
+        assert all(abs(before[i] - after[i]) < 1e-3 for i in range(4)), (k, before, after)
     end = b.r(b.end)
-    assert all(abs(end[k][i]) < 1e-9 for k in range(3) for i in (1, 2))  # at rest
-    assert b.r(b.end + 5.0)[0][0] == end.x[0]  # and stays
-    ts = np.linspace(0.0, b.end - 20.0, 200)
-    peak = max(hypot(*(b.r(20.0 + t)[k][2] for k in range(3))) for t in ts)
-    a0 = hypot(*(traj.r(20.0)[k][2] for k in range(3)))  # the spiral's own, about 18 m/s^2
-    assert peak <= a0 + 0.5  # the stop asks for no more than the spiral did
+    assert all(abs(end[k][i]) < 1e-9 for k in range(3) for i in range(1, 5))  # at rest
+    assert b.r(b.end + 5.0) == end  # and stays
+    start = traj.r(t_stop)
+    assert hypot(*(end[k][0] - start[k][0] for k in range(3))) < 15.0
+    assert b.end - t_stop == pytest.approx(1.5 * hypot(start.x[1], start.y[1], start.z[1]) / 5.0)
+    ts = np.linspace(t_stop, b.end, 400)
+    assert max(hypot(*(b.r(t)[k][2] for k in range(3))) for t in ts) <= 20.0
+
+
+@pytest.mark.parametrize("controller", ["hybrid", "hybrid-bl"])
+def test_a_stop_out_of_the_spiral_is_flown_at_every_phase(controller):
+    """The laws fly the stop from the spiral at 10 m/s and 64 deg of tilt, begun at eight phases
+    of a turn, and come to rest on it. (A stop continuous only to acceleration flipped the
+    vehicle at 10.4 s: its attitude reference's rate jumped.)"""
+    from controller.references import braked
+    from sitl.config import Config
+    from sitl.simulate import simulate
+
+    cfg = Config()
+    spiral_traj = cfg.scenario("spiral")[0]
+    for t_stop in np.linspace(10.0, 10.0 + np.pi, 8, endpoint=False):  # omega = 2 rad/s
+        b = braked(spiral_traj, float(t_stop))
+        run = simulate(cfg, "spiral", controller, "none", duration_s=b.end + 3.0, trajectory=b)
+        after = run["t"] > t_stop
+        tilt = np.hypot(run["phi"][after], run["theta"][after])
+        assert np.degrees(tilt.max()) < 75.0, t_stop
+        e = [run[a][-1] - run[f"{a}_d"][-1] for a in ("x", "y", "z")]
+        assert np.hypot(*e[:2]) < 0.1 and abs(e[2]) < 0.05, (t_stop, e)
