@@ -17,7 +17,7 @@ from math import hypot, isfinite
 from typing import NamedTuple
 
 from controller import mission as ms
-from controller.references import Ref, Trajectory, fixed_point, waypoints
+from controller.references import Ref, Trajectory, fixed_point, stop, waypoints
 from sitl.frames import Home
 
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
@@ -95,10 +95,14 @@ def disarm(v: Vehicle, force: bool) -> tuple[Vehicle, str | None]:
 
 
 def hold(v: Vehicle, s: tuple[float, ...], t: float) -> Vehicle:
-    """Hold the current position and yaw."""
-    p = (s[0], s[1], s[2], s[5])
-    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, trajectory=fixed_point(*p),
-                      t_start=t, target=p, offboard_ref=None)  # fmt: skip
+    """Stop and hold: from what the laws track now, a stop to rest continuous through jerk
+    (controller.references.stop; a fixed point where the vehicle is would step the reference's
+    velocity to zero, which at the spiral's speed can flip it), then hold there."""
+    brake = stop(reference(v, s, t))
+    end = brake.r(brake.end)
+    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, trajectory=brake, t_start=t,
+                      target=(end.x[0], end.y[0], end.z[0], end.psi[0]),
+                      offboard_ref=None)  # fmt: skip
 
 
 class Setpoint(NamedTuple):

@@ -156,3 +156,30 @@ def test_reposition_message_intervals_and_return_to_launch(vehicle):
     gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed and disarmed
     pos = gcs.next("LOCAL_POSITION_NED")
     assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z) < 0.05
+
+
+def test_hold_during_the_papers_spiral_stops_the_vehicle_upright(tmp_path):
+    """A ground station's Hold (DO_SET_MODE AUTO.LOITER) at the spiral's 10 m/s: the vehicle
+    stops within 15 m, stays upright (tilt under 75 deg, the spiral itself flies at 64) and
+    holds still where it stopped."""
+    with vehicle_stack(tmp_path) as gcs:  # no mission uploaded: AUTO.MISSION flies the spiral
+        gcs.next("LOCAL_POSITION_NED")
+        assert gcs.command(511, 30.0, 4000.0).result == 0  # ATTITUDE at 250 Hz
+        assert gcs.command(400, 1.0).result == 0
+        assert gcs.command(176, 1.0, 4.0, 4.0).result == 0  # DO_SET_MODE AUTO.MISSION
+        # On the spiral (climbing 0.4 m/s; past the step to its start), at speed.
+        gcs.next("LOCAL_POSITION_NED", 60.0, lambda m: m.z < -3.0 and math.hypot(m.vx, m.vy) > 8)
+        assert gcs.command(176, 1.0, 4.0, 3.0).result == 0  # AUTO.LOITER: hold
+        start = len(gcs.seen)
+        fast = gcs.next("LOCAL_POSITION_NED")
+        still = gcs.next("LOCAL_POSITION_NED", 30.0,
+                         lambda m: math.sqrt(m.vx**2 + m.vy**2 + m.vz**2) < 0.05)  # fmt: skip
+        tilts = [math.degrees(math.hypot(m.roll, m.pitch)) for m in gcs.seen[start:]
+                 if m.get_type() == "ATTITUDE"]  # fmt: skip
+        assert len(tilts) > 50 and max(tilts) < 75.0, max(tilts)
+        assert math.dist((still.x, still.y), (fast.x, fast.y)) < 15.0
+        assert abs(still.z - fast.z) < 1.0 and -still.z > 2.5  # in the air, at about its height
+        time.sleep(1.0)
+        later = gcs.next("LOCAL_POSITION_NED")
+        assert math.dist((later.x, later.y, later.z), (still.x, still.y, still.z)) < 0.1
+        assert gcs.next("HEARTBEAT").custom_mode >> 16 & 0xFF == 4  # main mode AUTO

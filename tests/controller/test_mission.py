@@ -113,13 +113,10 @@ FOUR = [takeoff(3.0), at(4, 0, 3, param1=1.0), ms.Item(ms.FRAME_MISSION, ms.DO_C
         param4=-1), at(0, 0, 0, ms.NAV_LAND)]  # fmt: skip
 
 
-def assert_smooth(log: np.ndarray, dt: float, skip: float | None = None) -> None:
+def assert_smooth(log: np.ndarray, dt: float) -> None:
     """The reference has no step: its speed stays under 4 m/s and its acceleration under
-    5 m/s^2 from one control period to the next (a step would be metres in one period); at
-    `skip` (a hold entered mid-leg: it stops the reference) the velocity may step."""
+    5 m/s^2 from one control period to the next (a step would be metres in one period)."""
     dv = np.abs(np.diff(log[:, 7:10], axis=0)).max(axis=1)
-    if skip is not None:
-        dv[round(skip / dt) - 1] = 0.0
     dp = np.abs(np.diff(log[:, 4:7], axis=0)).max()
     assert dp < 4.0 * dt and dv.max() < 5.0 * dt, (dp, dv.max())
 
@@ -149,7 +146,7 @@ def test_a_paused_mission_resumes_its_item_without_a_step_in_the_reference():
     assert [e.seq for _, e, _ in seen if e.kind == "reached"] == list(range(len(FOUR)))
     assert [e.seq for t, e, _ in seen if e.kind == "current" and t == 12.0] == [1]
     assert not v.armed
-    assert_smooth(log, CFG.sim.control_dt_us * 1e-6, skip=9.0)
+    assert_smooth(log, CFG.sim.control_dt_us * 1e-6)  # the hold stops smoothly too
 
 
 def test_a_mission_ending_in_return_to_launch_lands_at_home():
