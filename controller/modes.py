@@ -20,6 +20,7 @@ from controller import mission as ms
 from controller.references import Ref, Trajectory, fixed_point, stop, waypoints
 from sitl.frames import Home
 
+Point = tuple[float, float, float, float]  # x, y, z [m], psi [rad]
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
 SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
 MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
@@ -105,6 +106,31 @@ def hold(v: Vehicle, s: tuple[float, ...], t: float) -> Vehicle:
                       offboard_ref=None)  # fmt: skip
 
 
+def _after_stop(
+    v: Vehicle,
+    s: tuple[float, ...],
+    t: float,
+    plan: Callable[[Point], Trajectory],
+) -> tuple[Trajectory, Point]:
+    """What the laws track now brought to rest (references.stop, skipped when it is at rest),
+    then plan(the point where it stopped); returns the whole and that point. A mode entered at
+    speed (a return or a landing out of the spiral, a failsafe) starts without a step in the
+    reference."""
+    r0 = reference(v, s, t)
+    if all(abs(a[i]) < 1e-6 for a in (r0.x, r0.y, r0.z) for i in (1, 2, 3)):
+        here = (r0.x[0], r0.y[0], r0.z[0], r0.psi[0])
+        return plan(here), here
+    brake = stop(r0)
+    e = brake.r(brake.end)
+    here = (e.x[0], e.y[0], e.z[0], e.psi[0])
+    then = plan(here)
+
+    def r(u: float) -> Ref:
+        return brake.r(u) if u < brake.end else then.r(u - brake.end)
+
+    return Trajectory(then.name, r, (), brake.end + then.end), here
+
+
 class Setpoint(NamedTuple):
     """SET_POSITION_TARGET_LOCAL_NED, in the paper's frame; None where the type mask ignores."""
 
@@ -149,8 +175,7 @@ def reposition(v: Vehicle, s: tuple[float, ...], t: float,
     """Fly to `target` (x, y, z, psi) at `speed` [m/s], then hold there (AUTO.LOITER)."""
     if not v.armed or v.landed:
         return v, "reposition refused: not flying"
-    r = reference(v, s, t)
-    traj = waypoints([(r.x[0], r.y[0], r.z[0], r.psi[0]), target], speed=speed)
+    traj, _ = _after_stop(v, s, t, lambda here: waypoints([here, target], speed=speed))
     return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, trajectory=traj, t_start=t,
                       target=target, offboard_ref=None), None  # fmt: skip
 
@@ -176,20 +201,24 @@ def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float
         return v, "takeoff refused: disarmed"
     if not (isfinite(altitude) and altitude > 0.0):
         return v, f"takeoff refused: altitude {altitude}"
-    start = (s[0], s[1], s[2], s[5])
-    end = (s[0], s[1], altitude, s[5])
-    traj = waypoints([start, end], speed=TAKEOFF_SPEED)
-    return v._replace(sub_mode=SUB_TAKEOFF, trajectory=traj, t_start=t, target=end), None
+
+    def up(p: Point) -> Point:
+        return (p[0], p[1], altitude, p[3])
+
+    traj, here = _after_stop(v, s, t, lambda p: waypoints([p, up(p)], speed=TAKEOFF_SPEED))
+    return v._replace(sub_mode=SUB_TAKEOFF, trajectory=traj, t_start=t, target=up(here)), None
 
 
 def land(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
     """Descend straight down to the ground; the vehicle disarms once landed."""
     if not v.armed:
         return v, "land refused: disarmed"
-    start = (s[0], s[1], s[2], s[5])
-    end = (s[0], s[1], -0.5, s[5])  # aim below the ground so touchdown is firm
-    traj = waypoints([start, end], speed=LAND_SPEED)
-    return v._replace(sub_mode=SUB_LAND, trajectory=traj, t_start=t, target=end), None
+
+    def down(p: Point) -> Point:
+        return (p[0], p[1], -0.5, p[3])  # aim below the ground so touchdown is firm
+
+    traj, here = _after_stop(v, s, t, lambda p: waypoints([p, down(p)], speed=LAND_SPEED))
+    return v._replace(sub_mode=SUB_LAND, trajectory=traj, t_start=t, target=down(here)), None
 
 
 def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
@@ -197,10 +226,13 @@ def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicl
     disarms once landed, as after LAND."""
     if not v.armed:
         return v, "return refused: disarmed"
-    here = (s[0], s[1], s[2], s[5])
-    traj = waypoints([here, (0.0, 0.0, s[2], s[5]), (0.0, 0.0, -0.5, s[5])], speed=RTL_SPEED)
+
+    def home(p: Point) -> Trajectory:
+        return waypoints([p, (0.0, 0.0, p[2], p[3]), (0.0, 0.0, -0.5, p[3])], speed=RTL_SPEED)
+
+    traj, here = _after_stop(v, s, t, home)
     return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_RTL, trajectory=traj, t_start=t,
-                      target=(0.0, 0.0, -0.5, s[5]), offboard_ref=None), None  # fmt: skip
+                      target=(0.0, 0.0, -0.5, here[3]), offboard_ref=None), None  # fmt: skip
 
 
 def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ...], t: float,

@@ -158,10 +158,12 @@ def test_reposition_message_intervals_and_return_to_launch(vehicle):
     assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z) < 0.05
 
 
-def test_hold_during_the_papers_spiral_stops_the_vehicle_upright(tmp_path):
-    """A ground station's Hold (DO_SET_MODE AUTO.LOITER) at the spiral's 10 m/s: the vehicle
-    stops within 15 m, stays upright (tilt under 75 deg, the spiral itself flies at 64) and
-    holds still where it stopped."""
+@pytest.mark.parametrize("how", ["hold", "land", "return"])
+def test_leaving_the_papers_spiral_at_speed_keeps_the_vehicle_upright(tmp_path, how):
+    """A ground station's Hold (DO_SET_MODE AUTO.LOITER), LAND or RTL at the spiral's 10 m/s
+    (RTL is also the failsafes' way out): the vehicle brakes first, staying upright (tilt under
+    75 deg; the spiral itself flies at 64). A hold stops within 15 m and stays still; a landing
+    comes down where it stopped, a return at home, and both disarm."""
     with vehicle_stack(tmp_path) as gcs:  # no mission uploaded: AUTO.MISSION flies the spiral
         gcs.next("LOCAL_POSITION_NED")
         assert gcs.command(511, 30.0, 4000.0).result == 0  # ATTITUDE at 250 Hz
@@ -169,15 +171,26 @@ def test_hold_during_the_papers_spiral_stops_the_vehicle_upright(tmp_path):
         assert gcs.command(176, 1.0, 4.0, 4.0).result == 0  # DO_SET_MODE AUTO.MISSION
         # On the spiral (climbing 0.4 m/s; past the step to its start), at speed.
         gcs.next("LOCAL_POSITION_NED", 60.0, lambda m: m.z < -3.0 and math.hypot(m.vx, m.vy) > 8)
-        assert gcs.command(176, 1.0, 4.0, 3.0).result == 0  # AUTO.LOITER: hold
+        cmd = {"hold": (176, 1.0, 4.0, 3.0), "land": (21,), "return": (20,)}[how]
+        assert gcs.command(*cmd).result == 0
         start = len(gcs.seen)
         fast = gcs.next("LOCAL_POSITION_NED")
-        still = gcs.next("LOCAL_POSITION_NED", 30.0,
-                         lambda m: math.sqrt(m.vx**2 + m.vy**2 + m.vz**2) < 0.05)  # fmt: skip
+        if how == "hold":
+            still = gcs.next("LOCAL_POSITION_NED", 30.0,
+                             lambda m: math.sqrt(m.vx**2 + m.vy**2 + m.vz**2) < 0.05)  # fmt: skip
+        else:
+            gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed: disarmed
+            still = gcs.next("LOCAL_POSITION_NED")
         tilts = [math.degrees(math.hypot(m.roll, m.pitch)) for m in gcs.seen[start:]
                  if m.get_type() == "ATTITUDE"]  # fmt: skip
         assert len(tilts) > 50 and max(tilts) < 75.0, max(tilts)
+        if how == "return":
+            assert math.hypot(still.x, still.y) < 0.3 and abs(still.z) < 0.05
+            return
         assert math.dist((still.x, still.y), (fast.x, fast.y)) < 15.0
+        if how == "land":
+            assert abs(still.z) < 0.05
+            return
         assert abs(still.z - fast.z) < 1.0 and -still.z > 2.5  # in the air, at about its height
         time.sleep(1.0)
         later = gcs.next("LOCAL_POSITION_NED")
