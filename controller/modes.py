@@ -116,19 +116,29 @@ def _after_stop(
     then plan(the point where it stopped); returns the whole and that point. A mode entered at
     speed (a return or a landing out of the spiral, a failsafe) starts without a step in the
     reference."""
-    r0 = reference(v, s, t)
+    brake, here = _stop_here(reference(v, s, t))
+    return _then(brake, plan(here)), here
+
+
+def _stop_here(r0: Ref) -> tuple[Trajectory | None, Point]:
+    """A stop from r0 (None when r0 is at rest) and the point where it ends."""
     if all(abs(a[i]) < 1e-6 for a in (r0.x, r0.y, r0.z) for i in (1, 2, 3)):
-        here = (r0.x[0], r0.y[0], r0.z[0], r0.psi[0])
-        return plan(here), here
+        return None, (r0.x[0], r0.y[0], r0.z[0], r0.psi[0])
     brake = stop(r0)
     e = brake.r(brake.end)
-    here = (e.x[0], e.y[0], e.z[0], e.psi[0])
-    then = plan(here)
+    return brake, (e.x[0], e.y[0], e.z[0], e.psi[0])
+
+
+def _then(brake: Trajectory | None, then: Trajectory) -> Trajectory:
+    """`brake`, then `then` from where it ends (just `then` without a brake)."""
+    if brake is None:
+        return then
+    t_b = brake.end
 
     def r(u: float) -> Ref:
-        return brake.r(u) if u < brake.end else then.r(u - brake.end)
+        return brake.r(u) if u < t_b else then.r(u - t_b)
 
-    return Trajectory(then.name, r, (), brake.end + then.end), here
+    return Trajectory(then.name, r, tuple(t_b + j for j in then.jumps), t_b + then.end)
 
 
 class Setpoint(NamedTuple):
@@ -243,8 +253,8 @@ def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ..
     events and the reason for a refusal."""
     if not v.armed:
         return v, [], "mission refused: disarmed"
-    r = reference(v, s, t)  # start where the laws' reference is: no step in it
-    here = (r.x[0], r.y[0], r.z[0], r.psi[0])
+    # Start where the laws' reference is, braked to rest first if it moves: no step in it.
+    brake, here = _stop_here(reference(v, s, t))
     if not items:
         stand_in = [ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=float(default_scenario))]
         run, events = ms.start(stand_in, home, here, t, 0, scenario, reports=False)
@@ -254,6 +264,8 @@ def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ..
         if first is not None and not 0 <= first < len(items):
             return v, [], f"mission refused: no item {first}"
         run, events = ms.start(items, home, here, t, first or 0, scenario)
+    if run.leg is not None:
+        run = run._replace(leg=_then(brake, run.leg))
     v = v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_MISSION, trajectory=None, t_start=t,
                    target=None, offboard_ref=None, run=run)  # fmt: skip
     return v, events, None

@@ -162,3 +162,31 @@ def test_a_scenario_item_flies_the_papers_reference_from_home():
     assert [e.kind for _, e, _ in seen if e.kind in ("reached", "done")] == ["reached", "done"]
     r = traj.r(0.0)
     assert log[-1, 1:4] == pytest.approx((r.x[0], r.y[0], r.z[0]), abs=0.05)
+
+
+@pytest.mark.parametrize("then", ["mission", "land", "return", "reposition", "takeoff"])
+def test_a_mode_entered_while_the_reference_moves_continues_it_without_a_step(then):
+    """Out of the spiral at speed into hold, and while the hold's stop still moves, into another
+    mode: the reference's position, velocity, acceleration and jerk carry on unchanged."""
+    s = State(x=5.0, z=4.0)
+    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v, _, why = modes.mission(v, [], HOME, s, 0.0, scenario, 2)  # the spiral, no mission
+    assert why is None
+    v = modes.hold(v, s, 10.0)
+    t = 10.5
+    before = modes.reference(v, s, t)
+    assert math.hypot(before.x[1], before.y[1]) > 3.0  # still braking
+    if then == "mission":
+        v, _, why = modes.mission(v, [at(0, 0, 3)], HOME, s, t, scenario, 2)
+    elif then == "land":
+        v, why = modes.land(v, s, t)
+    elif then == "return":
+        v, why = modes.return_to_launch(v, s, t)
+    elif then == "reposition":
+        v, why = modes.reposition(v._replace(landed=False), s, t, (0.0, 0.0, 3.0, 0.0), 2.0)
+    else:
+        v, why = modes.takeoff(v, s, t, 6.0)
+    assert why is None
+    after = modes.reference(v, s, t)
+    for k in range(3):
+        assert after[k][:4] == pytest.approx(before[k][:4], abs=1e-9), (k, before[k], after[k])
