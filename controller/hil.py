@@ -232,6 +232,7 @@ def fly(
     sensor_t: int | None = None  # the sensors waiting for their answer
     c = None
     u: tuple[float, ...] = (0.0,) * 4  # the last command
+    estimated = isinstance(source, SensorEstimate)
     untrue: int | None = None  # the estimator's last row, waiting for its step's ground truth
 
     def send(t_us: int, u: tuple[float, ...], armed: bool) -> None:
@@ -276,7 +277,6 @@ def fly(
             out, c = control_step(laws, s, ref, c, dt)
             u = tuple(w / laws.rotors.omega_max for w in out.w) if flight.armed else (0.0,) * 4
             send(sensor_t, u, flight.armed)
-            estimated = isinstance(source, SensorEstimate)
             truth = (float("nan"),) * 6 if estimated else s[:6]  # an estimate's comes later
             flight.rows.append(
                 (t, *s, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *u, *truth)

@@ -99,11 +99,9 @@ def hold(v: Vehicle, s: tuple[float, ...], t: float) -> Vehicle:
     """Stop and hold: from what the laws track now, a stop to rest continuous through jerk
     (controller.references.stop; a fixed point where the vehicle is would step the reference's
     velocity to zero, which at the spiral's speed can flip it), then hold there."""
-    brake = stop(reference(v, s, t))
-    end = brake.r(brake.end)
-    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, trajectory=brake, t_start=t,
-                      target=(end.x[0], end.y[0], end.z[0], end.psi[0]),
-                      offboard_ref=None)  # fmt: skip
+    brake, here = _stop_here(reference(v, s, t))
+    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, t_start=t, target=here,
+                      trajectory=brake or fixed_point(*here), offboard_ref=None)  # fmt: skip
 
 
 def _after_stop(
