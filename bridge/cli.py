@@ -38,9 +38,7 @@ def cmd_bridge(args: argparse.Namespace) -> int:
         router = Router(cfg.bridge, instance)
     except OSError as e:
         raise ConfigError(f"cannot open the bridge's sockets: {e}") from None
-    stopped: list[bool] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stopped.append(True))
+    stopped = _signals()
     gateway = None
     try:
         if cfg.bridge.zenoh:
@@ -89,8 +87,7 @@ def add_parser(sub) -> None:
 
 
 def _vehicle(cfg, instance: int | None) -> str:
-    i = cfg.sitl.instance if instance is None else instance
-    return cfg.bridge.vehicle or f"vehicle{i}"
+    return cfg.bridge.vehicle_key(cfg.sitl.instance if instance is None else instance)
 
 
 def cmd_record(args: argparse.Namespace) -> int:

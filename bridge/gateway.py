@@ -44,6 +44,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from bridge.router import Link, Router
 from bridge.wire import pack, receiver
 from bridge.zsession import key_prefix, open_session
+from controller.modes import MODE_PAIRS
 from controller.vehicle import DEBUG_FIELDS
 from sitl.config import Config
 
@@ -53,8 +54,6 @@ QUEUE_MAX = 20000  # frames waiting for the worker; beyond, dropped and counted
 COMMAND_TIMEOUT_S = 3.0
 MISSION_ITEM_TIMEOUT_S = 3.0
 BRIDGE_COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
-MODES = {"takeoff": (4, 2), "hold": (4, 3), "mission": (4, 4), "return": (4, 5),
-         "land": (4, 6), "offboard": (6, 0)}  # fmt: skip
 MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
               4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}  # fmt: skip
 
@@ -88,7 +87,7 @@ class Gateway:
     def __init__(self, cfg: Config, instance: int, router: Router) -> None:
         self.cfg, self.router = cfg, router
         self.target = 1 + instance  # the vehicle's system id (the controller's, as PX4 SITL)
-        self.vehicle = cfg.bridge.vehicle or f"vehicle{instance}"
+        self.vehicle = cfg.bridge.vehicle_key(instance)
         self.prefix = key_prefix(self.vehicle)
         self.session = open_session(cfg.zenoh, listens=True)
         self.mav = mavlink2.MAVLink(None, srcSystem=cfg.bridge.sysid, srcComponent=BRIDGE_COMPID)
@@ -347,9 +346,9 @@ class Gateway:
             return self.command_long(target, 400, 1.0 if args["arm"] else 0.0, force)
         if name == "mode":
             mode = args.get("mode")
-            if mode not in MODES:
-                raise CommandError(f"mode: {mode!r} is not one of {sorted(MODES)}")
-            main, sub = MODES[mode]
+            if mode not in MODE_PAIRS:
+                raise CommandError(f"mode: {mode!r} is not one of {sorted(MODE_PAIRS)}")
+            main, sub = MODE_PAIRS[mode]
             return self.command_long(target, 176, 1.0, float(main), float(sub))
         if name == "takeoff":
             alt = number("altitude", 2.5)

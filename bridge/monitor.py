@@ -16,9 +16,9 @@ from typing import Any
 
 from bridge.params import ZenohConfig
 from bridge.zsession import key_prefix, open_session
+from controller.modes import MODE_PAIRS
 
-MODES = {(4, 2): "takeoff", (4, 3): "hold", (4, 4): "mission", (4, 5): "return",
-         (4, 6): "land", (6, 0): "offboard"}  # fmt: skip
+MODES = {pair: name for name, pair in MODE_PAIRS.items()}
 
 
 def _f(v: Any, spec: str = "7.2f") -> str:

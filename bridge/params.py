@@ -56,6 +56,10 @@ class BridgeConfig:
     vehicle: str = param("", doc="<vehicle> in the key expressions; empty: vehicle<instance>")
     zenoh: bool = param(True, doc="run the Zenoh gateway")
 
+    def vehicle_key(self, instance: int) -> str:
+        """<vehicle> in the key expressions of this instance."""
+        return self.vehicle or f"vehicle{instance}"
+
     def check(self, where: str) -> None:
         for i, e in enumerate(self.endpoints):
             parse_endpoint(e, f"{where}.endpoints[{i}]")

@@ -99,7 +99,8 @@ class Recorder:
         self.stop.set()
         self.writer.join(10.0)
         summary = {"loss": self.loss(), "messages": self.counts}
-        self.w.add_metadata("quadlink.loss", {k: json.dumps(v) for k, v in self.loss().items()})
+        self.w.add_metadata("quadlink.loss",
+                            {k: json.dumps(v) for k, v in summary["loss"].items()})  # fmt: skip
         self.w.finish()
         self.f.close()
         self.session.close()

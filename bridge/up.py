@@ -139,8 +139,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         if cfg.bridge.zenoh:
             from bridge.record import Recorder
 
-            vehicle = cfg.bridge.vehicle or f"vehicle{i}"
-            recorder = Recorder(out / "flight.mcap", cfg.zenoh, vehicle)
+            recorder = Recorder(out / "flight.mcap", cfg.zenoh, cfg.bridge.vehicle_key(i))
         children.append(Child("controller", ["controller", "--vehicle", *common,
                                              "--controller", args.controller],
                               out / "logs" / "controller.log"))  # fmt: skip
