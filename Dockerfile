@@ -11,6 +11,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 
 WORKDIR /app
 COPY pyproject.toml README.md constraints.txt ./
+COPY quadlink ./quadlink
 COPY sitl ./sitl
 COPY controller ./controller
 COPY bridge ./bridge

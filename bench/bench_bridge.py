@@ -30,9 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.params import ZenohConfig
-from bridge.wire import pack
-from bridge.zsession import open_session
+from quadlink.bridge.params import ZenohConfig
+from quadlink.bridge.zsession import open_session
+from quadlink.common.wire import pack
 from tests.vehicle_stack import BridgeProcess, free_tcp_port
 
 

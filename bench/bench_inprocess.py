@@ -20,13 +20,13 @@ from math import cos, sin
 
 import numpy as np
 
-from controller.laws import hybrid_init, hybrid_step
-from sitl.config import Config
-from sitl.disturbances import no_disturbance
-from sitl.dynamics import State
-from sitl.mixing import inputs_from_rotor_speeds
-from sitl.plant import plant_advance
-from sitl.simulate import simulate
+from quadlink.config import Config
+from quadlink.controller.laws import hybrid_init, hybrid_step
+from quadlink.simulate import simulate
+from quadlink.sitl.disturbances import no_disturbance
+from quadlink.sitl.dynamics import State
+from quadlink.sitl.mixing import inputs_from_rotor_speeds
+from quadlink.sitl.plant import plant_advance
 
 
 def best_of(repeat: int, fn) -> float:

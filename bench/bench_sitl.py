@@ -28,7 +28,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from sitl.config import Config
+from quadlink.config import Config
 from tests.sitl.px4_client import Px4LikeClient, SitlProcess
 
 
@@ -64,7 +64,7 @@ def main() -> None:
             walls = []
             for seconds in (1.0, 1.0 + args.seconds):
                 t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "sitl.cli", "controller", "--port-base",
+                subprocess.run([sys.executable, "-m", "quadlink", "controller", "--port-base",
                                 str(proc.port), "--scenario", "spiral", "--controller",
                                 "hybrid-bl", "--duration", str(seconds)], check=True,
                                capture_output=True, timeout=300)  # fmt: skip

@@ -1,1 +1,2 @@
-"""quadlink wire formats and, later, the MAVLink router and Zenoh gateway."""
+"""quadlink.bridge: the MAVLink router between the vehicle and ground stations, the Zenoh
+gateway, and the monitors and recorder on the Zenoh side. Knows only what the wire carries."""

@@ -41,12 +41,11 @@ from typing import Any
 import zenoh
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.router import Link, Router
-from bridge.wire import pack, receiver
-from bridge.zsession import key_prefix, open_session
-from controller.modes import MODE_PAIRS
-from controller.vehicle import DEBUG_FIELDS
-from sitl.config import Config
+from quadlink.bridge.params import BridgeSettings
+from quadlink.bridge.router import Link, Router
+from quadlink.bridge.zsession import key_prefix, open_session
+from quadlink.common.mavlink_codec import DEBUG_FIELDS, MODE_PAIRS
+from quadlink.common.wire import pack, receiver
 
 log = logging.getLogger("quadlink.gateway")
 
@@ -84,7 +83,7 @@ def message_json(m) -> dict[str, Any]:
 class Gateway:
     """Zenoh in and out of the router; see the module docstring."""
 
-    def __init__(self, cfg: Config, instance: int, router: Router) -> None:
+    def __init__(self, cfg: BridgeSettings, instance: int, router: Router) -> None:
         self.cfg, self.router = cfg, router
         self.target = 1 + instance  # the vehicle's system id (the controller's, as PX4 SITL)
         self.vehicle = cfg.bridge.vehicle_key(instance)

@@ -14,9 +14,9 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-from bridge.params import ZenohConfig
-from bridge.zsession import key_prefix, open_session
-from controller.modes import MODE_PAIRS
+from quadlink.bridge.params import ZenohConfig
+from quadlink.bridge.zsession import key_prefix, open_session
+from quadlink.common.mavlink_codec import MODE_PAIRS
 
 MODES = {pair: name for name, pair in MODE_PAIRS.items()}
 
@@ -133,7 +133,7 @@ def run_foxglove(z: ZenohConfig, vehicle: str, host: str, port: int, stopped: li
     from foxglove.channels import PoseInFrameChannel
     from foxglove.messages import Pose, PoseInFrame, Quaternion, Vector3
 
-    from sitl.frames import euler_from_frd_ned, ned_to_enu, quaternion_from_euler
+    from quadlink.common.frames import euler_from_frd_ned, ned_to_enu, quaternion_from_euler
 
     server = foxglove.start_server(name=f"quadlink {vehicle}", host=host, port=port)
     channels: dict[str, foxglove.Channel] = {}

@@ -8,8 +8,9 @@ and to 127.0.0.1:14540 + instance, where MAVSDK and offboard scripts listen. It 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
-from sitl.params import ConfigError, param
+from quadlink.common.schema import ConfigError, param
 
 ENDPOINT_KINDS = ("udp", "udp-listen", "tcp-listen")
 
@@ -82,3 +83,18 @@ class ZenohConfig:
     connect: tuple[str, ...] = param((), strings=True,
                                      doc="everyone connects here; empty: monitors connect to "
                                      "listen")  # fmt: skip
+
+
+class VehicleInstance(Protocol):
+    """What the bridge reads of [sitl]: the instance it serves and home's altitude."""
+
+    instance: int
+    home_alt_m: float
+
+
+class BridgeSettings(Protocol):
+    """The tables the bridge and the monitors read; quadlink.config.Config is one (read-only)."""
+
+    bridge: BridgeConfig
+    zenoh: ZenohConfig
+    sitl: VehicleInstance

@@ -1,5 +1,5 @@
-"""Flight records: Zenoh to MCAP (`quadlink record`), and back to the paper's figures
-(`quadlink plot`). I/O shell.
+"""Flight records: Zenoh to MCAP (`quadlink record`), and the frames read back
+(quadlink.output.run_from_record turns them into the paper's figures). I/O shell.
 
 A record holds the raw MAVLink frames of every endpoint as the bridge received them (topics
 quadlink/<vehicle>/mavlink_raw/<endpoint>/rx, message encoding "mavlink2", the MCAP sequence
@@ -21,15 +21,14 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.params import ZenohConfig
-from bridge.routing import LinkStats
-from bridge.wire import receiver
-from bridge.zsession import key_prefix, open_session
+from quadlink.bridge.params import ZenohConfig
+from quadlink.bridge.routing import LinkStats
+from quadlink.bridge.zsession import key_prefix, open_session
+from quadlink.common.wire import receiver
 
 log = logging.getLogger("quadlink.record")
 
@@ -118,31 +117,3 @@ def read_frames(path: Path, topic_filter: Callable[[str], bool] = lambda t: True
             for m in mav.parse_buffer(message.data) or []:
                 if not isinstance(m, mavlink2.MAVLink_bad_data):
                     yield channel.topic, message.log_time * 1e-9, m
-
-
-def run_from_record(path: Path):
-    """The flight in a record as a sitl.simulate.Run, so the in-process runner's figures draw
-    it: one row per DEBUG_FLOAT_ARRAY "QL_LAWS" from the vehicle, which carries the laws'
-    internals, rotor speeds, state and reference of one sim instant (its time_usec; t = 0 at
-    the first). Columns a record does not carry are NaN."""
-    from controller.references import fixed_point
-    from controller.vehicle import DEBUG_FIELDS
-    from sitl.simulate import COLUMNS, Run
-
-    rows = []
-    for _, _, m in read_frames(path, lambda t: t.endswith("/vehicle/rx")):
-        if m.get_type() != "DEBUG_FLOAT_ARRAY" or m.name != "QL_LAWS":
-            continue
-        laws = dict(zip(DEBUG_FIELDS, m.data, strict=False))
-        row = dict.fromkeys(COLUMNS, float("nan"))
-        row.update({k: v for k, v in laws.items() if k in row and not k.startswith("U")})
-        for i in range(1, 5):
-            row[f"U{i}"] = row[f"U{i}_cmd"] = laws[f"U{i}"]
-        row["t"] = m.time_usec * 1e-6
-        rows.append([row[c] for c in COLUMNS])
-    if not rows:
-        raise ValueError(f"{path}: no QL_LAWS frames from the vehicle")
-    log_ = np.array(rows)
-    log_[:, 0] -= log_[0, 0]
-    dt = float(np.median(np.diff(log_[:, 0]))) if len(rows) > 1 else 0.0
-    return Run("record", "from the vehicle", "unknown", fixed_point(0, 0, 0, 0), dt, log_, None)

@@ -25,10 +25,10 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.params import BridgeConfig, parse_endpoint, parse_host_port
-from bridge.routing import LinkStats, TokenBucket, destinations
-from bridge.wire import receiver
-from sitl.faults import FaultLog
+from quadlink.bridge.params import BridgeConfig, parse_endpoint, parse_host_port
+from quadlink.bridge.routing import LinkStats, TokenBucket, destinations
+from quadlink.common.faults import FaultLog
+from quadlink.common.wire import receiver
 
 log = logging.getLogger("quadlink.bridge")
 

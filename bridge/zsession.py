@@ -7,7 +7,7 @@ import json
 
 import zenoh
 
-from bridge.params import ZenohConfig
+from quadlink.bridge.params import ZenohConfig
 
 PREFIX = "quadlink"
 

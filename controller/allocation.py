@@ -21,8 +21,8 @@ from __future__ import annotations
 from math import sqrt
 from typing import NamedTuple
 
-from sitl.mixing import AIRFRAMES, split_inverse
-from sitl.params import Rotors, Table1
+from quadlink.sitl.mixing import AIRFRAMES, split_inverse
+from quadlink.sitl.params import Rotors, Table1
 
 
 class Allocation(NamedTuple):

@@ -1,33 +1,29 @@
-"""`quadlink controller`: the controller process. I/O shell (registered by sitl.cli)."""
+"""`quadlink controller`: the controller process. I/O shell (registered by quadlink.cli)."""
 
 from __future__ import annotations
 
 import argparse
 import csv
 import logging
-import signal
-import sys
 
-from controller.flight import make_laws
-from controller.hil import Flight, HilLink, fly
-from sitl.config import load_config, with_overrides
-from sitl.dynamics import State
-from sitl.params import ConfigError
+from quadlink.common.schema import ConfigError, with_overrides
+from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signals
+from quadlink.controller.config import SCENARIOS, ControllerSettings
+from quadlink.controller.flight import CONTROLLERS, STATE_SOURCES, make_laws
+from quadlink.controller.hil import Flight, HilLink, fly
+from quadlink.sitl.dynamics import State
 
 
-def cmd_controller(args: argparse.Namespace) -> int:
-    """Fly a scenario through the HIL link to a running simulator (the vehicle link comes next)."""
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(name)s %(levelname)s %(message)s")  # fmt: skip
-    cfg = load_config(args.config)
+def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
+    """Fly a scenario through the HIL link to a running simulator, or with --vehicle serve
+    ground stations."""
+    log_to_stderr()
     traj, _, t_end = cfg.scenario(args.scenario)
     changes = {k: v for k, v in (("instance", args.instance), ("port_base", args.port_base))
                if v is not None}  # fmt: skip
     sc = with_overrides(cfg, sitl=changes).sitl  # validated like the file
     laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
-    stopped = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stopped.append(True))
+    stopped = stop_on_signals()
     try:
         link = HilLink(args.host, sc.port, sysid=sc.sysid, connect_timeout_s=args.connect_timeout)
     except ConnectionError as e:
@@ -63,11 +59,11 @@ def cmd_controller(args: argparse.Namespace) -> int:
     return 0
 
 
-def serve_vehicle(args: argparse.Namespace, cfg, sc, laws, traj, link: HilLink,
+def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, traj, link: HilLink,
                   stopped: list) -> int:  # fmt: skip
     """`--vehicle`: serve ground stations until SIGINT or SIGTERM (controller.vehicle)."""
-    from controller.hil import GroundTruth, SensorEstimate
-    from controller.vehicle import VehicleLink, VehicleProcess
+    from quadlink.controller.hil import GroundTruth, SensorEstimate
+    from quadlink.controller.vehicle import VehicleLink, VehicleProcess
 
     host, _, port = (args.gcs or f"127.0.0.1:{14590 + sc.instance}").rpartition(":")
     vlink = VehicleLink((host or "127.0.0.1", int(port)), sc.sysid)
@@ -89,3 +85,39 @@ def serve_vehicle(args: argparse.Namespace, cfg, sc, laws, traj, link: HilLink,
             proc.hil.close()
         vlink.close()
     return 0
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """The `controller` subcommand of `quadlink`."""
+    ctl = sub.add_parser("controller", help="fly a scenario through the HIL link to `sitl`")
+    ctl.add_argument("--config", default=None, help="TOML file (default: the paper's values)")
+    ctl.add_argument("--instance", type=int, default=None, help="simulator at port base + i")
+    ctl.add_argument("--host", default="127.0.0.1", help="the simulator's address")
+    ctl.add_argument("--port-base", type=int, default=None, help="default 4560")
+    ctl.add_argument("--scenario", choices=SCENARIOS, default="spiral")
+    ctl.add_argument("--controller", choices=CONTROLLERS, default="hybrid")
+    ctl.add_argument("--duration", type=positive_seconds, default=None)
+    ctl.add_argument(
+        "--state-source",
+        choices=STATE_SOURCES,
+        default="odometry",
+        help="ground truth (ODOMETRY, HIL_STATE_QUATERNION) or the sensor-based estimator",
+    )
+    ctl.add_argument("--log", default=None, help="CSV of state, reference and commands")
+    ctl.add_argument(
+        "--vehicle",
+        action="store_true",
+        help="serve ground stations (arm, takeoff, modes, telemetry) until stopped",
+    )
+    ctl.add_argument(
+        "--gcs",
+        default=None,
+        help="host:port telemetry goes to (default 127.0.0.1:14590 + instance)",
+    )
+    ctl.add_argument(
+        "--connect-timeout",
+        type=positive_seconds,
+        default=30.0,
+        help="s to wait for the simulator to listen",
+    )
+    ctl.set_defaults(func=cmd_controller)

@@ -21,7 +21,7 @@ from __future__ import annotations
 from math import cos, exp, sin, sqrt
 from typing import NamedTuple
 
-from sitl.frames import (
+from quadlink.common.frames import (
     Quat,
     Vec3,
     euler_from_quaternion,

@@ -1,6 +1,6 @@
 """One control period of the vehicle: the chosen law, then allocation to rotor speeds. Pure.
 
-The in-process runner (sitl.simulate) and the controller process (controller.hil) both call
+The in-process runner (quadlink.simulate) and the controller process (controller.hil) both call
 control_step, so the two fly the same code and their trajectories can be compared.
 """
 
@@ -9,13 +9,13 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import NamedTuple
 
-from controller.allocation import Allocation, allocate
-from controller.laws import HybridState, hybrid_init, hybrid_step
-from controller.params import PidGains, Table2
-from controller.pid import PidState, pid_step
-from controller.references import Ref
-from sitl.mixing import AIRFRAMES, w_r_of
-from sitl.params import Rotors, Table1
+from quadlink.controller.allocation import Allocation, allocate
+from quadlink.controller.laws import HybridState, hybrid_init, hybrid_step
+from quadlink.controller.params import PidGains, Table2
+from quadlink.controller.pid import PidState, pid_step
+from quadlink.controller.references import Ref
+from quadlink.sitl.mixing import AIRFRAMES, w_r_of
+from quadlink.sitl.params import Rotors, Table1
 
 CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
 # Where the controller process takes its state from (controller.hil): ground truth or estimate.

@@ -24,9 +24,10 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge import mavlink_codec as codec
-from bridge.wire import pack
-from controller.estimator import (
+from quadlink.common import mavlink_codec as codec
+from quadlink.common.frames import Home
+from quadlink.common.wire import pack
+from quadlink.controller.estimator import (
     Estimate,
     EstimatorGains,
     estimated_state,
@@ -34,10 +35,9 @@ from controller.estimator import (
     estimator_init,
     estimator_predict,
 )
-from controller.flight import Laws, control_init, control_step
-from controller.references import Trajectory
-from sitl.frames import Home
-from sitl.sensors import isa_altitude_m
+from quadlink.controller.flight import Laws, control_init, control_step
+from quadlink.controller.references import Trajectory
+from quadlink.sitl.sensors import isa_altitude_m
 
 log = logging.getLogger("quadlink.controller")
 

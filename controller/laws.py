@@ -33,10 +33,10 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import expm
 
-from controller.params import Table2
-from controller.references import Ref
-from sitl.dynamics import GYRO_SIGN
-from sitl.params import Table1
+from quadlink.controller.params import Table2
+from quadlink.controller.references import Ref
+from quadlink.sitl.dynamics import GYRO_SIGN
+from quadlink.sitl.params import Table1
 
 Jet = tuple[float, float, float]  # (f, f_dot, f_ddot)
 

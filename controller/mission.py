@@ -32,8 +32,8 @@ from collections.abc import Callable, Sequence
 from math import atan2, cos, hypot, isfinite, pi, radians, sin
 from typing import NamedTuple
 
-from controller.references import Ref, Trajectory, braked, fixed_point, waypoints
-from sitl.frames import Home, geodetic_to_ned, ned_to_enu
+from quadlink.common.frames import Home, geodetic_to_ned, ned_to_enu
+from quadlink.controller.references import Ref, Trajectory, braked, fixed_point, waypoints
 
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
 NAV_DELAY, DO_CHANGE_SPEED, QL_SCENARIO = 93, 178, 31010

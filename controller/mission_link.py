@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from controller import mission as ms
+from quadlink.controller import mission as ms
 
 log = logging.getLogger("quadlink.mission")
 

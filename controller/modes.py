@@ -16,19 +16,21 @@ from collections.abc import Callable, Sequence
 from math import hypot, isfinite
 from typing import NamedTuple
 
-from controller import mission as ms
-from controller.references import Ref, Trajectory, fixed_point, stop, waypoints
-from sitl.frames import Home
+from quadlink.common.frames import Home
+from quadlink.common.mavlink_codec import (
+    MAIN_AUTO,
+    MAIN_OFFBOARD,
+    MODES,
+    SUB_LAND,
+    SUB_LOITER,
+    SUB_MISSION,
+    SUB_RTL,
+    SUB_TAKEOFF,
+)
+from quadlink.controller import mission as ms
+from quadlink.controller.references import Ref, Trajectory, fixed_point, stop, waypoints
 
 Point = tuple[float, float, float, float]  # x, y, z [m], psi [rad]
-MAIN_AUTO, MAIN_OFFBOARD = 4, 6
-SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
-MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
-         SUB_LAND: "land"}  # fmt: skip
-# Every mode by name as PX4's (main, sub) mode pair (what DO_SET_MODE and custom_mode carry).
-MODE_PAIRS = {name: (MAIN_AUTO, sub) for sub, name in MODES.items()} | {
-    "offboard": (MAIN_OFFBOARD, 0)
-}
 RTL_SPEED = 2.0  # m/s, peak speed of the way home
 MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR = 1, 2
 MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4

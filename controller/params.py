@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sitl.params import param
+from quadlink.common.schema import param
 
 
 @dataclass(frozen=True, slots=True)

@@ -13,8 +13,8 @@ from __future__ import annotations
 from dataclasses import fields, replace
 from typing import Any
 
-from controller.params import Failsafe, PidGains, Table2
-from sitl.params import ConfigError, validate
+from quadlink.common.schema import ConfigError, validate
+from quadlink.controller.params import Failsafe, PidGains, Table2
 
 CONTROLLER_CODES = ("hybrid", "pid")
 GCS_LOSS_CODES = ("continue", "return", "land")

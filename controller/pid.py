@@ -18,10 +18,10 @@ from __future__ import annotations
 from math import hypot, radians
 from typing import NamedTuple
 
-from controller.laws import attitude_from_acceleration, limit_tilt, thrust, wrap_pi
-from controller.params import PidGains
-from controller.references import Ref
-from sitl.params import Table1
+from quadlink.controller.laws import attitude_from_acceleration, limit_tilt, thrust, wrap_pi
+from quadlink.controller.params import PidGains
+from quadlink.controller.references import Ref
+from quadlink.sitl.params import Table1
 
 
 class PidState(NamedTuple):

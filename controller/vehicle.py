@@ -9,15 +9,15 @@ whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE and ATTIT
 20 Hz, LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, VFR_HUD 4 Hz, EXTENDED_SYS_STATE and
 MISSION_CURRENT 1 Hz (MISSION_CURRENT also at every change), HOME_POSITION 0.5 Hz, and while armed
 POSITION_TARGET_LOCAL_NED (the laws' reference) and DEBUG_FLOAT_ARRAY "QL_LAWS" 10 Hz (the laws'
-internals, DEBUG_FIELDS); MAV_CMD_SET_MESSAGE_INTERVAL changes them
-(-1 stops, 0 restores), MAV_CMD_GET_MESSAGE_INTERVAL reads them.
+internals, DEBUG_FIELDS); mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL changes them
+(-1 stops, 0 restores), mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL reads them.
 Commands (COMMAND_LONG and COMMAND_INT), answered with COMMAND_ACK to the sender within the same
 loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NAV_TAKEOFF
 (param7 AMSL, NaN: 2.5 m above home), NAV_LAND, NAV_RETURN_TO_LAUNCH, DO_SET_MODE (AUTO:
 TAKEOFF, LOITER, MISSION, RTL, LAND; OFFBOARD), MISSION_START (param1 the first item),
 DO_SET_MISSION_CURRENT, DO_REPOSITION (fly there and hold), REQUEST_MESSAGE (AUTOPILOT_VERSION,
 HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL; anything else
-MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and are never converted without a
+mavlink2.MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and are never converted without a
 finiteness check. Missions: controller.mission_link (protocol) and controller.mission (flying).
 """
 
@@ -33,16 +33,8 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge import mavlink_codec as codec
-from bridge.wire import pack
-from controller import mission as ms
-from controller import modes, params_mav
-from controller.flight import Laws, control_init, control_step, make_laws
-from controller.hil import STATE_WAIT_S, GroundTruth, HilLink, SensorEstimate, state_requests
-from controller.mission_link import MissionProtocol
-from controller.references import Ref, Trajectory
-from sitl.config import Config
-from sitl.frames import (
+from quadlink.common import mavlink_codec as codec
+from quadlink.common.frames import (
     Home,
     body_rates,
     enu_to_ned,
@@ -52,47 +44,45 @@ from sitl.frames import (
     ned_to_geodetic,
     quaternion_from_euler,
 )
-from sitl.params import ConfigError
+from quadlink.common.schema import ConfigError
+from quadlink.common.wire import pack
+from quadlink.controller import mission as ms
+from quadlink.controller import modes, params_mav
+from quadlink.controller.config import ControllerSettings
+from quadlink.controller.flight import Laws, control_init, control_step, make_laws
+from quadlink.controller.hil import (
+    STATE_WAIT_S,
+    GroundTruth,
+    HilLink,
+    SensorEstimate,
+    state_requests,
+)
+from quadlink.controller.mission_link import MissionProtocol
+from quadlink.controller.references import Ref, Trajectory
 
 log = logging.getLogger("quadlink.vehicle")
 
-MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC = 2, 0
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MAV_MODE_FLAG_SAFETY_ARMED = 1, 128
-MAV_MODE_FLAG_AUTO_ENABLED, MAV_MODE_FLAG_GUIDED_ENABLED, MAV_MODE_FLAG_STABILIZE = 4, 8, 16
-MAV_STATE_STANDBY, MAV_STATE_ACTIVE = 3, 4
-MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 0, 2, 3, 4
-MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF = 20, 21, 22
-MAV_CMD_DO_SET_MODE, MAV_CMD_DO_REPOSITION, MAV_CMD_DO_SET_MISSION_CURRENT = 176, 192, 224
-MAV_CMD_MISSION_START, MAV_CMD_COMPONENT_ARM_DISARM = 300, 400
-MAV_CMD_GET_HOME_POSITION, MAV_CMD_GET_MESSAGE_INTERVAL = 410, 510
-MAV_CMD_SET_MESSAGE_INTERVAL, MAV_CMD_REQUEST_MESSAGE = 511, 512
-MSG_MISSION_CURRENT, MSG_AUTOPILOT_VERSION, MSG_HOME_POSITION = 42, 148, 242
-MAV_PARAM_TYPE_REAL32 = 9
-MAV_FRAME_LOCAL_NED = 1
 SETPOINT_TIMEOUT_S = 0.5  # offboard without a fresh setpoint for this long holds
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
-MAV_SEVERITY_CRITICAL, MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 2, 4, 6
 DEFAULT_TAKEOFF_M = 2.5  # PX4's MIS_TAKEOFF_ALT
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
-# MAV_PROTOCOL_CAPABILITY: PARAM_FLOAT 2, MISSION_INT 4, COMMAND_INT 8,
-# SET_POSITION_TARGET_LOCAL_NED 128, MAVLINK2 8192. Only what is served is claimed (no fence or
-# rally lists: the geofence is parameters).
-CAPABILITIES = 2 | 4 | 8 | 128 | 8192
-
+# Only what is served is claimed (no fence or rally lists: the geofence is parameters).
+CAPABILITIES = (
+    mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+)
 STREAMS = {  # message id: (name, default interval [s])
-    0: ("HEARTBEAT", 1.0), 1: ("SYS_STATUS", 1.0), 30: ("ATTITUDE", 0.05),
-    31: ("ATTITUDE_QUATERNION", 0.05), 74: ("VFR_HUD", 0.25),
-    85: ("POSITION_TARGET_LOCAL_NED", 0.1),
-    32: ("LOCAL_POSITION_NED", 0.1), 33: ("GLOBAL_POSITION_INT", 0.1),
-    245: ("EXTENDED_SYS_STATE", 1.0), 242: ("HOME_POSITION", 2.0), 42: ("MISSION_CURRENT", 1.0),
-    350: ("DEBUG_FLOAT_ARRAY", 0.1),
+    getattr(mavlink2, f"MAVLINK_MSG_ID_{name}"): (name, interval_s)
+    for name, interval_s in (
+        ("HEARTBEAT", 1.0), ("SYS_STATUS", 1.0), ("ATTITUDE", 0.05),
+        ("ATTITUDE_QUATERNION", 0.05), ("VFR_HUD", 0.25), ("POSITION_TARGET_LOCAL_NED", 0.1),
+        ("LOCAL_POSITION_NED", 0.1), ("GLOBAL_POSITION_INT", 0.1), ("EXTENDED_SYS_STATE", 1.0),
+        ("HOME_POSITION", 2.0), ("MISSION_CURRENT", 1.0), ("DEBUG_FLOAT_ARRAY", 0.1),
+    )
 }  # fmt: skip
-# DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
-# With them the state and reference they acted on (the paper's frame), all of one sim instant
-# (time_usec), so a record rebuilds the paper's figures without pairing wall-time streams.
-DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U4", "phi_d",
-                "theta_d", "psi_d", "w1", "w2", "w3", "w4", "x", "y", "z", "phi", "theta", "psi",
-                "x_d", "y_d", "z_d", "psi_d")  # fmt: skip
 
 
 def _finite(*vals: float) -> bool:
@@ -142,7 +132,7 @@ class VehicleProcess:
     """The event loop: HIL steps as they come, ground-station traffic, wall-time telemetry."""
 
     def __init__(self, hil: HilLink | None, vlink: VehicleLink, laws: Laws, scenario: str,
-                 cfg: Config, dt_us: int, home: Home,
+                 cfg: ControllerSettings, dt_us: int, home: Home,
                  source: GroundTruth | SensorEstimate) -> None:  # fmt: skip
         self.hil, self.vlink, self.laws, self.cfg = hil, vlink, laws, cfg
         self.scenario_name = scenario
@@ -158,7 +148,8 @@ class VehicleProcess:
         self.next_due = {mid: 0.0 for mid in STREAMS}
         self.boot = time.monotonic()
         self.after_ack: list[Callable[[], None]] = []
-        self.internals: tuple[float, ...] | None = None  # the last step's, in DEBUG_FIELDS order
+        # The last step's laws' internals, in codec.DEBUG_FIELDS order.
+        self.internals: tuple[float, ...] | None = None
         self.ref: Ref | None = None  # the last step's reference
         self.setpoint: modes.Setpoint | None = None
         self.setpoint_wall = -math.inf
@@ -198,7 +189,7 @@ class VehicleProcess:
         self.v, text, events = modes.update(self.v, s, self.t)
         self.on_mission_events(events)
         if text:
-            self.statustext(MAV_SEVERITY_INFO, text)
+            self.statustext(mavlink2.MAV_SEVERITY_INFO, text)
         if not self.v.armed:
             self.c, self.last_u = None, (0.0,) * 4
             self.answer(t_us, self.last_u, False)
@@ -208,7 +199,9 @@ class VehicleProcess:
         if self.v.main_mode == modes.MAIN_OFFBOARD:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
                 self.v = modes.hold(self.v, s, self.t)
-                self.statustext(MAV_SEVERITY_WARNING, "offboard setpoints stopped: holding")
+                self.statustext(
+                    mavlink2.MAV_SEVERITY_WARNING, "offboard setpoints stopped: holding"
+                )
             else:
                 self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6)
                 if self.v.offboard_ref is not None:  # setpoints are clamped into the fence
@@ -234,7 +227,7 @@ class VehicleProcess:
             return
         if modes.outside_fence(s, fs.fence_radius_m, fs.fence_alt_m):
             self.v, _ = modes.return_to_launch(self.v, s, self.t)
-            self.statustext(MAV_SEVERITY_CRITICAL, "geofence breach: return")
+            self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, "geofence breach: return")
 
     def check_gcs_link(self, s: tuple[float, ...]) -> None:
         """Ground station silent for gcs_loss_timeout_s while armed: continue, return or land."""
@@ -248,7 +241,7 @@ class VehicleProcess:
             self.v, _ = modes.return_to_launch(self.v, s, self.t)
         elif action == "land":
             self.v, _ = modes.land(self.v, s, self.t)
-        self.statustext(MAV_SEVERITY_CRITICAL, f"ground station lost: {action}")
+        self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"ground station lost: {action}")
 
     def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
         if self.hil is None:
@@ -272,7 +265,7 @@ class VehicleProcess:
                 self.gcs_heartbeat_wall = time.monotonic()
                 if self.gcs_lost:
                     self.gcs_lost = False
-                    self.statustext(MAV_SEVERITY_INFO, "ground station back")
+                    self.statustext(mavlink2.MAV_SEVERITY_INFO, "ground station back")
             elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
                 if m.target_system in (0, self.vlink.mav.srcSystem):
                     self.on_param(m)
@@ -290,7 +283,7 @@ class VehicleProcess:
                     result = self.command(m)
                 except Exception:  # a handler's bug must not take the vehicle down
                     log.exception("command %d failed", m.command)
-                    result = MAV_RESULT_FAILED
+                    result = mavlink2.MAV_RESULT_FAILED
                 self.ack(m, result)
                 for send in self.after_ack:  # a requested message follows its ACK
                     send()
@@ -307,7 +300,7 @@ class VehicleProcess:
         """One PARAM_VALUE: REAL32, the same param_count always, its own index."""
         names = params_mav.parameter_names()
         self.vlink.send(mavlink2.MAVLink_param_value_message(
-            name.encode(), values[name], MAV_PARAM_TYPE_REAL32, len(names),
+            name.encode(), values[name], mavlink2.MAV_PARAM_TYPE_REAL32, len(names),
             names.index(name)))  # fmt: skip
 
     def on_param(self, m) -> None:
@@ -333,7 +326,7 @@ class VehicleProcess:
                 self.failsafe = params_mav.apply_failsafe(name, float(m.param_value), self.failsafe)
             except ConfigError as e:
                 self.send_param(name, values)
-                self.statustext(MAV_SEVERITY_WARNING, str(e))
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e))
                 return
             self.send_param(name, self.param_values())
             return
@@ -343,7 +336,7 @@ class VehicleProcess:
                 "pid" if self.laws.kind == "pid" else "hybrid", self.scenario_name)  # fmt: skip
         except ConfigError as e:
             self.send_param(name, values)  # the old value: refused
-            self.statustext(MAV_SEVERITY_WARNING, str(e))
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e))
             return
         old_kind = self.laws.kind
         self.laws = make_laws(ctrl, self.laws.p, gains, pid_gains, self.laws.rotors)
@@ -356,8 +349,10 @@ class VehicleProcess:
     def on_setpoint(self, m) -> None:
         """SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED, its type mask honoured; held for
         SETPOINT_TIMEOUT_S of wall time."""
-        if m.coordinate_frame != MAV_FRAME_LOCAL_NED:
-            self.statustext(MAV_SEVERITY_WARNING, f"setpoint frame {m.coordinate_frame} refused")
+        if m.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED:
+            self.statustext(
+                mavlink2.MAV_SEVERITY_WARNING, f"setpoint frame {m.coordinate_frame} refused"
+            )
             return
         mask = m.type_mask
 
@@ -391,17 +386,17 @@ class VehicleProcess:
         p1, p2, p3 = m.param1, m.param2, m.param3
         p7 = m.param7 if m.get_type() == "COMMAND_LONG" else float(m.z)
         sim_alive = time.monotonic() - self.last_sensor_wall < SIM_ALIVE_S
-        if c == MAV_CMD_COMPONENT_ARM_DISARM:
+        if c == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             if not _finite(p1):
-                return MAV_RESULT_DENIED
+                return mavlink2.MAV_RESULT_DENIED
             if p1 == 1.0:
                 self.v, why = modes.arm(self.v, sim_alive, self.s)
             else:
                 self.v, why = modes.disarm(self.v, _finite(p2) and int(p2) == 21196)
             return self._report(why, "armed" if self.v.armed else "disarmed")
-        if c == MAV_CMD_NAV_TAKEOFF:
+        if c == mavlink2.MAV_CMD_NAV_TAKEOFF:
             if self.s is None:
-                return MAV_RESULT_DENIED
+                return mavlink2.MAV_RESULT_DENIED
             relative = m.get_type() == "COMMAND_INT" and m.frame in ms.RELATIVE_FRAMES
             alt = p7 if relative else p7 - self.home.alt_m  # COMMAND_LONG: AMSL, as PX4
             if not _finite(p7):
@@ -410,71 +405,76 @@ class VehicleProcess:
                 alt = min(alt, self.failsafe.fence_alt_m)
             self.v, why = modes.takeoff(self.v, self.s, self.t, alt)
             return self._report(why, f"takeoff to {alt:.1f} m")
-        if c == MAV_CMD_NAV_LAND:
+        if c == mavlink2.MAV_CMD_NAV_LAND:
             if self.s is None:
-                return MAV_RESULT_DENIED
+                return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.land(self.v, self.s, self.t)
             return self._report(why, "landing")
-        if c == MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        if c == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             if self.s is None:
-                return MAV_RESULT_DENIED
+                return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.return_to_launch(self.v, self.s, self.t)
             return self._report(why, "mode: return")
-        if c == MAV_CMD_MISSION_START:
+        if c == mavlink2.MAV_CMD_MISSION_START:
             return self.start_mission(int(p1) if _finite(p1) and p1 >= 0 else 0)
-        if c == MAV_CMD_DO_SET_MISSION_CURRENT:
+        if c == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             if not _finite(p1) or not self.set_mission_current(int(p1)):
-                self.statustext(MAV_SEVERITY_WARNING, f"mission: no item {p1}")
-                return MAV_RESULT_DENIED
-            return MAV_RESULT_ACCEPTED
-        if c == MAV_CMD_DO_REPOSITION:
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"mission: no item {p1}")
+                return mavlink2.MAV_RESULT_DENIED
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if c == mavlink2.MAV_CMD_DO_REPOSITION:
             return self.reposition(m)
-        if c == MAV_CMD_DO_SET_MODE:
+        if c == mavlink2.MAV_CMD_DO_SET_MODE:
             return self.set_mode(p1, p2, p3)
-        if c == MAV_CMD_REQUEST_MESSAGE:
-            if _finite(p1) and int(p1) == MSG_AUTOPILOT_VERSION:
+        if c == mavlink2.MAV_CMD_REQUEST_MESSAGE:
+            if _finite(p1) and int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
                 self.after_ack.append(self.send_autopilot_version)
-                return MAV_RESULT_ACCEPTED
-            if _finite(p1) and int(p1) == MSG_HOME_POSITION:
-                self.after_ack.append(lambda: self.send_stream(MSG_HOME_POSITION))
-                return MAV_RESULT_ACCEPTED
-            return MAV_RESULT_UNSUPPORTED
-        if c == MAV_CMD_GET_HOME_POSITION:
-            self.after_ack.append(lambda: self.send_stream(MSG_HOME_POSITION))
-            return MAV_RESULT_ACCEPTED
-        if c == MAV_CMD_GET_MESSAGE_INTERVAL:
+                return mavlink2.MAV_RESULT_ACCEPTED
+            if _finite(p1) and int(p1) == mavlink2.MAVLINK_MSG_ID_HOME_POSITION:
+                self.after_ack.append(
+                    lambda: self.send_stream(mavlink2.MAVLINK_MSG_ID_HOME_POSITION)
+                )
+                return mavlink2.MAV_RESULT_ACCEPTED
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        if c == mavlink2.MAV_CMD_GET_HOME_POSITION:
+            self.after_ack.append(lambda: self.send_stream(mavlink2.MAVLINK_MSG_ID_HOME_POSITION))
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if c == mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL:
             if not _finite(p1):
-                return MAV_RESULT_DENIED
+                return mavlink2.MAV_RESULT_DENIED
             mid = int(p1)
             iv = self.intervals.get(mid, 0.0)  # 0: not available
             us = -1 if iv < 0 else round(iv * 1e6)
             self.after_ack.append(lambda: self.vlink.send(
                 mavlink2.MAVLink_message_interval_message(mid, us)))  # fmt: skip
-            return MAV_RESULT_ACCEPTED
-        if c == MAV_CMD_SET_MESSAGE_INTERVAL:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if c == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
             if not _finite(p1, p2) or int(p1) not in STREAMS:
-                return MAV_RESULT_UNSUPPORTED
+                return mavlink2.MAV_RESULT_UNSUPPORTED
             mid, us = int(p1), p2
             self.intervals[mid] = STREAMS[mid][1] if us == 0 else (-1.0 if us < 0 else us * 1e-6)
             self.next_due[mid] = 0.0
-            return MAV_RESULT_ACCEPTED
-        return MAV_RESULT_UNSUPPORTED
+            return mavlink2.MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_UNSUPPORTED
 
     def set_mode(self, base: float, main: float, sub: float) -> int:
         """DO_SET_MODE in PX4's encoding: AUTO with TAKEOFF, LOITER, MISSION or LAND."""
-        if not _finite(base, main, sub) or not int(base) & MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return MAV_RESULT_DENIED
+        custom = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if not _finite(base, main, sub) or not int(base) & custom:
+            return mavlink2.MAV_RESULT_DENIED
         if int(main) == modes.MAIN_OFFBOARD and self.s is not None:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S:
-                self.statustext(MAV_SEVERITY_WARNING, "offboard refused: no setpoints")
-                return MAV_RESULT_DENIED
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, "offboard refused: no setpoints")
+                return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.offboard(self.v, self.s)
             return self._report(why, "mode: offboard")
         if int(main) != modes.MAIN_AUTO or int(sub) not in modes.MODES:
-            self.statustext(MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered")
-            return MAV_RESULT_UNSUPPORTED
+            self.statustext(
+                mavlink2.MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered"
+            )
+            return mavlink2.MAV_RESULT_UNSUPPORTED
         if self.s is None:
-            return MAV_RESULT_DENIED
+            return mavlink2.MAV_RESULT_DENIED
         sub_mode = int(sub)
         if sub_mode == modes.SUB_TAKEOFF:
             self.v, why = modes.takeoff(self.v, self.s, self.t, DEFAULT_TAKEOFF_M)
@@ -492,7 +492,7 @@ class VehicleProcess:
         """DO_REPOSITION: fly to the position (NaN or 0 lat/lon: stay; NaN altitude: keep)
         at param1 m/s (default the cruise speed), clamped into the geofence, and hold there."""
         if self.s is None:
-            return MAV_RESULT_DENIED
+            return mavlink2.MAV_RESULT_DENIED
         s = self.s
         speed = m.param1 if _finite(m.param1) and m.param1 > 0.0 else ms.CRUISE_SPEED
         if m.get_type() == "COMMAND_INT":
@@ -502,8 +502,8 @@ class VehicleProcess:
             lat = round(m.param5 * 1e7) if _finite(m.param5) else 0
             lon = round(m.param6 * 1e7) if _finite(m.param6) else 0
         if frame not in ms.GLOBAL_FRAMES:
-            self.statustext(MAV_SEVERITY_WARNING, f"reposition frame {frame} refused")
-            return MAV_RESULT_DENIED
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"reposition frame {frame} refused")
+            return mavlink2.MAV_RESULT_DENIED
         x, y, alt = s[0], s[1], s[2]
         if lat != 0 or lon != 0:
             x, y, alt = ms.global_to_local(frame, lat, lon, z if _finite(z) else 0.0, self.home)
@@ -524,7 +524,7 @@ class VehicleProcess:
     def start_mission(self, first: int | None) -> int:
         """AUTO.MISSION: the uploaded mission from `first` (None: resume), else the scenario."""
         if self.s is None:
-            return MAV_RESULT_DENIED
+            return mavlink2.MAV_RESULT_DENIED
         code = params_mav.SCENARIO_CODES.index(self.scenario_name)
         self.v, events, why = modes.mission(self.v, self.mission.items, self.home, self.s,
                                             self.t, self.scenario_of, code, first)  # fmt: skip
@@ -556,7 +556,7 @@ class VehicleProcess:
         else:
             run = v.run if v.run is not None and v.run.items == items else ms.Run(items, self.home)
             self.v = v._replace(run=run._replace(current=seq, phase="fly"))
-        self.send_stream(MSG_MISSION_CURRENT)
+        self.send_stream(mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT)
         return True
 
     def on_mission_events(self, events: list[ms.Event]) -> None:
@@ -571,18 +571,18 @@ class VehicleProcess:
             return
         for e in events:
             if e.kind == "current":
-                self.send_stream(MSG_MISSION_CURRENT)
+                self.send_stream(mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT)
             elif e.kind == "reached":
                 self.vlink.send(mavlink2.MAVLink_mission_item_reached_message(e.seq))
                 off = f", {e.error_m:.2f} m off" if math.isfinite(e.error_m) else ""
-                self.statustext(MAV_SEVERITY_INFO, f"mission: item {e.seq} reached{off}")
+                self.statustext(mavlink2.MAV_SEVERITY_INFO, f"mission: item {e.seq} reached{off}")
 
     def _report(self, refusal: str | None, done: str) -> int:
         if refusal is not None:
-            self.statustext(MAV_SEVERITY_WARNING, refusal)
-            return MAV_RESULT_DENIED
-        self.statustext(MAV_SEVERITY_INFO, done)
-        return MAV_RESULT_ACCEPTED
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, refusal)
+            return mavlink2.MAV_RESULT_DENIED
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, done)
+        return mavlink2.MAV_RESULT_ACCEPTED
 
     # ------------------------------------------------------------ telemetry
     def send_autopilot_version(self) -> None:
@@ -593,18 +593,22 @@ class VehicleProcess:
         v, s, home = self.v, self.s, self.home
         ms_boot = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
         if mid == 0:
-            base = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | MAV_MODE_FLAG_AUTO_ENABLED | (
-                MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)  # fmt: skip
+            base = (
+                mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                | mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
+                | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)
+            )
             self.vlink.send(mavlink2.MAVLink_heartbeat_message(
-                MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC, base, v.custom_mode,
-                MAV_STATE_ACTIVE if v.armed else MAV_STATE_STANDBY, 3))  # fmt: skip
+                mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, base, v.custom_mode,
+                mavlink2.MAV_STATE_ACTIVE if v.armed else mavlink2.MAV_STATE_STANDBY,
+                3))  # fmt: skip
             return
         if mid == 1:
             sensors = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
             self.vlink.send(mavlink2.MAVLink_sys_status_message(
                 sensors, sensors, sensors, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # fmt: skip
             return
-        if mid == MSG_MISSION_CURRENT:
+        if mid == mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT:
             n = len(self.mission.items)
             seq, state, mode = modes.mission_state(v, n)
             self.vlink.send(mavlink2.MAVLink_mission_current_message(seq, n, state, mode))
@@ -624,7 +628,7 @@ class VehicleProcess:
                 r = self.ref
                 pva = [enu_to_ned((r.x[i], r.y[i], r.z[i])) for i in range(3)]
                 self.vlink.send(mavlink2.MAVLink_position_target_local_ned_message(
-                    ms_boot, MAV_FRAME_LOCAL_NED, 0x800,  # all but the yaw rate
+                    ms_boot, mavlink2.MAV_FRAME_LOCAL_NED, 0x800,  # all but the yaw rate
                     *pva[0], *pva[1], *pva[2], math.pi / 2 - r.psi[0], 0.0))  # fmt: skip
             return
         if mid == 350:
@@ -710,7 +714,7 @@ class VehicleProcess:
                 link = reconnect()
                 if link is not None:
                     self.hil = link
-                    self.statustext(MAV_SEVERITY_INFO, "simulator link back")
+                    self.statustext(mavlink2.MAV_SEVERITY_INFO, "simulator link back")
                     self.greet_simulator()
 
     def greet_simulator(self) -> None:
@@ -718,7 +722,8 @@ class VehicleProcess:
         if self.hil is None:
             return
         self.hil.send(mavlink2.MAVLink_heartbeat_message(
-            MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC, 0, 0, MAV_STATE_STANDBY, 3))  # fmt: skip
+            mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
+            mavlink2.MAV_STATE_STANDBY, 3))  # fmt: skip
         for msg in state_requests(self.source.msg_id, self.dt_us):
             self.hil.send(msg)
 
@@ -730,4 +735,4 @@ class VehicleProcess:
         self.hil = None
         self.sensor_t, self.s, self.c = None, None, None
         self.v = modes.Vehicle()  # the simulator starts a fresh flight when it returns
-        self.statustext(MAV_SEVERITY_CRITICAL, "simulator link lost: disarmed, waiting")
+        self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, "simulator link lost: disarmed, waiting")

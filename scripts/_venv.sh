@@ -5,9 +5,9 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="$root/.venv"
 py="${PYTHON:-python3}"
 stamp="$venv/.quadlink-installed"
-# Reinstall when pyproject.toml changes or a top-level package appears (an editable install
-# maps the packages that existed when it ran).
-want="$( (cat "$root/pyproject.toml" "$root/constraints.txt"; cd "$root" && ls -d */__init__.py) | sha256sum | cut -d' ' -f1)"
+# Reinstall when pyproject.toml or constraints.txt changes (pyproject.toml lists every package
+# the editable install maps).
+want="$(cat "$root/pyproject.toml" "$root/constraints.txt" | sha256sum | cut -d' ' -f1)"
 if [ ! -x "$venv/bin/python" ]; then
   "$py" -m venv "$venv"
 fi

@@ -28,7 +28,8 @@ from math import cos, floor, pi, radians, sin, sqrt
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
 
-from sitl.params import ConfigError, Table1, param
+from quadlink.common.schema import ConfigError, param
+from quadlink.sitl.params import Table1
 
 D3 = tuple[float, float, float]
 Disturbance = Callable[[float], D3]

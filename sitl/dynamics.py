@@ -20,7 +20,7 @@ from __future__ import annotations
 from math import cos, sin
 from typing import NamedTuple
 
-from sitl.params import Table1
+from quadlink.sitl.params import Table1
 
 
 class State(NamedTuple):

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from sitl.params import Table1
+from quadlink.sitl.params import Table1
 
 Rotor4 = tuple[float, float, float, float]
 

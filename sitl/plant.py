@@ -12,10 +12,10 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from math import cos, exp
 
-from sitl.dynamics import State, eq1_rhs
-from sitl.integrate import rk4_step
-from sitl.mixing import AIRFRAMES, PLUS, Airframe, inputs_from_rotor_speeds, w_r_of
-from sitl.params import Rotors, Table1
+from quadlink.sitl.dynamics import State, eq1_rhs
+from quadlink.sitl.integrate import rk4_step
+from quadlink.sitl.mixing import AIRFRAMES, PLUS, Airframe, inputs_from_rotor_speeds, w_r_of
+from quadlink.sitl.params import Rotors, Table1
 
 Disturbance = Callable[[float], tuple[float, float, float]]
 Rotor4 = tuple[float, float, float, float]

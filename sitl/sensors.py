@@ -7,12 +7,11 @@ from a numpy Generator seeded by the configuration, in a fixed order per step.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
-from sitl.frames import Vec3, WireState, rotate_to_body
-from sitl.params import param
+from quadlink.common.frames import Readings, Vec3, WireState, rotate_to_body
+from quadlink.common.schema import param
 
 # ICAO standard atmosphere, troposphere (h < 11 km).
 P0_HPA = 1013.25  # sea-level pressure
@@ -74,17 +73,6 @@ def noisy(v: Vec3, std: float, bias: Vec3, rng: np.random.Generator | None) -> V
     n = rng.standard_normal(3) * std if std > 0.0 else (0.0, 0.0, 0.0)
     return (v[0] + bias[0] + float(n[0]), v[1] + bias[1] + float(n[1]),
             v[2] + bias[2] + float(n[2]))  # fmt: skip
-
-
-class Readings(NamedTuple):
-    """What the IMU, magnetometer and barometer read at one instant (HIL_SENSOR's content)."""
-
-    specific_force_frd: Vec3  # m/s^2
-    omega_frd: Vec3  # rad/s
-    mag_frd_gauss: Vec3  # gauss
-    abs_pressure_hpa: float
-    pressure_alt_m: float  # m AMSL
-    temperature_c: float
 
 
 def imu_readings(w: WireState, field_ned_gauss: Vec3, home_alt_m: float, n: SensorNoise,

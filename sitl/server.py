@@ -53,15 +53,15 @@ import numpy as np
 # v20 dialect directly gives MAVLink 2 framing (0xFD) regardless of the environment.
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge import mavlink_codec as codec
-from bridge.wire import pack
-from sitl.config import Config
-from sitl.disturbances import make_disturbance
-from sitl.dynamics import State
-from sitl.faults import FaultLog
-from sitl.frames import to_wire
-from sitl.plant import acceleration, plant_advance
-from sitl.sensors import gps_reading, imu_readings
+from quadlink.common import mavlink_codec as codec
+from quadlink.common.faults import FaultLog
+from quadlink.common.frames import to_wire
+from quadlink.common.wire import pack
+from quadlink.sitl.config import SimulatorSettings
+from quadlink.sitl.disturbances import make_disturbance
+from quadlink.sitl.dynamics import State
+from quadlink.sitl.plant import acceleration, plant_advance
+from quadlink.sitl.sensors import gps_reading, imu_readings
 
 log = logging.getLogger("quadlink.sitl")
 
@@ -150,7 +150,7 @@ class Session:
         self,
         link: TcpLink | UdpLink,
         flight: Flight,
-        cfg: Config,
+        cfg: SimulatorSettings,
         faults: FaultLog,
         stop: Callable[[], bool],
         listener: socket.socket | None = None,
@@ -604,7 +604,7 @@ def parse_host_port(text: str) -> tuple[str, int]:
 class Simulator:
     """LISTEN: serve one autopilot at a time on 4560 + instance, until stopped."""
 
-    def __init__(self, cfg: Config) -> None:
+    def __init__(self, cfg: SimulatorSettings) -> None:
         self.cfg = cfg
         self.faults = FaultLog(log=log)
         self.flight = Flight()

@@ -6,9 +6,9 @@ from dataclasses import replace
 
 import pytest
 
-from controller.params import Table2
-from sitl.config import Config
-from sitl.params import Rotors, Table1
+from quadlink.config import Config
+from quadlink.controller.params import Table2
+from quadlink.sitl.params import Rotors, Table1
 
 
 @pytest.fixture

@@ -16,9 +16,9 @@ import pytest
 import zenoh
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.params import ZenohConfig
-from bridge.up import stop
-from bridge.zsession import open_session
+from quadlink.bridge.params import ZenohConfig
+from quadlink.bridge.zsession import open_session
+from quadlink.up import stop
 from tests.vehicle_stack import Gcs, bridged_stack, free_tcp_port
 
 CLIENTS = Path(__file__).parent / "clients"
@@ -170,7 +170,7 @@ def test_zenoh_telemetry_streams_at_its_rates_and_commands_reach_the_vehicle(tmp
 
 
 def test_a_mission_uploaded_over_zenoh_is_accepted(tmp_path, zport):
-    from controller import mission as ms
+    from quadlink.controller import mission as ms
 
     gcs = Gcs()
     with bridged_stack(tmp_path, [gcs], zenoh_config(zport)):
@@ -259,7 +259,7 @@ def test_a_60_s_flight_at_250_hz_is_recorded_without_loss_and_replays(tmp_path, 
                        "hybrid-bl"):  # fmt: skip
         cfg = tmp_path / "rec.toml"
         cfg.write_text(zenoh_config(zport))
-        rec = subprocess.Popen([sys.executable, "-m", "sitl.cli", "record", str(out), "--config",
+        rec = subprocess.Popen([sys.executable, "-m", "quadlink", "record", str(out), "--config",
                                 str(cfg)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                text=True)  # fmt: skip
         try:
@@ -278,7 +278,7 @@ def test_a_60_s_flight_at_250_hz_is_recorded_without_loss_and_replays(tmp_path, 
     assert vehicle["lost"] == 0 and vehicle["bad"] == 0, (vehicle, stderr[-2000:])
     assert vehicle["frames"] > 60 * 250 * 4  # four 250 Hz streams and the rest
     plot = subprocess.run(
-        [sys.executable, "-m", "sitl.cli", "plot", str(out), "--out", str(tmp_path / "fig")],
+        [sys.executable, "-m", "quadlink", "plot", str(out), "--out", str(tmp_path / "fig")],
         capture_output=True,
         text=True,
         timeout=120,
@@ -286,7 +286,7 @@ def test_a_60_s_flight_at_250_hz_is_recorded_without_loss_and_replays(tmp_path, 
     assert plot.returncode == 0, plot.stderr
     for name in ("positions.png", "sliding_surfaces.png", "control_inputs.png", "path_3d.png"):
         assert (tmp_path / "fig" / name).stat().st_size > 10_000
-    from bridge.record import run_from_record
+    from quadlink.output import run_from_record
 
     run = run_from_record(out)
     t0 = run["t"][np.argmax(np.abs(run["x_d"] - run["x_d"][0]) > 0.5)]  # the spiral starts
@@ -316,7 +316,7 @@ def test_the_monitor_and_foxglove_show_a_flight_from_zenoh_alone(tmp_path, zport
         assert gcs.command(22).result == 0
         cfg = tmp_path / "mon.toml"
         cfg.write_text(zenoh_config(zport))
-        mon = subprocess.run([sys.executable, "-m", "sitl.cli", "monitor", "--plain",
+        mon = subprocess.run([sys.executable, "-m", "quadlink", "monitor", "--plain",
                               "--duration", "3", "--config", str(cfg)], capture_output=True,
                              text=True, timeout=60)  # fmt: skip
         assert mon.returncode == 0, mon.stderr
@@ -328,7 +328,7 @@ def test_the_monitor_and_foxglove_show_a_flight_from_zenoh_alone(tmp_path, zport
             [
                 sys.executable,
                 "-m",
-                "sitl.cli",
+                "quadlink",
                 "foxglove",
                 "--port",
                 str(port),

@@ -11,7 +11,7 @@ import pytest
 
 def quadlink(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "sitl.cli", *args], capture_output=True, text=True, timeout=timeout
+        [sys.executable, "-m", "quadlink", *args], capture_output=True, text=True, timeout=timeout
     )
 
 

@@ -100,7 +100,7 @@ def test_mavproxy_loads_the_parameters_and_a_waypoint_file_and_arms(tmp_path):
     """MAVProxy's own output says it: every parameter received (over PARAM_REQUEST_LIST after
     our FTP NAK), the WPL 110 file's items sent and ACCEPTED, an UNSUPPORTED item refused,
     armed."""
-    from controller.params_mav import parameter_names
+    from quadlink.controller.params_mav import parameter_names
 
     good, bad = tmp_path / "square.txt", tmp_path / "servo.txt"
     good.write_text(WPL)

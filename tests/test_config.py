@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from sitl.config import Config, config_from_dict, config_to_toml, load_config
-from sitl.params import ConfigError
+from quadlink.common.schema import ConfigError
+from quadlink.config import Config, config_from_dict, config_to_toml, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 

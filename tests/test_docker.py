@@ -16,8 +16,8 @@ import jsonschema
 import pytest
 import yaml
 
-from sitl.cli import build_parser
-from sitl.config import Config, load_config
+from quadlink.cli import build_parser
+from quadlink.config import Config, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
@@ -39,7 +39,7 @@ def test_the_compose_file_matches_the_compose_specification():
 def test_every_service_runs_a_real_quadlink_command(name):
     command = QUADLINK[name]["command"]
     build_parser().parse_args(command)  # every argument as the CLI reads it (exit 2 if not)
-    run = subprocess.run([sys.executable, "-m", "sitl.cli", command[0], "--help"],
+    run = subprocess.run([sys.executable, "-m", "quadlink", command[0], "--help"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
     assert run.returncode == 0 and "usage: quadlink" in run.stdout
     hc = QUADLINK[name].get("healthcheck")
@@ -83,8 +83,8 @@ def test_the_image_installs_what_the_tests_install():
     assert re.search(rf"^FROM python:{re.escape(py)}-slim$", docker, re.M)
     assert "pip install -c constraints.txt ." in docker  # the runtime part of ...
     assert '-m pip install --quiet -c "$root/constraints.txt" -e "$root[dev]"' in venv  # this
-    for pkg in project["tool"]["setuptools"]["packages"]["find"]["include"]:
-        assert f"COPY {pkg.rstrip('*')} " in docker
+    for folder in project["tool"]["setuptools"]["package-dir"].values():
+        assert f"COPY {folder} ./{folder}" in docker
     user = re.findall(r"^USER (\S+)$", docker, re.M)
     assert user and user[-1] not in ("root", "0")
     assert "HEALTHCHECK" in docker and 'ENTRYPOINT ["quadlink"]' in docker

@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge import mavlink_codec as codec
-from bridge.up import stop
-from controller.metrics import axis_metrics
-from sitl.config import Config
-from sitl.frames import to_wire
-from sitl.sensors import SensorNoise, imu_readings
-from sitl.simulate import simulate
+from quadlink.common import mavlink_codec as codec
+from quadlink.common.frames import to_wire
+from quadlink.config import Config
+from quadlink.controller.metrics import axis_metrics
+from quadlink.simulate import simulate
+from quadlink.sitl.sensors import SensorNoise, imu_readings
+from quadlink.up import stop
 from tests.sitl.px4_client import SitlProcess
 from tests.vehicle_stack import Gcs, start_vehicle
 
@@ -27,7 +27,7 @@ MAV_MODE_FLAG_SAFETY_ARMED = 128
 
 def run_controller(port: int, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "sitl.cli", "controller", "--port-base", str(port), *args],
+        [sys.executable, "-m", "quadlink", "controller", "--port-base", str(port), *args],
         capture_output=True, text=True, timeout=timeout,
     )  # fmt: skip
 
@@ -153,7 +153,7 @@ def test_controller_flies_on_its_own_estimate(tmp_path, noise):
 class BurstSimulator:
     """The simulator's end of the HIL link, driven by the test: it can send several steps'
     messages in one write, as a controller that fell behind in real time reads them. The
-    messages are the sitl's own encodings (bridge.mavlink_codec) of a vehicle at rest."""
+    messages are the sitl's own encodings (quadlink.common.mavlink_codec) of a vehicle at rest."""
 
     def __init__(self) -> None:
         self.listener = socket.create_server(("127.0.0.1", 0))
@@ -210,7 +210,7 @@ def test_steps_read_together_are_each_controlled(tmp_path, vehicle):
     if vehicle:
         ctl = start_vehicle(tmp_path, sim.port, gcs, *args)
     else:
-        ctl = subprocess.Popen([sys.executable, "-m", "sitl.cli", "controller", "--port-base",
+        ctl = subprocess.Popen([sys.executable, "-m", "quadlink", "controller", "--port-base",
                                 str(sim.port), *args], stdout=subprocess.DEVNULL,
                                stderr=(tmp_path / "ctl.log").open("w"))  # fmt: skip
     try:

@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from bridge.missions import MissionFileError, read_mission, read_plan, read_wpl
-from controller import mission as ms
+from quadlink.controller import mission as ms
+from quadlink.missions import MissionFileError, read_mission, read_plan, read_wpl
 from tests.vehicle_stack import Gcs, bridged_stack, free_tcp_port
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
@@ -56,7 +56,7 @@ def fly(tmp_path, mission: Path, *args: str, config: str = "", bridge_table: str
     url = f"udpout:127.0.0.1:{port}" if transport == "udp" else f"tcp:127.0.0.1:{port}"
     with bridged_stack(tmp_path, [gcs], config, "--controller", "hybrid-bl",
                        bridge_table=table):  # fmt: skip
-        return subprocess.run([sys.executable, "-m", "sitl.cli", "mission", "run", str(mission),
+        return subprocess.run([sys.executable, "-m", "quadlink", "mission", "run", str(mission),
                                "--connect", url, *args],
                               capture_output=True, text=True, timeout=240)  # fmt: skip
 

@@ -10,8 +10,8 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from controller import mission as ms
-from sitl.frames import Home, enu_to_ned, ned_to_geodetic
+from quadlink.common.frames import Home, enu_to_ned, ned_to_geodetic
+from quadlink.controller import mission as ms
 from tests.vehicle_stack import item_message, vehicle_stack
 
 HOME = Home()

@@ -6,10 +6,10 @@ import re
 
 import pytest
 
-from sitl.config import Config
-from sitl.output import metrics_of
-from sitl.report import Row, render, write_report
-from sitl.simulate import simulate
+from quadlink.config import Config
+from quadlink.output import metrics_of
+from quadlink.report import Row, render, write_report
+from quadlink.simulate import simulate
 
 
 @pytest.mark.slow

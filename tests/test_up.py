@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from bridge.up import port_free
+from quadlink.up import port_free
 from tests.vehicle_stack import free_tcp_port
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
@@ -33,7 +33,7 @@ def ports_free(instance: int) -> bool:
 
 
 def up(tmp_path, instance: int, *args: str, fast: bool = True) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "sitl.cli", "up", *(["--fast"] if fast else []),
+    return subprocess.Popen([sys.executable, "-m", "quadlink", "up", *(["--fast"] if fast else []),
                              "--instance", str(instance), "--config", config(tmp_path), "--out",
                              str(tmp_path / "up"), *args], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)  # fmt: skip
@@ -104,9 +104,9 @@ def test_ctrl_c_stops_a_stack_waiting_for_ground_stations(tmp_path):
 def test_up_flies_each_paper_scenario_file_with_the_in_process_metrics(tmp_path, name, scenario):
     """The scenario's tracking after its first 5 s, from the record of the whole stack, against
     `quadlink simulate`'s: within 0.05 m + 10 %."""
-    from sitl.config import Config
-    from sitl.output import metrics_of
-    from sitl.simulate import simulate
+    from quadlink.config import Config
+    from quadlink.output import metrics_of
+    from quadlink.simulate import simulate
 
     proc = up(tmp_path, 43, str(MISSIONS / name))
     out, _ = proc.communicate(timeout=240)

@@ -123,7 +123,7 @@ def test_simulator_loss_is_reported_and_the_vehicle_reconnects(tmp_path):
 
 
 def test_the_laws_internals_are_streamed_while_flying(stack):
-    from controller.vehicle import DEBUG_FIELDS
+    from quadlink.common.mavlink_codec import DEBUG_FIELDS
 
     gcs = stack
     gcs.next("LOCAL_POSITION_NED")
@@ -224,7 +224,7 @@ def test_streams_and_a_parameter_set_in_flight_changes_the_laws(stack):
     """ATTITUDE_QUATERNION, VFR_HUD, MISSION_CURRENT unasked; POSITION_TARGET_LOCAL_NED is the
     laws' reference. QL_CTRL = 1 in the air switches to the PID (its internals are zero) and
     the vehicle keeps its altitude; QL_CTRL = 0 brings the hybrid laws back."""
-    from controller.vehicle import DEBUG_FIELDS
+    from quadlink.common.mavlink_codec import DEBUG_FIELDS
 
     gcs = stack
     q = gcs.next("ATTITUDE_QUATERNION", 3.0)

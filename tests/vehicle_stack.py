@@ -14,8 +14,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.up import stop
-from bridge.wire import pack
+from quadlink.common.wire import pack
+from quadlink.up import stop
 from tests.sitl.px4_client import SitlProcess
 
 
@@ -72,7 +72,7 @@ class Gcs:
 
     def download(self, timeout_s: float = 5.0) -> list:
         """The vehicle's mission, as controller.mission.Item's."""
-        from controller.mission import Item
+        from quadlink.controller.mission import Item
 
         self.send(mavlink2.MAVLink_mission_request_list_message(1, 1, 0))
         n = self.next("MISSION_COUNT", timeout_s).count
@@ -112,7 +112,7 @@ def start_vehicle(tmp_path: Path, port: int, gcs: Gcs | int, *args: str) -> subp
     Gcs, or the UDP port where another ground station listens)."""
     to = gcs if isinstance(gcs, int) else gcs.port
     return subprocess.Popen(
-        [sys.executable, "-m", "sitl.cli", "controller", "--vehicle", "--port-base", str(port),
+        [sys.executable, "-m", "quadlink", "controller", "--vehicle", "--port-base", str(port),
          "--gcs", f"127.0.0.1:{to}", *args],
         stdout=subprocess.DEVNULL, stderr=(tmp_path / "ctl.log").open("w"),
     )  # fmt: skip
@@ -146,7 +146,7 @@ class BridgeProcess:
         cfg.write_text(config)
         self.log = tmp_path / f"bridge_{time.monotonic_ns()}.log"
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sitl.cli", "bridge", "--config", str(cfg), "--port-base", "0",
+            [sys.executable, "-m", "quadlink", "bridge", "--config", str(cfg), "--port-base", "0",
              *args], stdout=subprocess.DEVNULL, stderr=self.log.open("w"),
         )  # fmt: skip
         deadline = time.monotonic() + 20.0

@@ -10,10 +10,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge import mavlink_codec as codec
-from sitl.dynamics import State
-from sitl.frames import Home, euler_from_quaternion, geodetic_to_ned, to_wire
-from sitl.sensors import Readings
+from quadlink.common import mavlink_codec as codec
+from quadlink.common.frames import Home, Readings, euler_from_quaternion, geodetic_to_ned, to_wire
+from quadlink.sitl.dynamics import State
 
 HOME = Home()
 MAV = mavlink2.MAVLink(None, 1, 51)

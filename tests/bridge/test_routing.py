@@ -3,7 +3,7 @@ links behind which their target was seen; sequence gaps and floods are counted."
 
 from __future__ import annotations
 
-from bridge.routing import LinkStats, TokenBucket, destinations
+from quadlink.bridge.routing import LinkStats, TokenBucket, destinations
 
 LINKS = ["vehicle", "qgc", "mavsdk", "zenoh"]
 SEEN = {"vehicle": {(1, 1)}, "qgc": {(255, 190)}, "mavsdk": {(245, 190)}, "zenoh": {(250, 191)}}

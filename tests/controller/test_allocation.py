@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from controller.allocation import allocate
-from sitl.mixing import inputs_from_rotor_speeds
-from sitl.params import Rotors, Table1
+from quadlink.controller.allocation import allocate
+from quadlink.sitl.mixing import inputs_from_rotor_speeds
+from quadlink.sitl.params import Rotors, Table1
 
 P, R = Table1(), Rotors()
 HOVER = P.m * P.g

@@ -5,19 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.estimator import (
+from quadlink.common.frames import to_wire
+from quadlink.config import Config
+from quadlink.controller.estimator import (
     EstimatorGains,
     estimated_state,
     estimator_gps,
     estimator_init,
     estimator_predict,
 )
-from sitl.config import Config
-from sitl.disturbances import no_disturbance
-from sitl.frames import to_wire
-from sitl.plant import acceleration
-from sitl.sensors import SensorNoise, gps_reading, imu_readings
-from sitl.simulate import simulate
+from quadlink.simulate import simulate
+from quadlink.sitl.disturbances import no_disturbance
+from quadlink.sitl.plant import acceleration
+from quadlink.sitl.sensors import SensorNoise, gps_reading, imu_readings
 
 CFG = Config()
 FIELD = CFG.sitl.mag_field_ned_gauss
@@ -82,7 +82,7 @@ def test_with_noise_the_estimate_stays_within_decimetres_and_a_degree():
 
 @pytest.mark.parametrize("yaw", [0.0, 1.0, -2.5])
 def test_initial_attitude_from_the_accelerometer_and_magnetometer(yaw):
-    from sitl.dynamics import State
+    from quadlink.sitl.dynamics import State
 
     s = State(phi=0.1, theta=-0.2, psi=yaw)
     wire = to_wire(s, (0.0, 0.0, 0.0), CFG.plant.g)

@@ -8,14 +8,15 @@ from math import pi
 import numpy as np
 import pytest
 
-from controller.laws import V3, V4, attitude_laws, reaching_time_bound, wrap_pi
-from controller.params import Table2
-from sitl.config import Config, with_overrides
-from sitl.dynamics import eq1_rhs
-from sitl.integrate import rk4_step
-from sitl.output import metrics_of
-from sitl.params import Table1
-from sitl.simulate import simulate
+from quadlink.common.schema import with_overrides
+from quadlink.config import Config
+from quadlink.controller.laws import V3, V4, attitude_laws, reaching_time_bound, wrap_pi
+from quadlink.controller.params import Table2
+from quadlink.output import metrics_of
+from quadlink.simulate import simulate
+from quadlink.sitl.dynamics import eq1_rhs
+from quadlink.sitl.integrate import rk4_step
+from quadlink.sitl.params import Table1
 
 DT = 4e-3  # the 250 Hz control period
 
@@ -139,8 +140,8 @@ def test_V1_never_increases_outside_the_switching_band():
     each control period (the attitude delivering v1 exactly, as the proof assumes), d1 = 2 m/s^2
     as in Table 3. V1 = (sigma1^2 + xi1^2)/2 must fall whenever |sigma1| is outside the band
     (M1 + D1 + |xi1|) dt that one held period can cross."""
-    from controller.laws import V1, position_law
-    from controller.references import spiral
+    from quadlink.controller.laws import V1, position_law
+    from quadlink.controller.references import spiral
 
     p, k = Table1(), Table2()
     r = spiral(5.0, 3.0, 2.0, 0.4, 0.2).r
@@ -164,7 +165,7 @@ def test_V1_never_increases_outside_the_switching_band():
 
 def test_a_waypoint_mission_is_flown():
     """Septic segments between waypoints: the hybrid laws follow them to within 10 cm."""
-    from controller.references import waypoints
+    from quadlink.controller.references import waypoints
 
     traj = waypoints([(0, 0, 0, 0), (0, 0, 3, 0), (6, 4, 3, 0.5), (6, 4, 1, 0.5)], speed=2.0,
                      hold_s=2.0)  # fmt: skip

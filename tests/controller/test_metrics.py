@@ -7,7 +7,7 @@ from math import exp, log, pi, sqrt
 import numpy as np
 import pytest
 
-from controller.metrics import axis_metrics, settling_time
+from quadlink.controller.metrics import axis_metrics, settling_time
 
 
 def test_exponential_settles_at_ln50_and_ln20():

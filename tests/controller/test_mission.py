@@ -9,14 +9,14 @@ import math
 import numpy as np
 import pytest
 
-from controller import mission as ms
-from controller import modes
-from controller.flight import control_init, control_step, make_laws
-from sitl.config import Config
-from sitl.disturbances import make_disturbance
-from sitl.dynamics import State
-from sitl.frames import Home, enu_to_ned, ned_to_geodetic
-from sitl.plant import plant_advance
+from quadlink.common.frames import Home, enu_to_ned, ned_to_geodetic
+from quadlink.config import Config
+from quadlink.controller import mission as ms
+from quadlink.controller import modes
+from quadlink.controller.flight import control_init, control_step, make_laws
+from quadlink.sitl.disturbances import make_disturbance
+from quadlink.sitl.dynamics import State
+from quadlink.sitl.plant import plant_advance
 
 HOME = Home()
 CFG = Config()

@@ -11,7 +11,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controller.laws import (
+from quadlink.common.schema import with_overrides
+from quadlink.config import Config
+from quadlink.controller.laws import (
     V1_dot,
     altitude_law,
     attitude_from_acceleration,
@@ -19,12 +21,11 @@ from controller.laws import (
     position_law,
     switch,
 )
-from controller.params import Table2
-from sitl.config import Config, with_overrides
-from sitl.dynamics import eq1_rhs
-from sitl.output import metrics_of
-from sitl.params import Table1
-from sitl.simulate import simulate
+from quadlink.controller.params import Table2
+from quadlink.output import metrics_of
+from quadlink.simulate import simulate
+from quadlink.sitl.dynamics import eq1_rhs
+from quadlink.sitl.params import Table1
 
 P, K = Table1(), Table2()
 small = st.floats(min_value=-0.6, max_value=0.6)

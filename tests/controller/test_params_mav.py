@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from controller.flight import control_init, control_step, make_laws
-from controller.params import PidGains, Table2
-from controller.params_mav import apply, parameter_names, values
-from controller.references import fixed_point
-from sitl.config import Config
-from sitl.dynamics import State
-from sitl.params import ConfigError
+from quadlink.common.schema import ConfigError
+from quadlink.config import Config
+from quadlink.controller.flight import control_init, control_step, make_laws
+from quadlink.controller.params import PidGains, Table2
+from quadlink.controller.params_mav import apply, parameter_names, values
+from quadlink.controller.references import fixed_point
+from quadlink.sitl.dynamics import State
 
 
 def test_every_gain_is_a_distinct_short_parameter():
@@ -48,8 +48,8 @@ def test_a_gain_change_in_hover_moves_the_commands_only_a_little():
 
 
 def test_failsafe_parameters():
-    from controller.params import Failsafe
-    from controller.params_mav import apply_failsafe
+    from quadlink.controller.params import Failsafe
+    from quadlink.controller.params_mav import apply_failsafe
 
     v = values(Table2(), PidGains(), "hybrid", "spiral", Failsafe())
     assert (v["FS_GCS_ACTION"], v["FS_GCS_TIMEOUT"]) == (1.0, 10.0)  # return, PX4's 10 s
@@ -61,7 +61,7 @@ def test_failsafe_parameters():
 
 
 def test_setpoints_are_clamped_into_the_geofence():
-    from controller.modes import clamp_to_fence, outside_fence
+    from quadlink.controller.modes import clamp_to_fence, outside_fence
 
     assert clamp_to_fence((6.0, 8.0, 12.0), 5.0, 10.0) == pytest.approx((3.0, 4.0, 10.0))
     assert clamp_to_fence((6.0, 8.0, 12.0), 0.0, 0.0) == (6.0, 8.0, 12.0)  # 0: no fence

@@ -8,11 +8,11 @@ from math import hypot
 import numpy as np
 import pytest
 
-from controller.laws import attitude_feedforward, hybrid_init
-from controller.params import Table2
-from controller.references import Ref, fixed_point, septic, spiral, takeoff, waypoints
-from sitl.dynamics import State
-from sitl.params import Table1
+from quadlink.controller.laws import attitude_feedforward, hybrid_init
+from quadlink.controller.params import Table2
+from quadlink.controller.references import Ref, fixed_point, septic, spiral, takeoff, waypoints
+from quadlink.sitl.dynamics import State
+from quadlink.sitl.params import Table1
 
 H = 1e-4
 
@@ -100,7 +100,7 @@ def test_a_braked_trajectory_stops_continuously_through_jerk(t_stop):
     """From the paper's spiral at any phase: position, velocity, acceleration and jerk are
     continuous where the stop begins, it ends at rest and stays, within 15 m, asking for no more
     acceleration than the spiral itself (a omega^2 = 20 m/s^2)."""
-    from controller.references import braked, spiral
+    from quadlink.controller.references import braked, spiral
 
     traj = spiral(5.0, 3.0, 2.0, 0.4, 0.2)
     b = braked(traj, t_stop)
@@ -123,9 +123,9 @@ def test_a_stop_out_of_the_spiral_is_flown_at_every_phase(controller):
     """The laws fly the stop from the spiral at 10 m/s and 64 deg of tilt, begun at eight phases
     of a turn, and come to rest on it. (A stop continuous only to acceleration flipped the
     vehicle at 10.4 s: its attitude reference's rate jumped.)"""
-    from controller.references import braked
-    from sitl.config import Config
-    from sitl.simulate import simulate
+    from quadlink.config import Config
+    from quadlink.controller.references import braked
+    from quadlink.simulate import simulate
 
     cfg = Config()
     spiral_traj = cfg.scenario("spiral")[0]

@@ -14,8 +14,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.up import stop
-from bridge.wire import pack
+from quadlink.common.wire import pack
+from quadlink.up import stop
 
 MAV_AUTOPILOT_PX4 = 12
 MAV_AUTOPILOT_GENERIC = 0
@@ -32,7 +32,7 @@ class SitlProcess:
         self._log_f = self.log.open("w")
         base = ("--port-base", "0") if "--port-base" not in args else ()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "sitl.cli", "sitl", "--config", str(cfg), *base, *args],
+            [sys.executable, "-m", "quadlink", "sitl", "--config", str(cfg), *base, *args],
             stdout=subprocess.DEVNULL, stderr=self._log_f,
         )  # fmt: skip
         deadline = time.monotonic() + timeout_s

@@ -8,8 +8,8 @@ from math import pi, sin
 import numpy as np
 import pytest
 
-from sitl.disturbances import DisturbanceConfig, dryden_gusts, make_disturbance
-from sitl.params import Table1
+from quadlink.sitl.disturbances import DisturbanceConfig, dryden_gusts, make_disturbance
+from quadlink.sitl.params import Table1
 
 P = Table1()
 

@@ -7,11 +7,11 @@ from math import exp, sqrt
 
 import pytest
 
-from sitl.disturbances import no_disturbance
-from sitl.dynamics import State, eq1_rhs
-from sitl.mixing import inputs_from_rotor_speeds, rotor_speeds_squared, w_r_of
-from sitl.params import Rotors
-from sitl.plant import plant_advance, plant_step
+from quadlink.sitl.disturbances import no_disturbance
+from quadlink.sitl.dynamics import State, eq1_rhs
+from quadlink.sitl.mixing import inputs_from_rotor_speeds, rotor_speeds_squared, w_r_of
+from quadlink.sitl.params import Rotors
+from quadlink.sitl.plant import plant_advance, plant_step
 
 
 def hover_speeds(p):
@@ -104,7 +104,7 @@ def test_ground_can_be_switched_off(table1, rotors):
 
 def test_motor_lag_is_first_order_with_time_constant_tau(table1):
     """rotor.tau = 20 ms: after a step of the command, w reaches 1 - 1/e of the step at t = tau."""
-    from sitl.plant import rotor_step
+    from quadlink.sitl.plant import rotor_step
 
     r = replace(Rotors(), tau=0.02)
     w = (0.0,) * 4
@@ -114,7 +114,7 @@ def test_motor_lag_is_first_order_with_time_constant_tau(table1):
 
 
 def test_rotor_commands_are_clipped_to_the_limits(table1):
-    from sitl.plant import rotor_step
+    from quadlink.sitl.plant import rotor_step
 
     assert rotor_step((0.0,) * 4, (-5.0, 2000.0, 300.0, 1000.0), 1e-3, Rotors()) == (
         0.0, 1000.0, 300.0, 1000.0)  # fmt: skip

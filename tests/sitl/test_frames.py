@@ -9,8 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sitl.dynamics import State
-from sitl.frames import (
+from quadlink.common.frames import (
     Home,
     body_rates,
     euler_from_quaternion,
@@ -23,6 +22,7 @@ from sitl.frames import (
     rotate_to_body,
     to_wire,
 )
+from quadlink.sitl.dynamics import State
 
 G = 9.8
 angle = st.floats(-1.4, 1.4)

@@ -8,13 +8,13 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from sitl.config import Config
-from sitl.disturbances import no_disturbance
-from sitl.dynamics import State, eq1_rhs
-from sitl.integrate import rk4_step
-from sitl.mixing import inputs_from_rotor_speeds, w_r_of
-from sitl.plant import plant_step
-from sitl.simulate import simulate
+from quadlink.config import Config
+from quadlink.simulate import simulate
+from quadlink.sitl.disturbances import no_disturbance
+from quadlink.sitl.dynamics import State, eq1_rhs
+from quadlink.sitl.integrate import rk4_step
+from quadlink.sitl.mixing import inputs_from_rotor_speeds, w_r_of
+from quadlink.sitl.plant import plant_step
 
 
 def test_rk4_converges_at_order_4():

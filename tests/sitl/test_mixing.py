@@ -7,14 +7,14 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sitl.mixing import (
+from quadlink.sitl.mixing import (
     QUAD_X,
     inputs_from_rotor_speeds,
     mixing_matrix,
     rotor_speeds_squared,
     w_r_of,
 )
-from sitl.params import Table1
+from quadlink.sitl.params import Table1
 
 P = Table1()
 speeds = st.floats(min_value=0.0, max_value=1200.0)

@@ -9,8 +9,8 @@ from math import cos, sin
 import numpy as np
 import pytest
 
-from sitl.dynamics import State, eq1_rhs, rotational_energy
-from sitl.integrate import rk4_step
+from quadlink.sitl.dynamics import State, eq1_rhs, rotational_energy
+from quadlink.sitl.integrate import rk4_step
 
 
 def printed_eq1_rhs(s, U1, U2, U3, U4, w_r, d, p, typos):

@@ -7,7 +7,7 @@ from math import pi
 import numpy as np
 import pytest
 
-from sitl.sensors import (
+from quadlink.sitl.sensors import (
     SensorNoise,
     isa_altitude_m,
     isa_pressure_hpa,

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from bridge.mavlink_codec import ACCEL, BARO, GYRO, MAG, state_from_odometry
-from controller.flight import control_init, control_step, make_laws
-from sitl.config import Config
-from sitl.frames import euler_from_quaternion
-from sitl.simulate import simulate
+from quadlink.common.frames import euler_from_quaternion
+from quadlink.common.mavlink_codec import ACCEL, BARO, GYRO, MAG, state_from_odometry
+from quadlink.config import Config
+from quadlink.controller.flight import control_init, control_step, make_laws
+from quadlink.simulate import simulate
 from tests.sitl.px4_client import MAV_AUTOPILOT_GENERIC, Px4LikeClient, SitlProcess
 
 P = Config().plant

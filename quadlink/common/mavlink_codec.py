@@ -2,7 +2,8 @@
 
 Field lists and units from MAVLink common.xml; where PX4 reads a field differently from the
 spec, PX4 wins (it is the peer the simulator must satisfy) and the docstring says so. This module
-never imports pymavlink: the shells (sitl.server, controller) hand these dicts to it.
+never imports pymavlink: the shells (sitl.server, controller.hil, controller.vehicle) hand these
+dicts to it.
 
 Units on the wire: degE7 (lat, lon), mm (alt), cm/s (HIL velocities), hPa (pressure), gauss
 (magnetic field), cdeg (course), cm (GPS accuracy, as PX4 reads eph/epv).
@@ -13,8 +14,9 @@ from __future__ import annotations
 from math import atan2, degrees, hypot, isfinite
 from typing import Any, NamedTuple
 
-from sitl.frames import (
+from quadlink.common.frames import (
     Home,
+    Readings,
     WireState,
     euler_from_quaternion,
     from_wire,
@@ -23,7 +25,6 @@ from sitl.frames import (
     rotate_to_body,
     rotate_to_world,
 )
-from sitl.sensors import Readings
 
 INT16_MAX = 32767
 UINT16_MAX = 65535
@@ -39,6 +40,32 @@ RESET = 1 << 31
 
 HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP = 1
 MAV_MODE_FLAG_SAFETY_ARMED = 128
+
+# DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
+# With them the state and reference they acted on (the paper's frame), all of one sim instant
+# (time_usec), so a record rebuilds the paper's figures without pairing wall-time streams.
+DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U4", "phi_d",
+                "theta_d", "psi_d", "w1", "w2", "w3", "w4", "x", "y", "z", "phi", "theta", "psi",
+                "x_d", "y_d", "z_d", "psi_d")  # fmt: skip
+
+# DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
+# With them the state and reference they acted on (the paper's frame), all of one sim instant
+# (time_usec), so a record rebuilds the paper's figures without pairing wall-time streams.
+DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U4", "phi_d",
+                "theta_d", "psi_d", "w1", "w2", "w3", "w4", "x", "y", "z", "phi", "theta", "psi",
+                "x_d", "y_d", "z_d", "psi_d")  # fmt: skip
+
+
+# PX4's flight modes (px4_custom_mode.h): custom_mode = main << 16 | sub << 24, with
+# CUSTOM_MODE_ENABLED in base_mode; DO_SET_MODE carries (main, sub) in param2 and param3.
+MAIN_AUTO, MAIN_OFFBOARD = 4, 6
+SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
+MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
+         SUB_LAND: "land"}  # fmt: skip
+# Every mode by name as PX4's (main, sub) mode pair (what DO_SET_MODE and custom_mode carry).
+MODE_PAIRS = {name: (MAIN_AUTO, sub) for sub, name in MODES.items()} | {
+    "offboard": (MAIN_OFFBOARD, 0)
+}
 
 
 def clip_int16(v: int) -> tuple[int, bool]:

@@ -149,6 +149,17 @@ class WireState(NamedTuple):
     specific_force_frd: Vec3  # m/s^2, what an accelerometer reads: R^T (a - g)
 
 
+class Readings(NamedTuple):
+    """What the IMU, magnetometer and barometer read at one instant (HIL_SENSOR's content)."""
+
+    specific_force_frd: Vec3  # m/s^2
+    omega_frd: Vec3  # rad/s
+    mag_frd_gauss: Vec3  # gauss
+    abs_pressure_hpa: float
+    pressure_alt_m: float  # m AMSL
+    temperature_c: float
+
+
 def to_wire(s: tuple[float, ...], accel_enu: Vec3, g: float) -> WireState:
     """Paper-frame state s (sitl.dynamics.State order) and its acceleration to the wire frames."""
     x, y, z, phi, theta, psi, x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot = s

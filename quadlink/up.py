@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import signal
 import socket
 import subprocess
 import sys
@@ -23,10 +22,11 @@ import threading
 import time
 from pathlib import Path
 
-from controller import mission as ms
-from controller.flight import CONTROLLERS
-from sitl.config import load_config
-from sitl.params import ConfigError
+from quadlink.common.schema import ConfigError
+from quadlink.common.shell import stop_on_signals
+from quadlink.config import Config
+from quadlink.controller import mission as ms
+from quadlink.controller.flight import CONTROLLERS
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 READY_TIMEOUT_S = 30.0
@@ -44,7 +44,7 @@ class Child:
 
     def __init__(self, name: str, argv: list[str], log: Path) -> None:
         self.name, self.log = name, log
-        self.proc = subprocess.Popen([sys.executable, "-m", "sitl.cli", *argv],
+        self.proc = subprocess.Popen([sys.executable, "-m", "quadlink", *argv],
                                      stdout=subprocess.DEVNULL, stderr=log.open("w"))  # fmt: skip
 
     def wait_for(self, pattern: str, timeout_s: float) -> re.Match:
@@ -97,12 +97,11 @@ def say(text: str) -> None:
     print(f"quadlink up: {text}", flush=True)
 
 
-def cmd_up(args: argparse.Namespace) -> int:
+def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
     """Run the stack; fly the mission unless --no-mission. 0 when the mission passed."""
-    from bridge.mission_runner import MissionRun
-    from bridge.missions import MissionFileError, read_mission
+    from quadlink.mission_runner import MissionRun
+    from quadlink.missions import MissionFileError, read_mission
 
-    cfg = load_config(args.config)
     i = cfg.sitl.instance if args.instance is None else args.instance
     try:
         items = read_mission(Path(args.mission)) if args.mission else default_mission()
@@ -120,9 +119,7 @@ def cmd_up(args: argparse.Namespace) -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         runner_port = s.getsockname()[1]  # the mission runner's own bridge endpoint
-    stopped: list[str] = []
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda n, _f: stopped.append(signal.Signals(n).name))
+    stopped = stop_on_signals()
     children: list[Child] = []
     recorder = None
     outcome = None
@@ -137,7 +134,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         children.append(bridge)
         bridge.wait_for(r"bridge ready", READY_TIMEOUT_S)
         if cfg.bridge.zenoh:
-            from bridge.record import Recorder
+            from quadlink.bridge.record import Recorder
 
             recorder = Recorder(out / "flight.mcap", cfg.zenoh, cfg.bridge.vehicle_key(i))
         children.append(Child("controller", ["controller", "--vehicle", *common,
@@ -186,7 +183,7 @@ def cmd_up(args: argparse.Namespace) -> int:
         if children and not args.fast:
             _timing(children[0].log)
     if summary is not None:
-        _report(out, summary, args, items)
+        _report(out, summary, cfg, items)
     return 0 if outcome is not None and outcome.ok else 1
 
 
@@ -201,13 +198,12 @@ def _timing(sitl_log: Path) -> None:
             f"most {run} in a row); the simulator slipped {slip} s behind the clock")  # fmt: skip
 
 
-def _report(out: Path, summary: dict, args: argparse.Namespace, items: list[ms.Item]) -> None:
+def _report(out: Path, summary: dict, cfg: Config, items: list[ms.Item]) -> None:
     """The flight's figures, from the record; its metrics (over the paper scenario when the
     mission starts with one: its configured duration from the first armed sample)."""
     from dataclasses import replace
 
-    from bridge.record import run_from_record
-    from sitl.output import metrics_of, metrics_table, write_figures
+    from quadlink.output import metrics_of, metrics_table, run_from_record, write_figures
 
     lost = sum(v["lost"] for v in summary["loss"].values())
     frames = sum(v["frames"] for v in summary["loss"].values())
@@ -217,7 +213,6 @@ def _report(out: Path, summary: dict, args: argparse.Namespace, items: list[ms.I
     except ValueError as e:
         say(f"no figures: {e}")
         return
-    cfg = load_config(args.config)
     paths = write_figures(run, out, cfg.rotor.omega_max)
     if items[0].command == ms.QL_SCENARIO:
         name = ms.SCENARIOS[int(items[0].param1)]
@@ -228,7 +223,7 @@ def _report(out: Path, summary: dict, args: argparse.Namespace, items: list[ms.I
     say("figures: " + ", ".join(p.name for p in paths) + f" in {out}")
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: argparse._SubParsersAction) -> None:
     """The `up` subcommand of `quadlink`."""
     up = sub.add_parser("up", help="the whole stack: sitl, bridge, controller; fly a mission")
     up.add_argument(

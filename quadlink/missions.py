@@ -15,7 +15,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from controller.mission import GLOBAL_FRAMES, Item
+from quadlink.controller.mission import GLOBAL_FRAMES, Item
 
 
 class MissionFileError(ValueError):

@@ -11,10 +11,12 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from controller.metrics import Metrics
-from sitl.config import SCENARIOS, Config, with_overrides
-from sitl.output import fmt, metrics_of, write_figures
-from sitl.simulate import simulate
+from quadlink.common.schema import with_overrides
+from quadlink.config import Config
+from quadlink.controller.config import SCENARIOS
+from quadlink.controller.metrics import Metrics
+from quadlink.output import fmt, metrics_of, write_figures
+from quadlink.simulate import simulate
 
 CONTROLLER_NAMES = {
     "hybrid": "hybrid, sign()",

@@ -1,6 +1,7 @@
 """Writing runs: the time series (CSV), the metrics (JSON and a text table) and the figures (PNG).
 
-I/O shell around sitl.simulate and controller.metrics. The figures follow the paper's: positions
+I/O shell around quadlink.simulate and controller.metrics; also a flight record read back as a
+run (`quadlink plot`). The figures follow the paper's: positions
 against references (Figs. 4-6, 12-14, 20-22), Euler angles (Figs. 7-9, 15-17, 24-26), sliding
 surfaces (Figs. 10, 18, 27), control inputs (Figs. 11, 19, 28) and the 3D path (Fig. 23), plus the
 rotor speeds against their limit.
@@ -16,8 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from controller.metrics import AXES, Metrics, run_metrics
-from sitl.simulate import COLUMNS, Run
+from quadlink.bridge.record import read_frames
+from quadlink.common.mavlink_codec import DEBUG_FIELDS
+from quadlink.controller.metrics import AXES, Metrics, run_metrics
+from quadlink.controller.references import fixed_point
+from quadlink.simulate import COLUMNS, Run
 
 UNITS = {"x": "m", "y": "m", "z": "m", "psi": "rad"}
 
@@ -188,3 +192,27 @@ def write_run(run: Run, out: Path, rotor_max: float | None = None, figures: bool
     if figures:
         write_figures(run, out, rotor_max)
     return m
+
+
+def run_from_record(path: Path) -> Run:
+    """The flight in a record (quadlink.bridge.record) as a Run, so the in-process runner's
+    figures draw it: one row per DEBUG_FLOAT_ARRAY "QL_LAWS" from the vehicle, which carries
+    the laws' internals, rotor speeds, state and reference of one sim instant (its time_usec;
+    t = 0 at the first). Columns a record does not carry are NaN."""
+    rows = []
+    for _, _, m in read_frames(path, lambda t: t.endswith("/vehicle/rx")):
+        if m.get_type() != "DEBUG_FLOAT_ARRAY" or m.name != "QL_LAWS":
+            continue
+        laws = dict(zip(DEBUG_FIELDS, m.data, strict=False))
+        row = dict.fromkeys(COLUMNS, float("nan"))
+        row.update({k: v for k, v in laws.items() if k in row and not k.startswith("U")})
+        for i in range(1, 5):
+            row[f"U{i}"] = row[f"U{i}_cmd"] = laws[f"U{i}"]
+        row["t"] = m.time_usec * 1e-6
+        rows.append([row[c] for c in COLUMNS])
+    if not rows:
+        raise ValueError(f"{path}: no QL_LAWS frames from the vehicle")
+    log_ = np.array(rows)
+    log_[:, 0] -= log_[0, 0]
+    dt = float(np.median(np.diff(log_[:, 0]))) if len(rows) > 1 else 0.0
+    return Run("record", "from the vehicle", "unknown", fixed_point(0, 0, 0, 0), dt, log_, None)

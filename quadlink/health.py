@@ -40,13 +40,14 @@ def healthy(args: argparse.Namespace) -> tuple[bool, str]:
     return True, "healthy"
 
 
-def cmd_health(args: argparse.Namespace) -> int:
+def cmd_health(args: argparse.Namespace, _cfg: object) -> int:
+    """Exit 0 when every check holds, else 1; says which failed."""
     ok, why = healthy(args)
     print(why)
     return 0 if ok else 1
 
 
-def add_parser(sub) -> None:
+def add_parser(sub: argparse._SubParsersAction) -> None:
     """The `health` subcommand of `quadlink`."""
     h = sub.add_parser("health", help="container health check: sockets listening or connected")
     h.add_argument("--tcp-listen", type=int, default=None, help="a TCP port something listens on")

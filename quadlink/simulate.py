@@ -12,14 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.flight import CONTROLLERS, control_init, control_step, make_laws
-from controller.references import Trajectory
-from sitl.config import Config
-from sitl.disturbances import make_disturbance
-from sitl.dynamics import State
-from sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds
-from sitl.params import ConfigError
-from sitl.plant import plant_advance
+from quadlink.common.schema import ConfigError
+from quadlink.controller.config import ControllerSettings
+from quadlink.controller.flight import CONTROLLERS, control_init, control_step, make_laws
+from quadlink.controller.references import Trajectory
+from quadlink.sitl.disturbances import make_disturbance
+from quadlink.sitl.dynamics import State
+from quadlink.sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds
+from quadlink.sitl.plant import plant_advance
 
 __all__ = ["COLUMNS", "CONTROLLERS", "Run", "simulate"]
 
@@ -52,7 +52,7 @@ class Run:
 
 
 def simulate(
-    cfg: Config,
+    cfg: ControllerSettings,
     scenario: str,
     controller: str = "hybrid",
     disturbance: str | None = None,

@@ -1,0 +1,166 @@
+"""`quadlink` command line: simulate, report, plot, sitl, controller, bridge, record, monitor,
+foxglove, mission, up, health. One parser; the process subcommands are each package's own
+(quadlink.sitl.cli, quadlink.controller.cli, quadlink.bridge.cli). I/O shell.
+
+Every error a user can cause (an unknown scenario, a bad duration, a bad config file) ends in one
+line on stderr and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from quadlink import health, mission_runner, up
+from quadlink.bridge import cli as bridge_cli
+from quadlink.common.schema import ConfigError
+from quadlink.common.shell import OneLineParser, positive_seconds
+from quadlink.config import Config, load_config
+from quadlink.controller import cli as controller_cli
+from quadlink.controller.config import SCENARIOS
+from quadlink.controller.flight import CONTROLLERS
+from quadlink.sitl import cli as sitl_cli
+from quadlink.sitl.disturbances import KINDS
+
+
+def cmd_simulate(args: argparse.Namespace, cfg: Config) -> int:
+    """Fly one scenario in process; write the time series, metrics and figures."""
+    from quadlink.output import metrics_table, write_run
+    from quadlink.simulate import simulate
+
+    _, _, t_end = cfg.scenario(args.scenario)
+    t_end = args.duration or t_end
+    bar = None
+    progress = None
+    if t_end >= 5.0 and not args.quiet:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=round(t_end, 3),
+            unit="sim s",
+            desc=args.scenario,
+            leave=False,
+            disable=None,  # no bar when stderr is not a terminal (logs, CI)
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} sim s "
+            "[{elapsed}<{remaining}]",
+        )
+
+        def progress(t: float) -> None:
+            bar.n = round(t, 3)
+            bar.refresh()
+
+    try:
+        run = simulate(
+            cfg, args.scenario, args.controller, args.disturbance, args.duration, progress
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    out = Path(args.out)
+    m = write_run(run, out, cfg.rotor.omega_max, figures=not args.no_figures)
+    print(
+        f"{args.scenario} / {args.controller} / disturbance {run.disturbance}: "
+        f"{t_end:g} s simulated, written to {out}/"
+    )
+    print(metrics_table(m))
+    return 0
+
+
+def cmd_report(args: argparse.Namespace, cfg: Config) -> int:
+    """Regenerate the reproduction report (Markdown) from fresh runs."""
+    from quadlink.report import write_report
+
+    path = write_report(
+        cfg,
+        Path(args.out),
+        figures_dir=Path(args.figures) if args.figures else None,
+        config_name=args.config or "defaults (config/paper.toml)",
+    )
+    print(f"report written to {path}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace, cfg: Config) -> int:
+    """The in-process runner's figures from a flight record."""
+    from quadlink.output import run_from_record, write_figures
+
+    try:
+        run = run_from_record(Path(args.record))
+    except (OSError, ValueError) as e:
+        raise ConfigError(str(e)) from None
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = write_figures(run, out, cfg.rotor.omega_max)
+    print(f"{len(run.log)} samples over {run.log[-1, 0]:.1f} s: " + ", ".join(map(str, paths)))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The `quadlink` argument parser."""
+    parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+
+    sim = sub.add_parser("simulate", help="fly a paper scenario in process (plant + controller)")
+    sim.add_argument("--scenario", choices=SCENARIOS, default="spiral")
+    sim.add_argument(
+        "--controller",
+        choices=CONTROLLERS,
+        default="hybrid",
+        help="hybrid (sign), hybrid-bl (boundary layer), pid (baseline)",
+    )
+    sim.add_argument(
+        "--disturbance",
+        choices=KINDS,
+        default=None,
+        help="default: the config's [disturbance] kind",
+    )
+    sim.add_argument(
+        "--duration",
+        type=positive_seconds,
+        default=None,
+        help="s (default: the scenario's duration_s)",
+    )
+    sim.add_argument("--config", default=None, help="TOML file (default: the paper's values)")
+    sim.add_argument("--out", default="out/simulate", help="output directory")
+    sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.set_defaults(func=cmd_simulate)
+
+    sitl_cli.add_parsers(sub)
+    controller_cli.add_parsers(sub)
+    bridge_cli.add_parsers(sub)
+    plot = sub.add_parser("plot", help="the paper's figures from a flight record (.mcap)")
+    plot.add_argument("record")
+    plot.add_argument("--out", default="out/record", help="directory for the PNG files")
+    plot.add_argument("--config", default=None)
+    plot.set_defaults(func=cmd_plot)
+    mission_runner.add_parser(sub)
+    up.add_parser(sub)
+    health.add_parser(sub)
+    rep = sub.add_parser("report", help="regenerate docs/reproduction.md")
+    rep.add_argument("--config", default=None)
+    rep.add_argument("--out", default="docs/reproduction.md")
+    rep.add_argument("--figures", default=None, help="also write each run's figures here")
+    rep.set_defaults(func=cmd_report)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the `quadlink` command."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        cfg = load_config(args.config) if "config" in vars(args) else None
+        return int(args.func(args, cfg))
+    except ConfigError as e:
+        print(f"quadlink {args.command}: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"quadlink {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
