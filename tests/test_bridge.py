@@ -4,6 +4,7 @@ routing, bad input survived and counted, and the Zenoh gateway (telemetry, info,
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import subprocess
@@ -61,9 +62,14 @@ def test_two_ground_stations_see_and_command_and_replies_reach_their_own(tmp_pat
 
 def test_bad_input_is_counted_and_routing_goes_on(tmp_path, zport):
     """Garbage, a truncated frame, a CRC error and a flood from a ground station: counted per
-    link (the Zenoh info queryable says so), and the vehicle still answers afterwards."""
+    link (the Zenoh info queryable says so), and the vehicle still answers afterwards.
+
+    The bucket counts frames as the router reads them, and a busy router reads this flood at a
+    few thousand frames/s (the kernel holds the rest): at the default 5000 frames/s nothing
+    needs cutting. At 1000 frames/s some always does."""
     gcs = Gcs()
-    with bridged_stack(tmp_path, [gcs], zenoh_config(zport)) as bridge:
+    flood_limit = "max_rx_rate = 1000.0\n"
+    with bridged_stack(tmp_path, [gcs], zenoh_config(zport), bridge_table=flood_limit) as bridge:
         gcs.next("HEARTBEAT")
         hb = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(gcs.mav)
         gcs.sock.sendto(b"\x00garbage\xfd\x01", gcs.vehicle)
@@ -73,8 +79,14 @@ def test_bad_input_is_counted_and_routing_goes_on(tmp_path, zport):
         gcs.sock.sendto(bytes(bad), gcs.vehicle)  # CRC error
         for _ in range(3000):  # a flood: 3000 frames at once, beyond the burst of 500
             gcs.sock.sendto(hb, gcs.vehicle)
-        time.sleep(0.3)
-        assert gcs.command(512, 148.0, timeout_s=5.0).result == 0  # routing goes on
+        # Routing goes on: once the router has read what the kernel held of the flood, a
+        # command gets through (retried as ground stations do, while the backlog drains).
+        ack = None
+        for _ in range(5):
+            with contextlib.suppress(TimeoutError):
+                ack = gcs.command(512, 148.0, timeout_s=1.0)
+                break
+        assert ack is not None and ack.result == 0
         with monitor(zport) as z:
             info = None
             for _ in range(20):
@@ -85,8 +97,8 @@ def test_bad_input_is_counted_and_routing_goes_on(tmp_path, zport):
                 time.sleep(0.2)
         assert info is not None
         st = info["links"]["gcs"]
-        # The flood: how many pass depends on how fast this machine sends (the rate itself is
-        # tests/bridge/test_routing.py's); some must have been cut.
+        # The flood: how many pass depends on how fast this machine sends and reads (the rate
+        # itself is tests/bridge/test_routing.py's); some must have been cut.
         assert st["crc_errors"] >= 1 and st["truncated"] >= 1 and st["flood_dropped"] > 0
         assert bridge.proc.poll() is None
         for kind in ("bad frame", "truncated frame", "flood"):
