@@ -9,15 +9,15 @@ whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE and ATTIT
 20 Hz, LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, VFR_HUD 4 Hz, EXTENDED_SYS_STATE and
 MISSION_CURRENT 1 Hz (MISSION_CURRENT also at every change), HOME_POSITION 0.5 Hz, and while armed
 POSITION_TARGET_LOCAL_NED (the laws' reference) and DEBUG_FLOAT_ARRAY "QL_LAWS" 10 Hz (the laws'
-internals, DEBUG_FIELDS); mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL changes them
-(-1 stops, 0 restores), mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL reads them.
+internals, DEBUG_FIELDS); MAV_CMD_SET_MESSAGE_INTERVAL changes them
+(-1 stops, 0 restores), MAV_CMD_GET_MESSAGE_INTERVAL reads them.
 Commands (COMMAND_LONG and COMMAND_INT), answered with COMMAND_ACK to the sender within the same
 loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NAV_TAKEOFF
 (param7 AMSL, NaN: 2.5 m above home), NAV_LAND, NAV_RETURN_TO_LAUNCH, DO_SET_MODE (AUTO:
 TAKEOFF, LOITER, MISSION, RTL, LAND; OFFBOARD), MISSION_START (param1 the first item),
 DO_SET_MISSION_CURRENT, DO_REPOSITION (fly there and hold), REQUEST_MESSAGE (AUTOPILOT_VERSION,
 HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL; anything else
-mavlink2.MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and are never converted without a
+MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and are never converted without a
 finiteness check. Missions: controller.mission_link (protocol) and controller.mission (flying).
 """
 
