@@ -10,13 +10,14 @@ from quadlink.common.schema import ConfigError, with_overrides
 from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signals
 from quadlink.controller.config import SCENARIOS, ControllerSettings
 from quadlink.controller.flight import CONTROLLERS, STATE_SOURCES, make_laws
-from quadlink.controller.hil import Flight, HilLink, fly
-from quadlink.sitl.dynamics import State
 
 
 def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
     """Fly a scenario through the HIL link to a running simulator, or with --vehicle serve
     ground stations."""
+    from quadlink.controller.hil import Flight, HilLink, fly
+    from quadlink.sitl.dynamics import State
+
     log_to_stderr()
     traj, _, t_end = cfg.scenario(args.scenario)
     changes = {k: v for k, v in (("instance", args.instance), ("port_base", args.port_base))
@@ -59,10 +60,10 @@ def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
     return 0
 
 
-def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, traj, link: HilLink,
+def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, traj, link,
                   stopped: list) -> int:  # fmt: skip
     """`--vehicle`: serve ground stations until SIGINT or SIGTERM (controller.vehicle)."""
-    from quadlink.controller.hil import GroundTruth, SensorEstimate
+    from quadlink.controller.hil import GroundTruth, HilLink, SensorEstimate
     from quadlink.controller.vehicle import VehicleLink, VehicleProcess
 
     host, _, port = (args.gcs or f"127.0.0.1:{14590 + sc.instance}").rpartition(":")

@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from quadlink import health, mission_runner, up
+from quadlink import health, up
 from quadlink.bridge import cli as bridge_cli
 from quadlink.common.schema import ConfigError
 from quadlink.common.shell import OneLineParser, positive_seconds
@@ -97,6 +97,44 @@ def cmd_plot(args: argparse.Namespace, cfg: Config) -> int:
     return 0
 
 
+def cmd_mission(args: argparse.Namespace, _cfg: object) -> int:
+    """Fly a mission file against a MAVLink vehicle; exit 0 when it passed, 1 when it failed."""
+    from quadlink.mission_runner import MissionRun
+    from quadlink.missions import MissionFileError, read_mission
+
+    try:
+        items = read_mission(Path(args.file))
+    except MissionFileError as e:
+        raise ConfigError(str(e)) from None
+    if not items:
+        raise ConfigError(f"{args.file}: no mission items")
+    run = MissionRun(args.connect, say=lambda text: print(text, flush=True))
+    try:
+        outcome = run.fly(items, args.timeout, args.tolerance)
+    finally:
+        run.close()
+    return 0 if outcome.ok else 1
+
+
+def add_mission_parser(sub: argparse._SubParsersAction) -> None:
+    """The `mission` subcommand of `quadlink`."""
+    m = sub.add_parser("mission", help="fly a mission file (.plan, WPL 110) and judge it")
+    msub = m.add_subparsers(dest="action", required=True)
+    run = msub.add_parser("run", help="upload, arm, fly, pass or fail")
+    run.add_argument("file", help="a QGroundControl .plan or a WPL 110 file")
+    run.add_argument("--connect", default="udpin:0.0.0.0:14540",
+                     help="pymavlink URL of the vehicle (default: where the bridge sends "
+                     "offboard traffic, udpin:0.0.0.0:14540)")  # fmt: skip
+    run.add_argument("--timeout", type=float, default=300.0, help="s for the whole mission")
+    run.add_argument(
+        "--tolerance",
+        type=float,
+        default=None,
+        help="m: fail if the vehicle reached a position item further off",
+    )
+    run.set_defaults(func=cmd_mission)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `quadlink` argument parser."""
     parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
@@ -136,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--out", default="out/record", help="directory for the PNG files")
     plot.add_argument("--config", default=None)
     plot.set_defaults(func=cmd_plot)
-    mission_runner.add_parser(sub)
+    add_mission_parser(sub)
     up.add_parser(sub)
     health.add_parser(sub)
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")

@@ -13,19 +13,16 @@ vehicle's own words), arming refused, an item not reached in time.
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import NamedTuple
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported (DESIGN.md, pitfalls)
 
 from pymavlink import mavutil
 
-from quadlink.common.schema import ConfigError
 from quadlink.controller.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, Item
 
 GCS_SYSID, GCS_COMPID = 246, 190
@@ -184,40 +181,3 @@ class MissionRun:
 
     def close(self) -> None:
         self.conn.close()
-
-
-def cmd_mission(args: argparse.Namespace, _cfg: object) -> int:
-    """Fly a mission file against a MAVLink vehicle; exit 0 when it passed, 1 when it failed."""
-    from quadlink.missions import MissionFileError, read_mission
-
-    try:
-        items = read_mission(Path(args.file))
-    except MissionFileError as e:
-        raise ConfigError(str(e)) from None
-    if not items:
-        raise ConfigError(f"{args.file}: no mission items")
-    run = MissionRun(args.connect, say=lambda text: print(text, flush=True))
-    try:
-        outcome = run.fly(items, args.timeout, args.tolerance)
-    finally:
-        run.close()
-    return 0 if outcome.ok else 1
-
-
-def add_parser(sub: argparse._SubParsersAction) -> None:
-    """The `mission` subcommand of `quadlink`."""
-    m = sub.add_parser("mission", help="fly a mission file (.plan, WPL 110) and judge it")
-    msub = m.add_subparsers(dest="action", required=True)
-    run = msub.add_parser("run", help="upload, arm, fly, pass or fail")
-    run.add_argument("file", help="a QGroundControl .plan or a WPL 110 file")
-    run.add_argument("--connect", default="udpin:0.0.0.0:14540",
-                     help="pymavlink URL of the vehicle (default: where the bridge sends "
-                     "offboard traffic, udpin:0.0.0.0:14540)")  # fmt: skip
-    run.add_argument("--timeout", type=float, default=300.0, help="s for the whole mission")
-    run.add_argument(
-        "--tolerance",
-        type=float,
-        default=None,
-        help="m: fail if the vehicle reached a position item further off",
-    )
-    run.set_defaults(func=cmd_mission)

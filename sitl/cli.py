@@ -9,11 +9,12 @@ import logging
 from quadlink.common.schema import ConfigError, with_overrides
 from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signals
 from quadlink.sitl.config import SimulatorSettings
-from quadlink.sitl.server import Simulator, speed_factor_from_env
 
 
 def cmd_sitl(args: argparse.Namespace, cfg: SimulatorSettings) -> int:
     """Run the MAVLink simulator until SIGINT or SIGTERM."""
+    from quadlink.sitl.server import Simulator, speed_factor_from_env
+
     log_to_stderr()
     changes: dict = {}
     for key in ("instance", "bind", "port_base", "on_reconnect", "transport"):
