@@ -182,7 +182,11 @@ def test_ground_station_loss_returns_home_and_lands(tmp_path):
         alive()
         assert gcs.command(400, 1.0).result == 0
         assert gcs.command(22).result == 0
-        gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.3)
+        # A ground station's heartbeat goes on while the vehicle climbs (the climb takes more
+        # than the 1 s timeout of wall time when lockstep runs below 5x real time).
+        deadline = time.monotonic() + 30.0
+        while gcs.next("LOCAL_POSITION_NED", 1.0).z > -2.3 and time.monotonic() < deadline:
+            alive()
         target = (3.0, 4.0, -2.5)
         sp = mavlink2.MAVLink_set_position_target_local_ned_message(
             0, 1, 1, 1, 0xDF8, *target, 0, 0, 0, 0, 0, 0, 0.0, 0.0)  # fmt: skip
