@@ -81,6 +81,12 @@ def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
     return v.trajectory.r(t - v.t_start)
 
 
+def _auto(v: Vehicle, sub_mode: int, **changes) -> Vehicle:
+    """v in AUTO.<sub_mode>: every mode but OFFBOARD enters through here, so none leaves the
+    offboard setpoints in charge (reference() follows them while main_mode is OFFBOARD)."""
+    return v._replace(main_mode=MAIN_AUTO, sub_mode=sub_mode, offboard_ref=None, **changes)
+
+
 def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None) -> tuple[Vehicle, str | None]:
     """Arm if the pre-arm checks pass: the simulator link is alive and the state is valid.
     Returns the vehicle and the reason for a refusal (None when armed)."""
@@ -90,15 +96,14 @@ def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None) -> tuple[Vehic
         return v, "pre-arm: no valid state"
     if v.armed:
         return v, None
-    return v._replace(armed=True, sub_mode=SUB_LOITER, trajectory=None,
-                      target=(s[0], s[1], s[2], s[5])), None  # fmt: skip
+    return _auto(v, SUB_LOITER, armed=True, trajectory=None, target=(s[0], s[1], s[2], s[5])), None
 
 
 def disarm(v: Vehicle, force: bool) -> tuple[Vehicle, str | None]:
     """Disarm on the ground, or anywhere when forced (MAVLink's 21196 in param2)."""
     if not v.landed and not force:
         return v, "disarm refused: in the air (force with param2 = 21196)"
-    return v._replace(armed=False, trajectory=None, sub_mode=SUB_LOITER), None
+    return _auto(v, SUB_LOITER, armed=False, trajectory=None), None
 
 
 def hold(v: Vehicle, s: tuple[float, ...], t: float) -> Vehicle:
@@ -106,8 +111,7 @@ def hold(v: Vehicle, s: tuple[float, ...], t: float) -> Vehicle:
     (controller.references.stop; a fixed point where the vehicle is would step the reference's
     velocity to zero, which at the spiral's speed can flip it), then hold there."""
     brake, here = _stop_here(reference(v, s, t))
-    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, t_start=t, target=here,
-                      trajectory=brake or fixed_point(*here), offboard_ref=None)  # fmt: skip
+    return _auto(v, SUB_LOITER, t_start=t, target=here, trajectory=brake or fixed_point(*here))
 
 
 def _after_stop(
@@ -159,8 +163,9 @@ def offboard(v: Vehicle, s: tuple[float, ...]) -> tuple[Vehicle, str | None]:
     if not v.armed:
         return v, "offboard refused: disarmed"
     ref = ((s[0], s[1], s[2]), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (s[5],))
-    return v._replace(main_mode=MAIN_OFFBOARD, trajectory=None, offboard_ref=ref,
-                      target=None), None  # fmt: skip
+    # sub_mode LOITER: nothing of the mode left behind acts by itself (a landing's disarm).
+    return v._replace(main_mode=MAIN_OFFBOARD, sub_mode=SUB_LOITER, trajectory=None,
+                      offboard_ref=ref, target=None), None  # fmt: skip
 
 
 def clamp_to_fence(p: tuple[float, float, float], radius: float, alt: float
@@ -190,8 +195,7 @@ def reposition(v: Vehicle, s: tuple[float, ...], t: float,
     if not v.armed or v.landed:
         return v, "reposition refused: not flying"
     traj, _ = _after_stop(v, s, t, lambda here: waypoints([here, target], speed=speed))
-    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_LOITER, trajectory=traj, t_start=t,
-                      target=target, offboard_ref=None), None  # fmt: skip
+    return _auto(v, SUB_LOITER, trajectory=traj, t_start=t, target=target), None
 
 
 def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
@@ -220,7 +224,7 @@ def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float
         return (p[0], p[1], altitude, p[3])
 
     traj, here = _after_stop(v, s, t, lambda p: waypoints([p, up(p)], speed=TAKEOFF_SPEED))
-    return v._replace(sub_mode=SUB_TAKEOFF, trajectory=traj, t_start=t, target=up(here)), None
+    return _auto(v, SUB_TAKEOFF, trajectory=traj, t_start=t, target=up(here)), None
 
 
 def land(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
@@ -232,7 +236,7 @@ def land(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | Non
         return (p[0], p[1], -0.5, p[3])  # aim below the ground so touchdown is firm
 
     traj, here = _after_stop(v, s, t, lambda p: waypoints([p, down(p)], speed=LAND_SPEED))
-    return v._replace(sub_mode=SUB_LAND, trajectory=traj, t_start=t, target=down(here)), None
+    return _auto(v, SUB_LAND, trajectory=traj, t_start=t, target=down(here)), None
 
 
 def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
@@ -245,8 +249,7 @@ def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicl
         return waypoints([p, (0.0, 0.0, p[2], p[3]), (0.0, 0.0, -0.5, p[3])], speed=RTL_SPEED)
 
     traj, here = _after_stop(v, s, t, home)
-    return v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_RTL, trajectory=traj, t_start=t,
-                      target=(0.0, 0.0, -0.5, here[3]), offboard_ref=None), None  # fmt: skip
+    return _auto(v, SUB_RTL, trajectory=traj, t_start=t, target=(0.0, 0.0, -0.5, here[3])), None
 
 
 def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ...], t: float,
@@ -270,8 +273,7 @@ def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ..
         run, events = ms.start(items, home, here, t, first or 0, scenario)
     if run.leg is not None:
         run = run._replace(leg=_then(brake, run.leg))
-    v = v._replace(main_mode=MAIN_AUTO, sub_mode=SUB_MISSION, trajectory=None, t_start=t,
-                   target=None, offboard_ref=None, run=run)  # fmt: skip
+    v = _auto(v, SUB_MISSION, trajectory=None, t_start=t, target=None, run=run)
     return v, events, None
 
 
