@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from quadlink.common.schema import ConfigError, param
-from quadlink.controller.params import Failsafe, PidGains, Table2
+from quadlink.controller.params import Failsafe, PidGains, Table2, VehicleConfig
 from quadlink.controller.references import Trajectory, fixed_point, spiral, takeoff
 from quadlink.sitl.config import SimulatorSettings
 from quadlink.sitl.params import Table1
@@ -70,6 +70,7 @@ class ControllerSettings(SimulatorSettings, Protocol):
     gains: Table2
     pid: PidGains
     failsafe: Failsafe
+    vehicle: VehicleConfig
 
     @property
     def nominal(self) -> Table1: ...

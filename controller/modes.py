@@ -52,6 +52,7 @@ class Vehicle(NamedTuple):
     main_mode: int = MAIN_AUTO  # MAIN_OFFBOARD: tracking the ground station's setpoints
     offboard_ref: tuple[tuple[float, ...], ...] | None = None  # (p, v, a, psi) in paper frame
     run: ms.Run | None = None  # the mission's progress (kept while paused)
+    ground_since: float | None = None  # armed and landed since then [s]: the preflight disarm
 
     @property
     def custom_mode(self) -> int:
@@ -87,15 +88,20 @@ def _auto(v: Vehicle, sub_mode: int, **changes) -> Vehicle:
     return v._replace(main_mode=MAIN_AUTO, sub_mode=sub_mode, offboard_ref=None, **changes)
 
 
-def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None) -> tuple[Vehicle, str | None]:
-    """Arm if the pre-arm checks pass: the simulator link is alive and the state is valid.
-    Returns the vehicle and the reason for a refusal (None when armed)."""
+def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None, t: float = 0.0
+        ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Arm if the pre-arm checks pass: the simulator link is alive and the state is valid; in
+    AUTO.TAKEOFF (commanded while disarmed) the climb starts. Returns the vehicle and the reason
+    for a refusal (None when armed)."""
     if not sim_alive:
         return v, "pre-arm: no simulator link"
     if s is None or not all(isfinite(c) for c in s):
         return v, "pre-arm: no valid state"
     if v.armed:
         return v, None
+    if v.sub_mode == SUB_TAKEOFF and v.main_mode == MAIN_AUTO and v.target is not None:
+        # A take-off commanded while disarmed (as QGroundControl does it) climbs once armed.
+        return takeoff(v._replace(armed=True), s, t, v.target[2])
     return _auto(v, SUB_LOITER, armed=True, trajectory=None, target=(s[0], s[1], s[2], s[5])), None
 
 
@@ -214,11 +220,12 @@ def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
 
 def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float
             ) -> tuple[Vehicle, str | None]:  # fmt: skip
-    """Climb straight up to `altitude` [m] above the ground, then hold."""
-    if not v.armed:
-        return v, "takeoff refused: disarmed"
+    """Climb straight up to `altitude` [m] above the ground, then hold. Disarmed, the vehicle
+    enters AUTO.TAKEOFF and climbs once armed, as PX4 does."""
     if not (isfinite(altitude) and altitude > 0.0):
         return v, f"takeoff refused: altitude {altitude}"
+    if not v.armed:
+        return _auto(v, SUB_TAKEOFF, trajectory=None, target=(s[0], s[1], altitude, s[5])), None
 
     def up(p: Point) -> Point:
         return (p[0], p[1], altitude, p[3])
@@ -277,16 +284,22 @@ def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ..
     return v, events, None
 
 
-def update(v: Vehicle, s: tuple[float, ...], t: float
+def update(v: Vehicle, s: tuple[float, ...], t: float, disarm_preflight_s: float = 0.0
            ) -> tuple[Vehicle, str | None, list[ms.Event]]:  # fmt: skip
     """What happens by itself: a finished take-off holds, a finished landing disarms, a mission
-    moves on. Returns the vehicle, a message for the pilot when something changed, and the
-    mission's events."""
+    moves on, a vehicle armed on the ground for disarm_preflight_s [s] without taking off
+    disarms (PX4's COM_DISARM_PRFLT; <= 0: never). Returns the vehicle, a message for the
+    pilot when something changed, and the mission's events."""
     on_ground = ms.on_ground(s)
     flying_mission = v.sub_mode == SUB_MISSION and v.run is not None
-    v = v._replace(landed=on_ground and (
+    landed = on_ground and (
         not v.armed or v.sub_mode in (SUB_LAND, SUB_RTL, SUB_LOITER)
-        or (flying_mission and ms.landing(v.run))))  # type: ignore[arg-type]  # fmt: skip
+        or (flying_mission and ms.landing(v.run)))  # type: ignore[arg-type]  # fmt: skip
+    since = (v.ground_since if v.ground_since is not None else t) if landed and v.armed else None
+    v = v._replace(landed=landed, ground_since=since)
+    if since is not None and 0.0 < disarm_preflight_s <= t - since:
+        v = _auto(v, SUB_LOITER, armed=False, trajectory=None, target=None, ground_since=None)
+        return v, f"disarmed: no take-off within {disarm_preflight_s:g} s of arming", []
     if flying_mission and v.armed:
         run, events = ms.step(v.run, s, t)  # type: ignore[arg-type]
         v = v._replace(run=run)

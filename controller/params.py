@@ -76,3 +76,20 @@ class Failsafe:
     # clamped into it and a breach returns the vehicle home.
     fence_radius_m: float = param(0.0, "m", lo=0.0)
     fence_alt_m: float = param(0.0, "m", lo=0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleConfig:
+    """[vehicle]: how the vehicle presents itself to ground stations, and the PX4 behaviour it
+    emulates where that has a meaning here (each field names the PX4 parameter it is)."""
+
+    autopilot: str = param(
+        "px4",
+        choices=("px4", "generic"),
+        doc="HEARTBEAT autopilot: px4 (PX4's identity, modes, take-off) or generic",
+    )
+    takeoff_alt_m: float = param(2.5, "m", lo=0.0, lo_open=True, doc="MIS_TAKEOFF_ALT")
+    disarm_preflight_s: float = param(
+        10.0, "s", doc="COM_DISARM_PRFLT: armed on the ground this long without a take-off "
+        "disarms; <= 0: never"
+    )  # fmt: skip

@@ -14,12 +14,14 @@ from dataclasses import fields, replace
 from typing import Any
 
 from quadlink.common.schema import ConfigError, validate
-from quadlink.controller.params import Failsafe, PidGains, Table2
+from quadlink.controller.params import Failsafe, PidGains, Table2, VehicleConfig
 
 CONTROLLER_CODES = ("hybrid", "pid")
 GCS_LOSS_CODES = ("continue", "return", "land")
 SCENARIO_CODES = ("fixed-point", "takeoff", "spiral")
 SWITCHING_CODES = ("sign", "sat")
+# PX4's parameters, by PX4's name, that are fields of [vehicle] here (REAL32 in PX4 too).
+VEHICLE_PARAMS = {"MIS_TAKEOFF_ALT": "takeoff_alt_m", "COM_DISARM_PRFLT": "disarm_preflight_s"}
 ALIASES = {"attitude_filter_wn": "ATT_WN", "attitude_feedforward": "ATT_FF",
            "boundary_layer": "BL_WIDTH", "integral_limit": "INT_LIM"}  # fmt: skip
 
@@ -35,7 +37,7 @@ def parameter_names() -> list[str]:
     names = [_name("QL_", f.name) for f in fields(Table2)]
     names += [_name("PID_", f.name) for f in fields(PidGains)]
     return [*names, "QL_CTRL", "QL_SCENARIO", "FS_GCS_ACTION", "FS_GCS_TIMEOUT", "FS_FENCE_RADIUS",
-            "FS_FENCE_ALT"]  # fmt: skip
+            "FS_FENCE_ALT", *VEHICLE_PARAMS]  # fmt: skip
 
 
 def _encode(v: Any, field: str) -> float:
@@ -45,7 +47,8 @@ def _encode(v: Any, field: str) -> float:
 
 
 def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
-           failsafe: Failsafe | None = None) -> dict[str, float]:  # fmt: skip
+           failsafe: Failsafe | None = None, vehicle: VehicleConfig | None = None
+           ) -> dict[str, float]:  # fmt: skip
     """Every parameter's value as the wire carries it."""
     out = {_name("QL_", f.name): _encode(getattr(gains, f.name), f.name) for f in fields(gains)}
     out.update({_name("PID_", f.name): float(getattr(pid, f.name)) for f in fields(pid)})
@@ -56,7 +59,19 @@ def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
     out["FS_GCS_TIMEOUT"] = failsafe.gcs_loss_timeout_s
     out["FS_FENCE_RADIUS"] = failsafe.fence_radius_m
     out["FS_FENCE_ALT"] = failsafe.fence_alt_m
+    vehicle = vehicle or VehicleConfig()
+    out.update({name: float(getattr(vehicle, key)) for name, key in VEHICLE_PARAMS.items()})
     return out
+
+
+def apply_vehicle(name: str, value: float, vehicle: VehicleConfig) -> VehicleConfig:
+    """vehicle with one of VEHICLE_PARAMS set; ConfigError (naming it) if refused."""
+    changed = replace(vehicle, **{VEHICLE_PARAMS[name]: value})
+    try:
+        validate(changed, "vehicle")
+    except ConfigError as e:
+        raise ConfigError(f"{name}: {e}") from None
+    return changed
 
 
 def apply_failsafe(name: str, value: float, failsafe: Failsafe) -> Failsafe:

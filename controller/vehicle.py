@@ -2,28 +2,33 @@
 stations, one event loop. I/O shell around controller.modes and controller.flight.
 
 Vehicle link: UDP, MAVLink 2, system id 1 + instance, component 1, HEARTBEAT from
-MAV_TYPE_QUADROTOR / MAV_AUTOPILOT_GENERIC with PX4's mode encoding. It sends to a configured
-address (the bridge at 127.0.0.1:14590 + instance by default) and answers every sender at the
-address its packets come from. Telemetry runs on wall time, so ground stations see the vehicle
-whatever the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE and ATTITUDE_QUATERNION
-20 Hz, LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, VFR_HUD 4 Hz, EXTENDED_SYS_STATE and
+MAV_TYPE_QUADROTOR / MAV_AUTOPILOT_PX4 ([vehicle] autopilot = "generic": GENERIC) with PX4's
+mode encoding; AUTOPILOT_VERSION states the PX4 interface emulated (PX4_VERSION, a DEV type) and
+quadlink's own version, and a STATUSTEXT at start says both. It sends to a configured address
+(the bridge at 127.0.0.1:14590 + instance by default) and answers every sender at the address
+its packets come from. Telemetry runs on wall time, so ground stations see the vehicle whatever
+the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE and ATTITUDE_QUATERNION 20 Hz,
+LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, VFR_HUD 4 Hz, EXTENDED_SYS_STATE and
 MISSION_CURRENT 1 Hz (MISSION_CURRENT also at every change), HOME_POSITION 0.5 Hz, and while armed
 POSITION_TARGET_LOCAL_NED (the laws' reference) and DEBUG_FLOAT_ARRAY "QL_LAWS" 10 Hz (the laws'
-internals, DEBUG_FIELDS); MAV_CMD_SET_MESSAGE_INTERVAL changes them
-(-1 stops, 0 restores), MAV_CMD_GET_MESSAGE_INTERVAL reads them.
+internals, DEBUG_FIELDS); MAV_CMD_SET_MESSAGE_INTERVAL changes them (-1 stops, 0 restores),
+MAV_CMD_GET_MESSAGE_INTERVAL reads them.
 Commands (COMMAND_LONG and COMMAND_INT), answered with COMMAND_ACK to the sender within the same
 loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NAV_TAKEOFF
-(param7 AMSL, NaN: 2.5 m above home), NAV_LAND, NAV_RETURN_TO_LAUNCH, DO_SET_MODE (AUTO:
-TAKEOFF, LOITER, MISSION, RTL, LAND; OFFBOARD), MISSION_START (param1 the first item),
-DO_SET_MISSION_CURRENT, DO_REPOSITION (fly there and hold), REQUEST_MESSAGE (AUTOPILOT_VERSION,
-HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL, GET_MESSAGE_INTERVAL; anything else
-MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and are never converted without a
-finiteness check. Missions: controller.mission_link (protocol) and controller.mission (flying).
+(param7 AMSL; NaN: MIS_TAKEOFF_ALT above the vehicle; accepted disarmed, climbing once armed, as
+PX4), NAV_LAND, NAV_RETURN_TO_LAUNCH, DO_SET_MODE and the SET_MODE message (AUTO: TAKEOFF,
+LOITER, MISSION, RTL, LAND; OFFBOARD), MISSION_START (param1 the first item),
+DO_SET_MISSION_CURRENT, DO_REPOSITION (fly there and hold; all unset: pause), REQUEST_MESSAGE
+(AUTOPILOT_VERSION, HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL,
+GET_MESSAGE_INTERVAL; anything else MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and
+are never converted without a finiteness check. Missions: controller.mission_link (protocol) and
+controller.mission (flying).
 """
 
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
 import math
 import select
@@ -45,6 +50,7 @@ from quadlink.common.frames import (
     quaternion_from_euler,
 )
 from quadlink.common.schema import ConfigError
+from quadlink.common.version import VERSION
 from quadlink.common.wire import pack
 from quadlink.controller import mission as ms
 from quadlink.controller import modes, params_mav
@@ -64,7 +70,10 @@ log = logging.getLogger("quadlink.vehicle")
 
 SETPOINT_TIMEOUT_S = 0.5  # offboard without a fresh setpoint for this long holds
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
-DEFAULT_TAKEOFF_M = 2.5  # PX4's MIS_TAKEOFF_ALT
+# The PX4 interface emulated (AUTOPILOT_VERSION.flight_sw_version: major, minor, patch, type).
+# DEV type: QGroundControl warns about an OFFICIAL release older than the latest stable.
+PX4_VERSION = (1, 15, 0, mavlink2.FIRMWARE_VERSION_TYPE_DEV)
+INT32_MAX = 2**31 - 1
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
 # Only what is served is claimed (no fence or rally lists: the geofence is parameters).
 CAPABILITIES = (
@@ -87,6 +96,15 @@ STREAMS = {  # message id: (name, default interval [s])
 
 def _finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
+
+
+def _version_numbers(text: str) -> tuple[int, int, int]:
+    """(major, minor, patch) of a version string such as 0.1.0 or 0.1.0.dev3 (0 where absent)."""
+    nums = []
+    for part in text.split(".")[:3]:
+        digits = "".join(itertools.takewhile(str.isdigit, part))
+        nums.append(min(255, int(digits)) if digits else 0)
+    return (*nums, 0, 0, 0)[:3]  # type: ignore[return-value]
 
 
 class VehicleLink:
@@ -155,6 +173,9 @@ class VehicleProcess:
         self.setpoint_wall = -math.inf
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
         self.failsafe = cfg.failsafe
+        self.vehicle_cfg = cfg.vehicle  # MIS_TAKEOFF_ALT and COM_DISARM_PRFLT change it
+        self.autopilot = (mavlink2.MAV_AUTOPILOT_PX4 if cfg.vehicle.autopilot == "px4"
+                          else mavlink2.MAV_AUTOPILOT_GENERIC)  # fmt: skip
         self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
         self.gcs_lost = False
         self.mission = MissionProtocol(vlink.mav.srcSystem, vlink.send, self.statustext,
@@ -186,7 +207,8 @@ class VehicleProcess:
             return
         t_us, self.sensor_t = self.sensor_t, None
         self.s, self.t = s, t_us * 1e-6
-        self.v, text, events = modes.update(self.v, s, self.t)
+        self.v, text, events = modes.update(self.v, s, self.t,
+                                            self.vehicle_cfg.disarm_preflight_s)  # fmt: skip
         self.on_mission_events(events)
         if text:
             self.statustext(mavlink2.MAV_SEVERITY_INFO, text)
@@ -269,6 +291,11 @@ class VehicleProcess:
             elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
                 if m.target_system in (0, self.vlink.mav.srcSystem):
                     self.on_param(m)
+            elif name == "SET_MODE":
+                # QGroundControl's mode changes: no ACK, the HEARTBEAT shows the new mode.
+                if m.target_system == self.vlink.mav.srcSystem:
+                    main, sub = (m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF
+                    self.set_mode(float(m.base_mode), float(main), float(sub))
             elif name == "SET_POSITION_TARGET_LOCAL_NED":
                 if m.target_system in (0, self.vlink.mav.srcSystem):
                     self.on_setpoint(m)
@@ -294,7 +321,7 @@ class VehicleProcess:
         """Every parameter's current value."""
         kind = "pid" if self.laws.kind == "pid" else "hybrid"
         return params_mav.values(self.laws.gains, self.laws.pid, kind, self.scenario_name,
-                                 self.failsafe)  # fmt: skip
+                                 self.failsafe, self.vehicle_cfg)  # fmt: skip
 
     def send_param(self, name: str, values: dict[str, float]) -> None:
         """One PARAM_VALUE: REAL32, the same param_count always, its own index."""
@@ -304,7 +331,8 @@ class VehicleProcess:
             names.index(name)))  # fmt: skip
 
     def on_param(self, m) -> None:
-        """PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET (REAL32; unknown names ignored)."""
+        """PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET (REAL32); an unknown name gets
+        PARAM_ERROR DOES_NOT_EXIST, as PX4 answers it."""
         names = params_mav.parameter_names()
         values = self.param_values()
         kind = m.get_type()
@@ -313,13 +341,26 @@ class VehicleProcess:
                 self.send_param(n, values)
             return
         name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else ""
-        if kind == "PARAM_REQUEST_READ":
-            if 0 <= m.param_index < len(names):
-                name = names[m.param_index]
-            if name in values:
-                self.send_param(name, values)
+        if kind == "PARAM_REQUEST_READ" and 0 <= m.param_index < len(names):
+            name = names[m.param_index]
+        if name not in values:  # as PX4 answers an unknown name (MAVSDK stops retrying)
+            self.vlink.send(mavlink2.MAVLink_param_error_message(
+                m.get_srcSystem(), m.get_srcComponent(), name.encode()[:16], m.param_index
+                if kind == "PARAM_REQUEST_READ" else -1,
+                mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST))  # fmt: skip
             return
-        if name not in values:
+        if kind == "PARAM_REQUEST_READ":
+            self.send_param(name, values)
+            return
+        if name in params_mav.VEHICLE_PARAMS:
+            try:
+                self.vehicle_cfg = params_mav.apply_vehicle(name, float(m.param_value),
+                                                            self.vehicle_cfg)  # fmt: skip
+            except ConfigError as e:
+                self.send_param(name, values)
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e))
+                return
+            self.send_param(name, self.param_values())
             return
         if name.startswith("FS_"):
             try:
@@ -390,7 +431,7 @@ class VehicleProcess:
             if not _finite(p1):
                 return mavlink2.MAV_RESULT_DENIED
             if p1 == 1.0:
-                self.v, why = modes.arm(self.v, sim_alive, self.s)
+                self.v, why = modes.arm(self.v, sim_alive, self.s, self.t)
             else:
                 self.v, why = modes.disarm(self.v, _finite(p2) and int(p2) == 21196)
             return self._report(why, "armed" if self.v.armed else "disarmed")
@@ -399,12 +440,11 @@ class VehicleProcess:
                 return mavlink2.MAV_RESULT_DENIED
             relative = m.get_type() == "COMMAND_INT" and m.frame in ms.RELATIVE_FRAMES
             alt = p7 if relative else p7 - self.home.alt_m  # COMMAND_LONG: AMSL, as PX4
-            if not _finite(p7):
-                alt = DEFAULT_TAKEOFF_M
-            if self.failsafe.fence_alt_m > 0.0:
-                alt = min(alt, self.failsafe.fence_alt_m)
-            self.v, why = modes.takeoff(self.v, self.s, self.t, alt)
-            return self._report(why, f"takeoff to {alt:.1f} m")
+            if not _finite(p7):  # PX4: MIS_TAKEOFF_ALT above where the vehicle is
+                alt = self.s[2] + self.vehicle_cfg.takeoff_alt_m
+            elif self.autopilot == mavlink2.MAV_AUTOPILOT_PX4:
+                alt = max(alt, self.s[2])  # PX4 never takes off downwards
+            return self.takeoff(alt)
         if c == mavlink2.MAV_CMD_NAV_LAND:
             if self.s is None:
                 return mavlink2.MAV_RESULT_DENIED
@@ -457,6 +497,16 @@ class VehicleProcess:
             return mavlink2.MAV_RESULT_ACCEPTED
         return mavlink2.MAV_RESULT_UNSUPPORTED
 
+    def takeoff(self, alt: float) -> int:
+        """AUTO.TAKEOFF to alt [m above home], capped by the geofence; disarmed, the climb
+        starts when armed (QGroundControl arms after the take-off's ACK)."""
+        assert self.s is not None
+        if self.failsafe.fence_alt_m > 0.0:
+            alt = min(alt, self.failsafe.fence_alt_m)
+        armed = self.v.armed
+        self.v, why = modes.takeoff(self.v, self.s, self.t, alt)
+        return self._report(why, f"takeoff to {alt:.1f} m" + ("" if armed else " once armed"))
+
     def set_mode(self, base: float, main: float, sub: float) -> int:
         """DO_SET_MODE in PX4's encoding: AUTO with TAKEOFF, LOITER, MISSION or LAND."""
         custom = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -477,7 +527,7 @@ class VehicleProcess:
             return mavlink2.MAV_RESULT_DENIED
         sub_mode = int(sub)
         if sub_mode == modes.SUB_TAKEOFF:
-            self.v, why = modes.takeoff(self.v, self.s, self.t, DEFAULT_TAKEOFF_M)
+            return self.takeoff(self.s[2] + self.vehicle_cfg.takeoff_alt_m)
         elif sub_mode == modes.SUB_LAND:
             self.v, why = modes.land(self.v, self.s, self.t)
         elif sub_mode == modes.SUB_MISSION:
@@ -489,27 +539,37 @@ class VehicleProcess:
         return self._report(why, f"mode: {self.v.mode_name}")
 
     def reposition(self, m) -> int:
-        """DO_REPOSITION: fly to the position (NaN or 0 lat/lon: stay; NaN altitude: keep)
-        at param1 m/s (default the cruise speed), clamped into the geofence, and hold there."""
+        """DO_REPOSITION as PX4 reads it: fly to latitude/longitude/altitude (unset latitude and
+        longitude: stay over here; NaN altitude: keep it) at param1 m/s (else the cruise speed),
+        heading param4 [rad] (NaN: keep), clamped into the geofence, then hold there. With all
+        three unset it is a pause: brake and hold (QGroundControl's Pause)."""
         if self.s is None:
             return mavlink2.MAV_RESULT_DENIED
         s = self.s
         speed = m.param1 if _finite(m.param1) and m.param1 > 0.0 else ms.CRUISE_SPEED
-        if m.get_type() == "COMMAND_INT":
-            frame, lat, lon, z = m.frame, m.x, m.y, float(m.z)
+        if m.get_type() == "COMMAND_INT":  # 0 or INT32_MAX: not set
+            frame, z = m.frame, float(m.z)
+            latlon = None if {m.x, m.y} <= {0, INT32_MAX} else (m.x, m.y)
         else:  # COMMAND_LONG: degrees, altitude AMSL (as PX4 reads it)
             frame, z = ms.FRAME_GLOBAL, m.param7
-            lat = round(m.param5 * 1e7) if _finite(m.param5) else 0
-            lon = round(m.param6 * 1e7) if _finite(m.param6) else 0
+            latlon = ((round(m.param5 * 1e7), round(m.param6 * 1e7)) if _finite(m.param5, m.param6)
+                      and (m.param5, m.param6) != (0.0, 0.0) else None)  # fmt: skip
         if frame not in ms.GLOBAL_FRAMES:
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"reposition frame {frame} refused")
             return mavlink2.MAV_RESULT_DENIED
-        x, y, alt = s[0], s[1], s[2]
-        if lat != 0 or lon != 0:
-            x, y, alt = ms.global_to_local(frame, lat, lon, z if _finite(z) else 0.0, self.home)
+        if latlon is None and not _finite(z):
+            if not self.v.armed or self.v.landed:
+                return self._report("pause refused: not flying", "")
+            self.v = modes.hold(self.v, s, self.t)
+            return self._report(None, "pause: holding")
+        home_e7 = (round(self.home.lat_deg * 1e7), round(self.home.lon_deg * 1e7))
+        x, y, alt = ms.global_to_local(frame, *(latlon or home_e7), z if _finite(z) else 0.0,
+                                       self.home)  # fmt: skip
+        if latlon is None:
+            x, y = s[0], s[1]
         if not _finite(z):
             alt = s[2]
-        yaw = s[5] if not _finite(m.param4) else math.pi / 2 - math.radians(m.param4)
+        yaw = s[5] if not _finite(m.param4) else math.pi / 2 - m.param4  # NED yaw [rad] to psi
         fs = self.failsafe
         p = modes.clamp_to_fence((x, y, alt), fs.fence_radius_m, fs.fence_alt_m)
         self.v, why = modes.reposition(self.v, s, self.t, (*p, yaw), speed)
@@ -586,20 +646,31 @@ class VehicleProcess:
 
     # ------------------------------------------------------------ telemetry
     def send_autopilot_version(self) -> None:
+        """AUTOPILOT_VERSION: the PX4 interface emulated as flight_sw_version, quadlink's own
+        version where PX4 puts its vendor version (flight_custom_version bytes 0-2: patch, minor,
+        major; QGroundControl shows it), only the capabilities served, uid by instance."""
+        major, minor, patch, kind = PX4_VERSION
+        sw = major << 24 | minor << 16 | patch << 8 | kind
+        q = _version_numbers(VERSION)
+        custom = [q[2], q[1], q[0], 0, 0, 0, 0, 0]
+        uid = 0x514C_0000_0000_0000 | self.vlink.mav.srcSystem  # "QL", then the system id
         self.vlink.send(mavlink2.MAVLink_autopilot_version_message(
-            CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0, [0] * 18))  # fmt: skip
+            CAPABILITIES, sw, sw, 0, 0, custom, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18))  # fmt: skip
 
     def send_stream(self, mid: int) -> None:
         v, s, home = self.v, self.s, self.home
         ms_boot = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
         if mid == 0:
+            # As PX4's HEARTBEAT stream: every mode here is an auto mode (offboard included).
             base = (
                 mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                 | mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
+                | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+                | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
                 | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)
             )
             self.vlink.send(mavlink2.MAVLink_heartbeat_message(
-                mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, base, v.custom_mode,
+                mavlink2.MAV_TYPE_QUADROTOR, self.autopilot, base, v.custom_mode,
                 mavlink2.MAV_STATE_ACTIVE if v.armed else mavlink2.MAV_STATE_STANDBY,
                 3))  # fmt: skip
             return
@@ -688,6 +759,10 @@ class VehicleProcess:
         """Until stop(): serve both links. When the simulator goes, say so loudly, keep serving
         ground stations, and reconnect (reconnect() tries once) when it is back."""
         self.greet_simulator()
+        major, minor, patch, _ = PX4_VERSION
+        identity = f"PX4 {major}.{minor}.{patch} interface" if self.autopilot == \
+            mavlink2.MAV_AUTOPILOT_PX4 else "generic autopilot"  # fmt: skip
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"quadlink {VERSION}: {identity}, simulated")
         next_try = 0.0
         while not stop():
             wait = self.telemetry()

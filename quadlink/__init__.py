@@ -11,9 +11,6 @@ Layers, each importing only those below it (tests/test_architecture.py holds the
                                      tables, fault counting, the processes' shell helpers)
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from quadlink.common.version import VERSION as __version__
 
-try:
-    __version__ = version("quadlink")
-except PackageNotFoundError:  # imported from a source tree that was never installed
-    __version__ = "0+unknown"
+__all__ = ["__version__"]

@@ -1,4 +1,5 @@
-"""Shared fixtures: the paper's tables and small helpers that fly the plant in process."""
+"""Shared fixtures: the paper's tables, small helpers that fly the plant in process, and a
+vehicle (sitl + controller processes) with a pymavlink ground station."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import pytest
 from quadlink.config import Config
 from quadlink.controller.params import Table2
 from quadlink.sitl.params import Rotors, Table1
+from tests.vehicle_stack import vehicle_stack
 
 
 @pytest.fixture
@@ -34,3 +36,10 @@ def rotors() -> Rotors:
 @pytest.fixture
 def cfg() -> Config:
     return Config()
+
+
+@pytest.fixture
+def stack(tmp_path):
+    """sitl + `quadlink controller --vehicle` (fixed point, hybrid-bl) and a ground station."""
+    with vehicle_stack(tmp_path, "--scenario", "fixed-point", "--controller", "hybrid-bl") as gcs:
+        yield gcs

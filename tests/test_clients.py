@@ -21,10 +21,12 @@ from tests.vehicle_stack import free_udp_port, vehicle_stack
 CLIENTS = Path(__file__).parent / "clients"
 
 
-def test_mavsdk_flies_a_mission_it_uploaded_to_its_end_and_lands(tmp_path):
+def run_client(tmp_path: Path, script: str, *vehicle_args: str) -> dict[str, dict]:
+    """Run tests/clients/<script> (a client process printing a JSON line per step) against a
+    fresh vehicle; its steps by name, once it exited 0."""
     port = free_udp_port()
-    with vehicle_stack(tmp_path, gcs_port=port):
-        run = subprocess.run([sys.executable, str(CLIENTS / "mavsdk_mission.py"), str(port)],
+    with vehicle_stack(tmp_path, *vehicle_args, gcs_port=port):
+        run = subprocess.run([sys.executable, str(CLIENTS / script), str(port)],
                              capture_output=True, text=True, timeout=240)  # fmt: skip
     steps = {}
     for line in run.stdout.splitlines():
@@ -32,10 +34,28 @@ def test_mavsdk_flies_a_mission_it_uploaded_to_its_end_and_lands(tmp_path):
             d = json.loads(line)
             steps[d["step"]] = d
     assert run.returncode == 0, (steps, run.stderr[-2000:])
+    return steps
+
+
+def test_mavsdk_flies_a_mission_it_uploaded_to_its_end_and_lands(tmp_path):
+    steps = run_client(tmp_path, "mavsdk_mission.py")
     assert steps["telemetry"]["lat"] == pytest.approx(47.397742, abs=1e-6)
     assert steps["downloaded"]["same"] and steps["downloaded"]["items"] == 4
     assert [4, 4] in steps["finished"]["progress"]  # current == total: MAVSDK saw it finish
     assert abs(steps["landed"]["rel_alt"]) < 0.1
+
+
+def test_mavsdk_actions_arm_take_off_go_to_and_land_as_its_examples_do(tmp_path):
+    """Issue 11's first steps of every MAVSDK script: with the vehicle's PX4 identity, MAVSDK
+    takes off to MIS_TAKEOFF_ALT (set through its own API), flies to a point and heading, and
+    lands there."""
+    steps = run_client(tmp_path, "mavsdk_actions.py", "--controller", "hybrid-bl")
+    assert steps["takeoff altitude"]["value"] == pytest.approx(3.0)
+    assert steps["took off"]["rel_alt"] == pytest.approx(3.0, abs=0.15)
+    assert steps["took off"]["mode"] == "HOLD"
+    assert steps["went"]["rel_alt"] == pytest.approx(5.0, abs=0.3)
+    assert steps["went"]["heading"] == pytest.approx(90.0, abs=3.0)
+    assert abs(steps["landed"]["rel_alt"]) < 0.1 and steps["landed"]["off_m"] < 0.5
 
 
 class MavProxy:

@@ -14,17 +14,12 @@ from tests.sitl.px4_client import SitlProcess
 from tests.vehicle_stack import Gcs, start_vehicle, vehicle_stack
 
 
-@pytest.fixture
-def stack(tmp_path):
-    with vehicle_stack(tmp_path, "--scenario", "fixed-point", "--controller", "hybrid-bl") as gcs:
-        yield gcs
-
-
 def test_a_ground_station_arms_takes_off_lands_and_is_answered(stack):
     gcs = stack
     hb = gcs.next("HEARTBEAT")
     assert gcs.raw_first[0] == 0xFD  # MAVLink 2
-    assert (hb.type, hb.autopilot, hb.get_srcSystem(), hb.get_srcComponent()) == (2, 0, 1, 1)
+    # MAV_AUTOPILOT_PX4 by default ([vehicle] autopilot; issue 11)
+    assert (hb.type, hb.autopilot, hb.get_srcSystem(), hb.get_srcComponent()) == (2, 12, 1, 1)
     assert hb.base_mode & 128 == 0  # disarmed
     gcs.next("LOCAL_POSITION_NED")  # the vehicle knows where it is: it can arm
     assert gcs.command(400, 1.0).result == 0  # ARM

@@ -5,41 +5,19 @@ step passed, 1 with the failing step otherwise."""
 
 from __future__ import annotations
 
-import json
 import math
 import sys
-import time
 
-from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
 from mavsdk.plugins.telemetry import Telemetry
+from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
 
 R_EARTH = 6371000.0  # the flat-earth step only needs to be consistent to millimetres here
 
 
-def say(step: str, **data) -> None:
-    print(json.dumps({"step": step, **data}), flush=True)
-
-
-def wait(what: str, ok, timeout_s: float):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        v = ok()
-        if v:
-            return v
-        time.sleep(0.05)
-    say("timeout", waiting_for=what)
-    sys.exit(1)
-
-
 def main(port: int) -> None:
-    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
-    sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
-    system = sdk.first_autopilot(15.0)
-    if system is None:
-        say("timeout", waiting_for="autopilot")
-        sys.exit(1)
+    _sdk, system = autopilot(port)
     say("connected")
     tel, action, mission = Telemetry(system), Action(system), Mission(system)
     home = wait("position", lambda: (p := tel.position()) and math.isfinite(p.latitude_deg)

@@ -1,0 +1,66 @@
+"""A MAVSDK-Python 4 script as a new user writes it from MAVSDK's examples, run as its own
+process by tests/test_clients.py: connect on udpin://0.0.0.0:PORT, set and read the take-off
+altitude, arm, take off, go to a point with a heading, land. Prints one JSON line per step with
+what the vehicle did (MAVSDK's own telemetry); exits 0 when every step passed, 1 with the
+failing step otherwise."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.telemetry import FlightMode, Telemetry
+from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
+
+R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame (WGS-84 equatorial radius)
+
+
+def main(port: int) -> None:
+    _sdk, system = autopilot(port)
+    tel, action = Telemetry(system), Action(system)
+    # As MAVSDK's takeoff_and_land example: wait for a global position and home first.
+    wait("global position and home", lambda: (h := tel.health()) and h.is_global_position_ok
+         and h.is_home_position_ok, 15.0)  # fmt: skip
+    home = wait("position", lambda: (p := tel.position()) and math.isfinite(p.latitude_deg)
+                and p.latitude_deg != 0.0 and p, 15.0)  # fmt: skip
+    say("connected", flight_mode=tel.flight_mode().name)
+
+    action.set_takeoff_altitude(3.0)
+    say("takeoff altitude", value=action.get_takeoff_altitude())
+    action.arm()
+    wait("armed", tel.armed, 5.0)
+    action.takeoff()
+    wait("in air", tel.in_air, 10.0)
+    wait("at take-off altitude", lambda: tel.position().relative_altitude_m > 2.9, 30.0)
+    wait("hold after take-off", lambda: tel.flight_mode() == FlightMode.HOLD, 15.0)
+    say("took off", rel_alt=tel.position().relative_altitude_m, mode=tel.flight_mode().name)
+
+    north, east, up, yaw_deg = 6.0, 4.0, 5.0, 90.0  # 6 m north, 4 m east, 5 m up, facing east
+    lat = home.latitude_deg + math.degrees(north / R_EARTH)
+    lon = home.longitude_deg + math.degrees(east / (R_EARTH * math.cos(math.radians(
+        home.latitude_deg))))  # fmt: skip
+    action.goto_location(lat, lon, home.absolute_altitude_m + up, yaw_deg)
+
+    def there() -> bool:
+        p = tel.position()
+        dn = math.radians(p.latitude_deg - lat) * R_EARTH
+        de = math.radians(p.longitude_deg - lon) * R_EARTH * math.cos(math.radians(lat))
+        return math.hypot(dn, de) < 0.3 and abs(p.relative_altitude_m - up) < 0.3
+
+    wait("at the go-to point", there, 40.0)
+    wait("facing east", lambda: abs(tel.heading().heading_deg - yaw_deg) < 3.0, 20.0)
+    p = tel.position()
+    say("went", rel_alt=p.relative_altitude_m, heading=tel.heading().heading_deg,
+        mode=tel.flight_mode().name)  # fmt: skip
+
+    action.land()
+    wait("landed and disarmed", lambda: not tel.armed() and not tel.in_air(), 60.0)
+    p = tel.position()
+    dn = math.radians(p.latitude_deg - lat) * R_EARTH
+    de = math.radians(p.longitude_deg - lon) * R_EARTH * math.cos(math.radians(lat))
+    say("landed", rel_alt=p.relative_altitude_m, off_m=math.hypot(dn, de))
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]))

@@ -1,0 +1,38 @@
+"""What the MAVSDK client scripts share: connecting as a ground station, one JSON line per
+step, and waiting on a condition with a bound (a timeout prints the step it waited for and
+exits 1)."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+from mavsdk import ComponentType, Configuration, Mavsdk
+
+
+def say(step: str, **data) -> None:
+    print(json.dumps({"step": step, **data}), flush=True)
+
+
+def wait(what: str, ok, timeout_s: float):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        v = ok()
+        if v:
+            return v
+        time.sleep(0.05)
+    say("timeout", waiting_for=what)
+    sys.exit(1)
+
+
+def autopilot(port: int):
+    """(the Mavsdk instance, the first autopilot) on udpin://0.0.0.0:PORT, as MAVSDK's examples
+    connect; keep the instance alive while the system is used."""
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    sdk.add_any_connection(f"udpin://0.0.0.0:{port}")
+    system = sdk.first_autopilot(15.0)
+    if system is None:
+        say("timeout", waiting_for="autopilot")
+        sys.exit(1)
+    return sdk, system

@@ -1,0 +1,181 @@
+"""The vehicle as PX4 presents itself (issue 11): sitl and controller processes, a pymavlink
+ground station on 127.0.0.1 sending what QGroundControl's PX4 plugin sends (read from its
+source: SET_MODE messages, NAV_TAKEOFF before arming, DO_REPOSITION for pause and altitude),
+each checked by what the vehicle then did."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from quadlink.common.version import VERSION
+from tests.vehicle_stack import Gcs, vehicle_stack
+
+HOME_ALT_M = 488.0
+AUTO, LOITER, LAND, RTL = 4, 3, 6, 5
+
+
+def custom(main: int, sub: int = 0) -> int:
+    return main << 16 | sub << 24
+
+
+def set_mode(gcs: Gcs, main: int, sub: int = 0) -> None:
+    """QGroundControl's mode change: the SET_MODE message, no ACK; it checks the HEARTBEAT."""
+    gcs.send(mavlink2.MAVLink_set_mode_message(1, 1, custom(main, sub)))
+
+
+def rel_alt(gcs: Gcs, where=lambda m: True, timeout_s: float = 10.0) -> float:
+    return gcs.next("GLOBAL_POSITION_INT", timeout_s, where).relative_alt * 1e-3
+
+
+def test_the_vehicle_says_it_is_a_px4_of_a_stated_version_and_quadlink(stack):
+    gcs = stack
+    boot = gcs.next("STATUSTEXT", where=lambda m: m.text.startswith("quadlink"))
+    assert VERSION in boot.text and "PX4 1.15.0 interface" in boot.text
+    hb = gcs.next("HEARTBEAT")
+    assert (hb.type, hb.autopilot) == (mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4)
+    assert hb.base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert gcs.command(512, 148.0).result == 0  # REQUEST_MESSAGE AUTOPILOT_VERSION
+    v = gcs.next("AUTOPILOT_VERSION")
+    sw = v.flight_sw_version
+    assert (sw >> 24, sw >> 16 & 0xFF, sw >> 8 & 0xFF) >= (1, 4, 1)  # QGC warns below 1.4.1
+    assert sw & 0xFF == mavlink2.FIRMWARE_VERSION_TYPE_DEV  # not "older than latest stable"
+    vendor = ".".join(str(b) for b in reversed(v.flight_custom_version[:3]))
+    assert VERSION.startswith(vendor)  # quadlink's own version, where PX4 puts its vendor's
+    # What QGC asks of every vehicle and does without: refused at once, not left to time out.
+    for msg_id in (397, 435, 436):  # COMPONENT_METADATA, AVAILABLE_MODES, CURRENT_MODE
+        assert gcs.command(512, float(msg_id)).result == mavlink2.MAV_RESULT_UNSUPPORTED
+
+
+def test_qgc_takes_off_before_arming_changes_altitude_pauses_and_lands_by_set_mode(stack):
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    # QGC's take-off: NAV_TAKEOFF p1 -1, p7 AMSL = current + 3 m, then ARM on ACCEPTED.
+    ack = gcs.command(22, -1.0, 0.0, 0.0, math.nan, math.nan, math.nan, HOME_ALT_M + 3.0)
+    assert ack.result == 0
+    gcs.next("HEARTBEAT", 2.0, lambda m: m.custom_mode == custom(AUTO, 2))  # TAKEOFF, disarmed
+    assert gcs.command(400, 1.0).result == 0
+    assert rel_alt(gcs, lambda m: m.relative_alt > 2900, 30.0) < 3.2
+    gcs.next("HEARTBEAT", 15.0, lambda m: m.custom_mode == custom(AUTO, LOITER))  # then holds
+    # Change altitude: pause (DO_REPOSITION p1 -1, p2 CHANGE_MODE, the rest NaN), then the new
+    # altitude AMSL with NaN latitude and longitude.
+    nan = math.nan
+    assert gcs.command(192, -1.0, 1.0, 0.0, nan, nan, nan, nan).result == 0
+    assert gcs.command(192, -1.0, 1.0, 0.0, nan, nan, nan, HOME_ALT_M + 5.0).result == 0
+    assert rel_alt(gcs, lambda m: m.relative_alt > 4900, 30.0) < 5.2
+    pos = gcs.next("LOCAL_POSITION_NED")
+    assert math.hypot(pos.x, pos.y) < 0.3  # straight up: no latitude or longitude taken as 0
+    # Land by SET_MODE (QGC's Land button): the HEARTBEAT shows it within QGC's 1.3 s.
+    set_mode(gcs, AUTO, LAND)
+    gcs.next("HEARTBEAT", 1.3, lambda m: m.custom_mode == custom(AUTO, LAND))
+    gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed and disarmed
+    assert abs(rel_alt(gcs)) < 0.1
+
+
+def test_set_mode_hold_and_return_are_flown(stack):
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0  # every parameter NaN: MIS_TAKEOFF_ALT (2.5 m)
+    gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.3)
+    nan = math.nan  # go to 4 m north, 3 m east (QGC: COMMAND_LONG when asked so, degrees)
+    lat, lon = 47.397742 + math.degrees(4.0 / 6378137.0), 8.545594 + math.degrees(
+        3.0 / (6378137.0 * math.cos(math.radians(47.397742))))  # fmt: skip
+    assert gcs.command(192, -1.0, 1.0, 0.0, nan, lat, lon, HOME_ALT_M + 2.5).result == 0
+    gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: math.hypot(m.x - 4.0, m.y - 3.0) < 0.3)
+    set_mode(gcs, AUTO, RTL)
+    gcs.next("HEARTBEAT", 1.3, lambda m: m.custom_mode == custom(AUTO, RTL))
+    gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)
+    pos = gcs.next("LOCAL_POSITION_NED")
+    assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z) < 0.1  # home
+
+
+def test_an_unknown_parameter_gets_param_error_and_the_take_off_altitude_is_a_parameter(stack):
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    gcs.send(mavlink2.MAVLink_param_request_read_message(1, 1, b"NO_SUCH_PARAM", -1))
+    err = gcs.next("PARAM_ERROR", 2.0)
+    assert err.param_id == "NO_SUCH_PARAM" and err.error == mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST
+    assert (err.target_system, err.target_component) == (255, 190)
+    assert gcs.param_set("MIS_TAKEOFF_ALT", 4.0).param_value == 4.0
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    assert rel_alt(gcs, lambda m: m.relative_alt > 3900, 30.0) < 4.2
+
+
+def test_armed_on_the_ground_without_a_take_off_disarms(stack):
+    """COM_DISARM_PRFLT counts simulated seconds, as PX4's does in lockstep SITL (this stack
+    runs faster than real time, so the armed HEARTBEAT may never be seen: the ACK says it)."""
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    assert gcs.param_set("COM_DISARM_PRFLT", 3.0).param_value == 3.0
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    text = gcs.next("STATUSTEXT", 10.0, lambda m: "no take-off" in m.text)
+    assert "within 3 s" in text.text
+    gcs.next("HEARTBEAT", 2.0, lambda m: not m.base_mode & 128)
+
+
+def test_land_and_every_mode_change_during_offboard_are_flown(stack):
+    """The safety defect: NAV_LAND in OFFBOARD was ACKed while the setpoints, still streaming,
+    kept flying the vehicle. Each mode change out of OFFBOARD must be flown, while the ground
+    station goes on streaming setpoints 3 m higher (as MAVSDK's Offboard does at 20 Hz)."""
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+
+    def setpoint(up_m: float) -> None:
+        gcs.send(mavlink2.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 0xDF8, 0.0, 0.0, -up_m, 0, 0, 0, 0, 0, 0, 0.0, 0.0))  # fmt: skip
+
+    def streaming(what: str, ok, up_m: float, timeout_s: float = 40.0):
+        """The first `what` for which ok() holds, sending a setpoint up_m up every 50 ms."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            setpoint(up_m)
+            with contextlib.suppress(TimeoutError):
+                m = gcs.next(what, 0.05)
+                if ok(m):
+                    return m
+        raise TimeoutError(what)
+
+    hold_until = []
+    cases = [
+        ("hold", lambda: set_mode(gcs, AUTO, LOITER),
+         lambda m: hold_until and time.monotonic() > hold_until[0]),
+        ("land", lambda: gcs.command(21), lambda m: m.relative_alt < 100),
+        ("return", lambda: set_mode(gcs, AUTO, RTL), lambda m: m.relative_alt < 100),
+    ]  # fmt: skip
+    for name, command, done in cases:
+        if gcs.next("HEARTBEAT").base_mode & 128 == 0:  # on the ground: up again
+            assert gcs.command(400, 1.0).result == 0
+            assert gcs.command(22).result == 0
+            gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.3)
+        setpoint(3.0)
+        assert gcs.command(176, 1.0, 6.0, 0.0).result == 0  # OFFBOARD
+        streaming("HEARTBEAT", lambda m: m.custom_mode == custom(6), 3.0)
+        command()  # from now on the setpoints say 6 m up
+        streaming("HEARTBEAT", lambda m: m.custom_mode != custom(6), 6.0)
+        hold_until[:] = [time.monotonic() + 3.0]
+        highest = 0.0
+
+        def flown(m, done=done):
+            nonlocal highest
+            highest = max(highest, m.relative_alt * 1e-3)
+            return done(m)
+
+        streaming("GLOBAL_POSITION_INT", flown, 6.0)
+        assert highest < 3.6, (name, highest)  # never followed the setpoints up to 6 m
+        if name != "hold":
+            gcs.next("HEARTBEAT", 20.0, lambda m: not m.base_mode & 128)  # landed, disarmed
+
+
+def test_the_generic_identity_is_a_switch_away(tmp_path):
+    with vehicle_stack(tmp_path, config='[vehicle]\nautopilot = "generic"\n') as gcs:
+        boot = gcs.next("STATUSTEXT", where=lambda m: m.text.startswith("quadlink"))
+        assert "generic autopilot" in boot.text
+        hb = gcs.next("HEARTBEAT")
+        assert hb.autopilot == mavlink2.MAV_AUTOPILOT_GENERIC
