@@ -16,9 +16,7 @@ from typing import Any
 
 from quadlink.bridge.params import ZenohConfig
 from quadlink.bridge.zsession import key_prefix, open_session
-from quadlink.common.mavlink_codec import MODE_PAIRS
-
-MODES = {pair: name for name, pair in MODE_PAIRS.items()}
+from quadlink.common.mavlink_codec import MODE_NAMES as MODES
 
 
 def _f(v: Any, spec: str = "7.2f") -> str:

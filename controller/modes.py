@@ -13,22 +13,31 @@ paper's frame [m].
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from math import hypot, isfinite
+from math import atan2, cos, hypot, isfinite, pi, sin
 from typing import NamedTuple
 
 from quadlink.common.frames import Home
 from quadlink.common.mavlink_codec import (
     MAIN_AUTO,
     MAIN_OFFBOARD,
-    MODES,
+    MAIN_POSCTL,
+    MODE_NAMES,
     SUB_LAND,
     SUB_LOITER,
     SUB_MISSION,
+    SUB_ORBIT,
     SUB_RTL,
     SUB_TAKEOFF,
 )
 from quadlink.controller import mission as ms
-from quadlink.controller.references import Ref, Trajectory, fixed_point, stop, waypoints
+from quadlink.controller.references import (
+    Ref,
+    Trajectory,
+    fixed_point,
+    orbit,
+    stop,
+    waypoints,
+)
 
 Point = tuple[float, float, float, float]  # x, y, z [m], psi [rad]
 RTL_SPEED = 2.0  # m/s, peak speed of the way home
@@ -59,14 +68,14 @@ class Vehicle(NamedTuple):
         """PX4's custom_mode of the current mode."""
         if self.main_mode == MAIN_OFFBOARD:
             return MAIN_OFFBOARD << 16
-        return MAIN_AUTO << 16 | self.sub_mode << 24
+        return self.main_mode << 16 | self.sub_mode << 24
 
     @property
     def mode_name(self) -> str:
         """The mode's name, for STATUSTEXT."""
         if self.main_mode == MAIN_OFFBOARD:
             return "offboard"
-        return MODES.get(self.sub_mode, str(self.sub_mode))
+        return MODE_NAMES.get((self.main_mode, self.sub_mode), str(self.sub_mode))
 
 
 def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
@@ -216,6 +225,38 @@ def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
     p = sp.p if sp.p is not None else tuple(p[i] + vel[i] * dt for i in range(3))
     psi = (sp.psi,) if sp.psi is not None else psi
     return v._replace(offboard_ref=(p, vel, acc, psi))  # type: ignore[arg-type]
+
+
+ORBIT_ENTRY_SPEED = 2.0  # m/s, peak speed of the leg onto the circle
+ORBIT_ACC = 4.0  # m/s^2: the tangential speed is capped so that v^2 / r stays below this
+
+
+def orbit_circle(v: Vehicle, s: tuple[float, ...], t: float, centre: tuple[float, float],
+                 radius: float, speed: float, z: float, yaw: str
+                 ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Orbit `centre` (x, y) [m] at height z [m], radius [m], tangential speed [m/s] (> 0
+    counter-clockwise seen from above, < 0 clockwise; capped to sqrt(ORBIT_ACC radius)), as
+    PX4's orbit mode: from the braked reference, a leg to the nearest point of the circle, then
+    the circle from rest (references.orbit). yaw: "centre" (front to it), "tangent" (front
+    along the circle) or "hold" (keep the heading). Reported as POSCTL.ORBIT, as PX4 does."""
+    if not v.armed or v.landed:
+        return v, "orbit refused: not flying"
+    if not (isfinite(radius) and 1.0 <= radius <= 1000.0 and isfinite(speed) and speed != 0.0):
+        return v, f"orbit refused: radius {radius} m, speed {speed} m/s"
+    cap = (ORBIT_ACC * radius) ** 0.5
+    speed = max(-cap, min(cap, speed))
+    brake, here = _stop_here(reference(v, s, t))
+    dx, dy = here[0] - centre[0], here[1] - centre[1]
+    theta0 = atan2(dy, dx) if hypot(dx, dy) > 1e-3 else here[3]
+    side = 1.0 if speed > 0 else -1.0
+    psi_entry = {"centre": theta0 + pi, "tangent": theta0 + side * pi / 2}.get(yaw, here[3])
+    entry = (centre[0] + radius * cos(theta0), centre[1] + radius * sin(theta0), z, psi_entry)
+    leg = waypoints([here, entry], speed=ORBIT_ENTRY_SPEED)
+    psi0 = leg.r(leg.end).psi[0]  # the entry heading as the leg arrives at it (unwrapped)
+    circle = orbit(centre, radius, speed, z, theta0, psi0, turn_yaw=yaw != "hold")
+    traj = _then(_then(brake, leg), circle)
+    return v._replace(main_mode=MAIN_POSCTL, sub_mode=SUB_ORBIT, trajectory=traj, t_start=t,
+                      target=None, offboard_ref=None), None  # fmt: skip
 
 
 def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float

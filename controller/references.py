@@ -159,6 +159,67 @@ def waypoints(
     return Trajectory("waypoints", r, end=max(0.0, t0 - hold_s))
 
 
+ORBIT_RAMP_S = 3.0  # s: the angular speed ramps up this long (septic), so nothing steps
+
+
+def orbit(
+    centre: tuple[float, float],
+    radius: float,
+    speed: float,
+    z: float,
+    theta0: float,
+    psi0: float,
+    turn_yaw: bool,
+) -> Trajectory:
+    """A circle of `radius` [m] about `centre` (x, y) at height z [m], entered from rest at the
+    angle theta0 [rad]: theta(t) = theta0 + (speed / radius) T S(t / T), with S the integral of
+    the rest-to-rest septic over T = ORBIT_RAMP_S (then a constant rate), so position is
+    continuous through snap. speed [m/s] > 0 turns counter-clockwise seen from above (the
+    paper's frame, z up), < 0 clockwise. The heading starts at psi0 and, with turn_yaw, turns
+    with theta (front to the centre or along the circle, as psi0 was chosen), else stays.
+    """
+    cx, cy = centre
+    w = speed / radius  # rad/s, once ramped up
+    T = ORBIT_RAMP_S
+    # theta(t) on the ramp: w * T * S(u), S the integral of the septic s over [0, u].
+    S = [0.0, *[c / (k + 1) for k, c in enumerate(SEPTIC)]]  # integral's coefficients
+    S1 = sum(S)  # S(1): the angle the ramp covers, in units of w T
+
+    def angle(t: float) -> tuple[float, float, float, float, float]:
+        if t <= 0.0:
+            return (theta0, 0.0, 0.0, 0.0, 0.0)
+        if t >= T:
+            return (theta0 + w * T * S1 + w * (t - T), w, 0.0, 0.0, 0.0)
+        d = _poly_derivatives(S, t / T, 4)
+        th = tuple(theta0 * (i == 0) + w * T * d[i] / T**i for i in range(5))
+        return th  # type: ignore[return-value]
+
+    def r(t: float) -> Ref:
+        th, th1, th2, th3, th4 = angle(t)
+        c, s = cos(th), sin(th)
+        # d^k/dt^k of (cos th, sin th), by the chain rule to the fourth derivative.
+        dc = (
+            c,
+            -s * th1,
+            -c * th1**2 - s * th2,
+            s * th1**3 - 3 * c * th1 * th2 - s * th3,
+            c * th1**4 + 6 * s * th1**2 * th2 - 3 * c * th2**2 - 4 * c * th1 * th3 - s * th4,
+        )
+        ds = (
+            s,
+            c * th1,
+            -s * th1**2 + c * th2,
+            -c * th1**3 - 3 * s * th1 * th2 + c * th3,
+            s * th1**4 - 6 * c * th1**2 * th2 - 3 * s * th2**2 - 4 * s * th1 * th3 + c * th4,
+        )
+        x = tuple(cx * (i == 0) + radius * dc[i] for i in range(5))
+        y = tuple(cy * (i == 0) + radius * ds[i] for i in range(5))
+        psi = (psi0 + th - theta0, th1, th2) if turn_yaw else (psi0, 0.0, 0.0)
+        return Ref(x, y, hold(z), psi)  # type: ignore[arg-type]
+
+    return Trajectory("orbit", r)
+
+
 BRAKE_ACC = 5.0  # m/s^2: a stop from speed v lasts max(1 s, 1.5 v / BRAKE_ACC)
 
 

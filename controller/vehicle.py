@@ -18,7 +18,8 @@ loop pass: COMPONENT_ARM_DISARM (pre-arm: simulator link alive, state valid), NA
 (param7 AMSL; NaN: MIS_TAKEOFF_ALT above the vehicle; accepted disarmed, climbing once armed, as
 PX4), NAV_LAND, NAV_RETURN_TO_LAUNCH, DO_SET_MODE and the SET_MODE message (AUTO: TAKEOFF,
 LOITER, MISSION, RTL, LAND; OFFBOARD), MISSION_START (param1 the first item),
-DO_SET_MISSION_CURRENT, DO_REPOSITION (fly there and hold; all unset: pause), REQUEST_MESSAGE
+DO_SET_MISSION_CURRENT, DO_REPOSITION (fly there and hold; all unset: pause), DO_ORBIT
+(POSCTL.ORBIT as PX4 reports it), REQUEST_MESSAGE
 (AUTOPILOT_VERSION, HOME_POSITION), GET_HOME_POSITION, SET_MESSAGE_INTERVAL,
 GET_MESSAGE_INTERVAL; anything else MAV_RESULT_UNSUPPORTED. Unused parameters arrive as NaN and
 are never converted without a finiteness check. Missions: controller.mission_link (protocol) and
@@ -74,6 +75,7 @@ FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 # DEV type: QGroundControl warns about an OFFICIAL release older than the latest stable.
 PX4_VERSION = (1, 15, 0, mavlink2.FIRMWARE_VERSION_TYPE_DEV)
 INT32_MAX = 2**31 - 1
+ORBIT_RADIUS_M = 5.0  # DO_ORBIT with a NaN radius
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
 # Only what is served is claimed (no fence or rally lists: the geofence is parameters).
 CAPABILITIES = (
@@ -464,6 +466,8 @@ class VehicleProcess:
             return mavlink2.MAV_RESULT_ACCEPTED
         if c == mavlink2.MAV_CMD_DO_REPOSITION:
             return self.reposition(m)
+        if c == mavlink2.MAV_CMD_DO_ORBIT:
+            return self.orbit(m)
         if c == mavlink2.MAV_CMD_DO_SET_MODE:
             return self.set_mode(p1, p2, p3)
         if c == mavlink2.MAV_CMD_REQUEST_MESSAGE:
@@ -518,7 +522,7 @@ class VehicleProcess:
                 return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.offboard(self.v, self.s)
             return self._report(why, "mode: offboard")
-        if int(main) != modes.MAIN_AUTO or int(sub) not in modes.MODES:
+        if int(main) != modes.MAIN_AUTO or int(sub) not in codec.MODES:
             self.statustext(
                 mavlink2.MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered"
             )
@@ -574,6 +578,39 @@ class VehicleProcess:
         p = modes.clamp_to_fence((x, y, alt), fs.fence_radius_m, fs.fence_alt_m)
         self.v, why = modes.reposition(self.v, s, self.t, (*p, yaw), speed)
         return self._report(why, f"reposition: {p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f} m")
+
+    def orbit(self, m) -> int:
+        """DO_ORBIT as PX4 reads it: param1 radius [m] (> 0 clockwise seen from above, < 0
+        counter-clockwise; NaN: ORBIT_RADIUS_M), param2 tangential speed [m/s] (NaN: 1 m/s),
+        param3 ORBIT_YAW_BEHAVIOUR (0 or NaN front to the centre, 3 along the circle, else keep
+        the heading), the centre's latitude and longitude (unset: where the vehicle is) and
+        altitude AMSL whatever the frame (PX4 reads it so, and QGroundControl and MAVSDK send
+        it so; NaN: the current altitude), capped by the geofence's altitude."""
+        if self.s is None:
+            return mavlink2.MAV_RESULT_DENIED
+        s = self.s
+        radius = m.param1 if _finite(m.param1) and m.param1 != 0.0 else ORBIT_RADIUS_M
+        speed = abs(m.param2) if _finite(m.param2) and m.param2 != 0.0 else 1.0
+        yaw = {0: "centre", 3: "tangent"}.get(int(m.param3), "hold") if _finite(m.param3) \
+            else "centre"  # fmt: skip
+        if m.get_type() == "COMMAND_INT":  # 0 or INT32_MAX: not set
+            z = float(m.z)
+            latlon = None if {m.x, m.y} <= {0, INT32_MAX} else (m.x, m.y)
+        else:
+            z = m.param7
+            latlon = ((round(m.param5 * 1e7), round(m.param6 * 1e7)) if _finite(m.param5, m.param6)
+                      else None)  # fmt: skip
+        cx, cy = s[0], s[1]
+        if latlon is not None:
+            cx, cy, _ = ms.global_to_local(ms.FRAME_GLOBAL, *latlon, self.home.alt_m, self.home)
+        alt = z - self.home.alt_m if _finite(z) else s[2]
+        if self.failsafe.fence_alt_m > 0.0:
+            alt = min(alt, self.failsafe.fence_alt_m)
+        # Clockwise seen from above is a negative rate about the paper's z (up).
+        rate_sign = -1.0 if radius > 0 else 1.0
+        self.v, why = modes.orbit_circle(self.v, s, self.t, (cx, cy), abs(radius),
+                                         rate_sign * speed, alt, yaw)  # fmt: skip
+        return self._report(why, f"orbit: {abs(radius):.1f} m at {speed:.1f} m/s")
 
     # ------------------------------------------------------------ missions
     def scenario_of(self, code: int) -> tuple[Trajectory, float]:

@@ -45,17 +45,22 @@ def test_mavsdk_flies_a_mission_it_uploaded_to_its_end_and_lands(tmp_path):
     assert abs(steps["landed"]["rel_alt"]) < 0.1
 
 
-def test_mavsdk_actions_arm_take_off_go_to_and_land_as_its_examples_do(tmp_path):
+def test_mavsdk_actions_arm_take_off_go_to_orbit_and_land_as_its_examples_do(tmp_path):
     """Issue 11's first steps of every MAVSDK script: with the vehicle's PX4 identity, MAVSDK
-    takes off to MIS_TAKEOFF_ALT (set through its own API), flies to a point and heading, and
-    lands there."""
+    takes off to MIS_TAKEOFF_ALT (set through its own API), flies to a point and heading,
+    orbits a point facing it, and lands."""
     steps = run_client(tmp_path, "mavsdk_actions.py", "--controller", "hybrid-bl")
     assert steps["takeoff altitude"]["value"] == pytest.approx(3.0)
     assert steps["took off"]["rel_alt"] == pytest.approx(3.0, abs=0.15)
     assert steps["took off"]["mode"] == "HOLD"
     assert steps["went"]["rel_alt"] == pytest.approx(5.0, abs=0.3)
     assert steps["went"]["heading"] == pytest.approx(90.0, abs=3.0)
-    assert abs(steps["landed"]["rel_alt"]) < 0.1 and steps["landed"]["off_m"] < 0.5
+    orbit = steps["orbited"]  # clockwise (MAVSDK's positive radius), as PX4 flies it
+    assert orbit["turned_deg"] <= -360.0 and orbit["mode"] == "POSCTL"  # PX4's POSCTL.ORBIT
+    assert orbit["worst_radius_error_m"] < 0.3 and orbit["worst_heading_error_deg"] < 10.0
+    # Landed on the circle, where the orbit was left.
+    assert abs(steps["landed"]["rel_alt"]) < 0.1
+    assert abs(steps["landed"]["off_centre_m"] - 3.0) < 0.5
 
 
 class MavProxy:

@@ -179,3 +179,31 @@ def test_the_generic_identity_is_a_switch_away(tmp_path):
         assert "generic autopilot" in boot.text
         hb = gcs.next("HEARTBEAT")
         assert hb.autopilot == mavlink2.MAV_AUTOPILOT_GENERIC
+
+
+def test_qgc_orbit_is_flown_and_reported_as_px4_reports_it(stack):
+    """QGroundControl's orbit: DO_ORBIT as COMMAND_INT, frame GLOBAL, radius, NaN speed, yaw
+    UNCHANGED, the centre and its AMSL altitude; a hold ends it."""
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    start = gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.3)
+    yaw0 = gcs.next("ATTITUDE").yaw
+    lat, lon = 47.397742, 8.545594  # home: the centre, 4 m away once the vehicle is on it
+    gcs.send(mavlink2.MAVLink_command_int_message(
+        1, 1, mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_CMD_DO_ORBIT, 0, 0, 4.0, math.nan, 5.0,
+        math.nan, round(lat * 1e7), round(lon * 1e7), HOME_ALT_M + 3.0))  # fmt: skip
+    assert gcs.next("COMMAND_ACK", 2.0, lambda m: m.command == 34).result == 0
+    gcs.next("HEARTBEAT", 1.3, lambda m: m.custom_mode == custom(3, 1))  # POSCTL.ORBIT
+    on = gcs.next(
+        "LOCAL_POSITION_NED",
+        40.0,
+        lambda m: math.hypot(m.vx, m.vy) > 0.9 and abs(math.hypot(m.x, m.y) - 4) < 0.1,
+    )
+    assert abs(on.z + 3.0) < 0.1 and math.hypot(on.vx, on.vy) < 1.1  # 1 m/s: the default speed
+    assert abs(math.remainder(gcs.next("ATTITUDE").yaw - yaw0, 2 * math.pi)) < 0.05  # unchanged
+    assert (start.x, start.y) != (on.x, on.y)
+    set_mode(gcs, AUTO, LOITER)
+    gcs.next("HEARTBEAT", 1.3, lambda m: m.custom_mode == custom(AUTO, LOITER))
+    gcs.next("LOCAL_POSITION_NED", 20.0, lambda m: math.hypot(m.vx, m.vy) < 0.05)

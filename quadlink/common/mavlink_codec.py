@@ -66,6 +66,10 @@ MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB
 MODE_PAIRS = {name: (MAIN_AUTO, sub) for sub, name in MODES.items()} | {
     "offboard": (MAIN_OFFBOARD, 0)
 }
+# An orbit (DO_ORBIT) is reported as PX4 reports it: POSCTL.ORBIT (px4_custom_mode.h).
+MAIN_POSCTL, SUB_ORBIT = 3, 1
+# Every mode a HEARTBEAT can report, by its (main, sub) pair.
+MODE_NAMES = {pair: name for name, pair in MODE_PAIRS.items()} | {(MAIN_POSCTL, SUB_ORBIT): "orbit"}
 
 
 def clip_int16(v: int) -> tuple[int, bool]:

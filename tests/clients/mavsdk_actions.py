@@ -1,15 +1,16 @@
 """A MAVSDK-Python 4 script as a new user writes it from MAVSDK's examples, run as its own
 process by tests/test_clients.py: connect on udpin://0.0.0.0:PORT, set and read the take-off
-altitude, arm, take off, go to a point with a heading, land. Prints one JSON line per step with
-what the vehicle did (MAVSDK's own telemetry); exits 0 when every step passed, 1 with the
-failing step otherwise."""
+altitude, arm, take off, go to a point with a heading, orbit a point, land. Prints one JSON line
+per step with what the vehicle did (MAVSDK's own telemetry); exits 0 when every step passed, 1
+with the failing step otherwise."""
 
 from __future__ import annotations
 
 import math
 import sys
+import time
 
-from mavsdk.plugins.action import Action
+from mavsdk.plugins.action import Action, OrbitYawBehavior
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
 from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
 
@@ -54,12 +55,41 @@ def main(port: int) -> None:
     say("went", rel_alt=p.relative_altitude_m, heading=tel.heading().heading_deg,
         mode=tel.flight_mode().name)  # fmt: skip
 
+    # Orbit 3 m around a point 3 m east of where the vehicle is, at 2 m/s, facing the centre.
+    radius, centre_lat = 3.0, lat
+    centre_lon = lon + math.degrees(3.0 / (R_EARTH * math.cos(math.radians(lat))))
+    action.do_orbit(radius, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, centre_lat,
+                    centre_lon, home.absolute_altitude_m + up)  # fmt: skip
+
+    def polar() -> tuple[float, float, float]:
+        """(distance to the centre, bearing from it, heading error to the centre) [m, rad, deg]"""
+        p = tel.position()
+        dn = math.radians(p.latitude_deg - centre_lat) * R_EARTH
+        de = math.radians(p.longitude_deg - centre_lon) * R_EARTH * math.cos(math.radians(lat))
+        to_centre = math.degrees(math.atan2(-de, -dn)) % 360.0  # heading towards the centre
+        err = (tel.heading().heading_deg - to_centre + 180.0) % 360.0 - 180.0
+        return math.hypot(dn, de), math.atan2(dn, de), err
+
+    wait("on the circle", lambda: abs(polar()[0] - radius) < 0.3 and tel.flight_mode()
+         == FlightMode.POSCTL, 30.0)  # fmt: skip
+    turned, worst_r, worst_yaw = 0.0, 0.0, 0.0
+    last = polar()[1]
+    deadline = time.monotonic() + 60.0
+    while abs(turned) < 2.0 * math.pi and time.monotonic() < deadline:  # one whole turn
+        time.sleep(0.05)
+        d, bearing, err = polar()
+        turned += math.remainder(bearing - last, 2.0 * math.pi)
+        last = bearing
+        if abs(turned) > 0.5:  # past the ramp-up
+            worst_r, worst_yaw = max(worst_r, abs(d - radius)), max(worst_yaw, abs(err))
+    say("orbited", turned_deg=math.degrees(turned), worst_radius_error_m=worst_r,
+        worst_heading_error_deg=worst_yaw, mode=tel.flight_mode().name)  # fmt: skip
+
     action.land()
     wait("landed and disarmed", lambda: not tel.armed() and not tel.in_air(), 60.0)
     p = tel.position()
-    dn = math.radians(p.latitude_deg - lat) * R_EARTH
-    de = math.radians(p.longitude_deg - lon) * R_EARTH * math.cos(math.radians(lat))
-    say("landed", rel_alt=p.relative_altitude_m, off_m=math.hypot(dn, de))
+    d, _, _ = polar()
+    say("landed", rel_alt=p.relative_altitude_m, off_centre_m=d)
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@ attitude feedforward's derivatives are those of the attitude it gives."""
 
 from __future__ import annotations
 
+import math
 from math import hypot
 
 import numpy as np
@@ -10,7 +11,16 @@ import pytest
 
 from quadlink.controller.laws import attitude_feedforward, hybrid_init
 from quadlink.controller.params import Table2
-from quadlink.controller.references import Ref, fixed_point, septic, spiral, takeoff, waypoints
+from quadlink.controller.references import (
+    ORBIT_RAMP_S,
+    Ref,
+    fixed_point,
+    orbit,
+    septic,
+    spiral,
+    takeoff,
+    waypoints,
+)
 from quadlink.sitl.dynamics import State
 from quadlink.sitl.params import Table1
 
@@ -137,3 +147,39 @@ def test_a_stop_out_of_the_spiral_is_flown_at_every_phase(controller):
         assert np.degrees(tilt.max()) < 75.0, t_stop
         e = [run[a][-1] - run[f"{a}_d"][-1] for a in ("x", "y", "z")]
         assert np.hypot(*e[:2]) < 0.1 and abs(e[2]) < 0.05, (t_stop, e)
+
+
+@pytest.mark.parametrize("speed", [2.0, -3.0])
+def test_an_orbit_is_a_circle_entered_from_rest_without_a_step(speed):
+    """The orbit's reference: at rest where it starts, on the circle throughout, at `speed`
+    once the ramp is over, turning the way its sign says, continuous through snap at the end of
+    the ramp; the yaw faces the centre and turns with the angle."""
+    centre, radius, z, theta0 = (2.0, -1.0), 4.0, 6.0, 0.7
+    traj = orbit(centre, radius, speed, z, theta0, theta0 + math.pi, turn_yaw=True)
+    r0 = traj.r(0.0)
+    assert all(abs(a[i]) < 1e-12 for a in (r0.x, r0.y) for i in (1, 2, 3))
+    for t in np.linspace(0.0, 20.0, 401):
+        r = traj.r(float(t))
+        assert math.hypot(r.x[0] - centre[0], r.y[0] - centre[1]) == pytest.approx(radius)
+        assert r.z == (z, 0.0, 0.0, 0.0, 0.0)
+        # front to the centre: the heading is the direction from the vehicle to the centre
+        to_centre = math.atan2(centre[1] - r.y[0], centre[0] - r.x[0])
+        assert math.remainder(r.psi[0] - to_centre, 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    late = traj.r(10.0)
+    assert math.hypot(late.x[1], late.y[1]) == pytest.approx(abs(speed))
+    cross = (late.x[0] - centre[0]) * late.y[1] - (late.y[0] - centre[1]) * late.x[1]
+    assert math.copysign(1.0, cross) == math.copysign(1.0, speed)  # > 0: counter-clockwise
+    eps = 1e-7
+    before, after = traj.r(ORBIT_RAMP_S - eps), traj.r(ORBIT_RAMP_S + eps)
+    for k in range(2):
+        axis_b, axis_a = before[k], after[k]
+        for i in range(5):
+            assert axis_a[i] == pytest.approx(axis_b[i], abs=1e-4 * (1 + abs(speed) ** i)), (k, i)
+    # numerical derivatives agree with the analytic ones (chain rule to the fourth)
+    for t in (0.5, 1.7, 2.9, 5.0):
+        for k in range(2):
+            h = 1e-4
+            lo, hi = traj.r(t - h)[k], traj.r(t + h)[k]
+            for i in range(4):
+                assert (hi[i] - lo[i]) / (2 * h) == pytest.approx(traj.r(t)[k][i + 1], rel=1e-4,
+                                                                  abs=1e-4)  # fmt: skip
