@@ -92,12 +92,18 @@ STREAMS = {  # message id: (name, default interval [s])
         ("ATTITUDE_QUATERNION", 0.05), ("VFR_HUD", 0.25), ("POSITION_TARGET_LOCAL_NED", 0.1),
         ("LOCAL_POSITION_NED", 0.1), ("GLOBAL_POSITION_INT", 0.1), ("EXTENDED_SYS_STATE", 1.0),
         ("HOME_POSITION", 2.0), ("MISSION_CURRENT", 1.0), ("DEBUG_FLOAT_ARRAY", 0.1),
+        ("GPS_RAW_INT", 1.0), ("HIGHRES_IMU", -1.0), ("SCALED_IMU", -1.0),  # -1: on request
     )
 }  # fmt: skip
 
 
 def _finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
+
+
+def _fields(m) -> dict:
+    """A pymavlink message's fields by name."""
+    return {k: getattr(m, k) for k in m.fieldnames}
 
 
 def _version_numbers(text: str) -> tuple[int, int, int]:
@@ -163,6 +169,10 @@ class VehicleProcess:
         self.t = 0.0  # sim time of the latest state [s]
         self.c = None  # control state
         self.sensor_t: int | None = None
+        # The simulator's last HIL_SENSOR and HIL_GPS: HIGHRES_IMU, SCALED_IMU and GPS_RAW_INT
+        # relay them (what PX4's sensors would report), read only when those are sent.
+        self.imu = None
+        self.gps = None
         self.last_sensor_wall = -math.inf
         self.intervals = {mid: iv for mid, (_, iv) in STREAMS.items()}
         self.next_due = {mid: 0.0 for mid in STREAMS}
@@ -190,7 +200,10 @@ class VehicleProcess:
         on a busy machine) gets several steps in one read, and each is controlled in turn."""
         for m in msgs:
             self.source.on_message(m)
+            if m.get_type() == "HIL_GPS":
+                self.gps = m
             if m.get_type() == "HIL_SENSOR":
+                self.imu = m
                 if self.sensor_t is not None:  # no state came for the previous one:
                     self.answer(self.sensor_t, self.last_u, self.v.armed)  # hold the command
                 self.sensor_t = m.time_usec
@@ -713,8 +726,28 @@ class VehicleProcess:
             return
         if mid == 1:
             sensors = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
+            prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK  # MAVSDK's is_armable reads it
+            sim_alive = time.monotonic() - self.last_sensor_wall < SIM_ALIVE_S
+            armable = modes.arm(modes.Vehicle(), sim_alive, s)[1] is None
             self.vlink.send(mavlink2.MAVLink_sys_status_message(
-                sensors, sensors, sensors, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # fmt: skip
+                sensors | prearm, sensors | prearm, sensors | (prearm if armable else 0),
+                0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # fmt: skip
+            return
+        if mid == mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT:
+            if self.gps is not None:
+                self.vlink.send(mavlink2.MAVLink_gps_raw_int_message(
+                    **codec.gps_raw_int(_fields(self.gps))))  # fmt: skip
+            return
+        if mid == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
+            if self.imu is not None:
+                self.vlink.send(
+                    mavlink2.MAVLink_highres_imu_message(**codec.highres_imu(_fields(self.imu)))
+                )
+            return
+        if mid == mavlink2.MAVLINK_MSG_ID_SCALED_IMU:
+            if self.imu is not None:
+                self.vlink.send(mavlink2.MAVLink_scaled_imu_message(
+                    **codec.scaled_imu(ms_boot, _fields(self.imu))))  # fmt: skip
             return
         if mid == mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT:
             n = len(self.mission.items)

@@ -50,6 +50,9 @@ def test_mavsdk_actions_arm_take_off_go_to_orbit_and_land_as_its_examples_do(tmp
     takes off to MIS_TAKEOFF_ALT (set through its own API), flies to a point and heading,
     orbits a point facing it, and lands."""
     steps = run_client(tmp_path, "mavsdk_actions.py", "--controller", "hybrid-bl")
+    tel = steps["telemetry"]  # GPS_RAW_INT, SYS_STATUS's PREARM_CHECK, HIGHRES_IMU on request
+    assert tel["satellites"] == 10 and tel["fix"] == "FIX_3D"
+    assert tel["accel_down"] == pytest.approx(-9.8, abs=0.1)  # specific force at rest, FRD
     assert steps["takeoff altitude"]["value"] == pytest.approx(3.0)
     assert steps["took off"]["rel_alt"] == pytest.approx(3.0, abs=0.15)
     assert steps["took off"]["mode"] == "HOLD"

@@ -11,6 +11,7 @@ Units on the wire: degE7 (lat, lon), mm (alt), cm/s (HIL velocities), hPa (press
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from math import atan2, degrees, hypot, isfinite
 from typing import Any, NamedTuple
 
@@ -27,6 +28,7 @@ from quadlink.common.frames import (
 )
 
 INT16_MAX = 32767
+G0 = 9.80665  # m/s^2 per g: SCALED_IMU's mG (standard gravity, as MAVLink means it)
 UINT16_MAX = 65535
 
 # HIL_SENSOR.fields_updated groups (common.xml HIL_SENSOR_UPDATED_FLAGS). PX4 takes a group only
@@ -153,6 +155,48 @@ def hil_state_quaternion(t_us: int, w: WireState, home: Home) -> tuple[dict[str,
 MAV_FRAME_LOCAL_NED = 1
 MAV_FRAME_BODY_FRD = 12
 MAV_ESTIMATOR_TYPE_NAIVE = 1
+
+
+def gps_raw_int(hil_gps: Mapping[str, Any]) -> dict[str, Any]:
+    """GPS_RAW_INT (#24) of the simulated receiver, from the HIL_GPS the simulator sent: its fix,
+    position, velocity and satellites; accuracy in mm (h_acc, v_acc) from HIL_GPS's eph/epv
+    (cm of accuracy, as PX4 reads them); the DOPs are unknown (UINT16_MAX), as is the yaw (0)."""
+    g = hil_gps
+    return dict(
+        time_usec=g["time_usec"], fix_type=g["fix_type"], lat=g["lat"], lon=g["lon"],
+        alt=g["alt"], eph=UINT16_MAX, epv=UINT16_MAX, vel=g["vel"], cog=g["cog"],
+        satellites_visible=g["satellites_visible"], alt_ellipsoid=0, h_acc=g["eph"] * 10,
+        v_acc=g["epv"] * 10, vel_acc=0, hdg_acc=0, yaw=0,
+    )  # fmt: skip
+
+
+def highres_imu(hil_sensor: Mapping[str, Any]) -> dict[str, Any]:
+    """HIGHRES_IMU (#105): HIL_SENSOR's readings as they are (the same units: m/s^2, rad/s,
+    gauss, hPa, m, degC), its fields_updated in HIGHRES_IMU's 16 bits."""
+    h = hil_sensor
+    return dict(
+        time_usec=h["time_usec"], xacc=h["xacc"], yacc=h["yacc"], zacc=h["zacc"],
+        xgyro=h["xgyro"], ygyro=h["ygyro"], zgyro=h["zgyro"], xmag=h["xmag"], ymag=h["ymag"],
+        zmag=h["zmag"], abs_pressure=h["abs_pressure"], diff_pressure=h["diff_pressure"],
+        pressure_alt=h["pressure_alt"], temperature=h["temperature"],
+        fields_updated=h["fields_updated"] & 0xFFFF, id=0,
+    )  # fmt: skip
+
+
+def scaled_imu(time_boot_ms: int, hil_sensor: Mapping[str, Any]) -> dict[str, Any]:
+    """SCALED_IMU (#26): HIL_SENSOR's accelerations in mG, rates in mrad/s, field in mgauss,
+    temperature in cdegC (int16, clipped)."""
+    h = hil_sensor
+
+    def i16(v: float) -> int:
+        return clip_int16(round(v))[0]
+
+    return dict(
+        time_boot_ms=time_boot_ms,
+        **{k: i16(h[k] / G0 * 1000.0) for k in ("xacc", "yacc", "zacc")},
+        **{k: i16(h[k] * 1000.0) for k in ("xgyro", "ygyro", "zgyro", "xmag", "ymag", "zmag")},
+        temperature=i16(h["temperature"] * 100.0),
+    )
 
 
 def odometry(t_us: int, w: WireState) -> dict[str, Any]:

@@ -87,6 +87,26 @@ def test_hil_gps_units_and_course():
     assert still["cog"] == 65535  # unknown when not moving
 
 
+def test_the_receivers_relayed_as_px4_reports_them():
+    """GPS_RAW_INT from HIL_GPS (accuracy in mm, DOPs unknown), HIGHRES_IMU as HIL_SENSOR,
+    SCALED_IMU in mG, mrad/s, mgauss: at rest the accelerometer reads -1 g on z (FRD)."""
+    w = to_wire(State(x_dot=3.0, y_dot=4.0), (0.0, 0.0, 0.0), 9.80665)
+    g, _ = codec.hil_gps(123, w, HOME)
+    raw = round_trip("gps_raw_int", codec.gps_raw_int(g))
+    assert (raw.lat, raw.lon, raw.alt, raw.vel, raw.cog) == (g["lat"], g["lon"], g["alt"],
+                                                             g["vel"], g["cog"])  # fmt: skip
+    assert (raw.fix_type, raw.satellites_visible, raw.h_acc, raw.v_acc) == (3, 10, 300, 400)
+    assert (raw.eph, raw.epv) == (65535, 65535)
+    r = Readings(w.specific_force_frd, (0.01, -0.02, 0.03), (0.2, 0.0, 0.4), 955.0, 488.0, 11.8)
+    s = codec.hil_sensor(4000, r)
+    hi = round_trip("highres_imu", codec.highres_imu(s))
+    assert hi.zacc == pytest.approx(s["zacc"]) and hi.fields_updated == 0x1BFF
+    sc = round_trip("scaled_imu", codec.scaled_imu(7, s))
+    assert (sc.xacc, sc.yacc, sc.zacc) == (0, 0, -1000)
+    assert (sc.xgyro, sc.ygyro, sc.zgyro, sc.xmag, sc.zmag) == (10, -20, 30, 200, 400)
+    assert sc.temperature == 1180
+
+
 @pytest.mark.parametrize(
     ("controls", "u", "clamped", "nonfinite"),
     [

@@ -11,7 +11,7 @@ import sys
 import time
 
 from mavsdk.plugins.action import Action, OrbitYawBehavior
-from mavsdk.plugins.telemetry import FlightMode, Telemetry
+from mavsdk.plugins.telemetry import FixType, FlightMode, Telemetry
 from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame (WGS-84 equatorial radius)
@@ -26,6 +26,15 @@ def main(port: int) -> None:
     home = wait("position", lambda: (p := tel.position()) and math.isfinite(p.latitude_deg)
                 and p.latitude_deg != 0.0 and p, 15.0)  # fmt: skip
     say("connected", flight_mode=tel.flight_mode().name)
+
+    # Telemetry a new user's script prints first: the GPS, whether it may arm, the IMU.
+    gps = wait("a 3D fix", lambda: (g := tel.gps_info()) and g.fix_type == FixType.FIX_3D and g,
+               10.0)  # fmt: skip
+    wait("armable", lambda: tel.health().is_armable, 10.0)
+    tel.set_rate_imu(50.0)
+    imu = wait("IMU", lambda: (i := tel.imu()) and i.timestamp_us > 0 and i, 10.0)
+    say("telemetry", satellites=gps.num_satellites, fix=gps.fix_type.name,
+        accel_down=imu.acceleration_frd.down_m_s2)  # fmt: skip
 
     action.set_takeoff_altitude(3.0)
     say("takeoff altitude", value=action.get_takeoff_altitude())
