@@ -59,7 +59,9 @@ class Vehicle(NamedTuple):
     target: tuple[float, float, float, float] | None = None  # where the mode ends (x, y, z, psi)
     landed: bool = True
     main_mode: int = MAIN_AUTO  # MAIN_OFFBOARD: tracking the ground station's setpoints
-    offboard_ref: tuple[tuple[float, ...], ...] | None = None  # (p, v, a, psi) in paper frame
+    # OFFBOARD's shaped reference, in the paper's frame: position, velocity, acceleration,
+    # (psi, its rate and acceleration), jerk, and the slewed velocity the filter follows.
+    offboard_ref: tuple[tuple[float, ...], ...] | None = None
     run: ms.Run | None = None  # the mission's progress (kept while paused)
     ground_since: float | None = None  # armed and landed since then [s]: the preflight disarm
 
@@ -81,9 +83,9 @@ class Vehicle(NamedTuple):
 def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
     """What the laws track now: the mode's trajectory, or holding where the vehicle is."""
     if v.main_mode == MAIN_OFFBOARD and v.offboard_ref is not None:
-        p, vel, acc, psi = v.offboard_ref
-        return Ref(*((p[i], vel[i], acc[i], 0.0, 0.0) for i in range(3)),
-                   (psi[0], 0.0, 0.0))  # type: ignore[call-arg]  # fmt: skip
+        p, vel, acc, psi, jerk, _ = v.offboard_ref
+        return Ref(*((p[i], vel[i], acc[i], jerk[i], 0.0) for i in range(3)),
+                   tuple(psi))  # type: ignore[call-arg]  # fmt: skip
     if v.sub_mode == SUB_MISSION and v.run is not None:
         return ms.reference(v.run, t)
     if v.trajectory is None:
@@ -165,19 +167,24 @@ def _then(brake: Trajectory | None, then: Trajectory) -> Trajectory:
 
 
 class Setpoint(NamedTuple):
-    """SET_POSITION_TARGET_LOCAL_NED, in the paper's frame; None where the type mask ignores."""
+    """An offboard setpoint in the paper's frame; None where the type mask ignores a part."""
 
     p: tuple[float, float, float] | None
     v: tuple[float, float, float] | None
     a: tuple[float, float, float] | None
     psi: float | None
+    psi_rate: float | None = None
 
 
-def offboard(v: Vehicle, s: tuple[float, ...]) -> tuple[Vehicle, str | None]:
-    """Enter OFFBOARD, starting from where the vehicle is (the setpoints move it from there)."""
+def offboard(v: Vehicle, s: tuple[float, ...], t: float | None = None
+             ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Enter OFFBOARD from what the laws track at t (where the vehicle is when t is None):
+    the setpoints, shaped by follow(), move the reference on from there without a step."""
     if not v.armed:
         return v, "offboard refused: disarmed"
-    ref = ((s[0], s[1], s[2]), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (s[5],))
+    r = fixed_point(s[0], s[1], s[2], s[5]).r(0.0) if t is None else reference(v, s, t)
+    ref = (*(tuple(a[k] for a in r[:3]) for k in range(3)), tuple(r.psi),
+           tuple(a[3] for a in r[:3]), tuple(a[1] for a in r[:3]))  # fmt: skip
     # sub_mode LOITER: nothing of the mode left behind acts by itself (a landing's disarm).
     return v._replace(main_mode=MAIN_OFFBOARD, sub_mode=SUB_LOITER, trajectory=None,
                       offboard_ref=ref, target=None), None  # fmt: skip
@@ -213,18 +220,65 @@ def reposition(v: Vehicle, s: tuple[float, ...], t: float,
     return _auto(v, SUB_LOITER, trajectory=traj, t_start=t, target=target), None
 
 
+# Setpoint shaping, before the laws see a setpoint (PX4 shapes its offboard setpoints too; its
+# defaults where it has one). The velocity asked (the one given, or K_P times the distance to a
+# position given, plus the velocity given) is capped at MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP and
+# _DN, slewed at ACC_MAX (MPC_ACC_HOR) and passed through a critically damped third-order
+# filter, a triple pole at -W_V (d3v + 3 W d2v + 3 W^2 dv + W^3 v = W^3 v_slewed), so the
+# reference's velocity never overshoots and its acceleration and jerk are continuous (the
+# laws' feedforward uses both, paper-notes 7). The heading is approached at K_YAW, at most
+# YAW_RATE_MAX (MPC_YAWRAUTO_MAX), through a critically damped lag.
+# K_P is half PX4's MPC_XY_P (0.95): with the laws' own lag on top of the filter's, 1.0 let a
+# 37 m move overshoot by 0.86 m in process, 0.5 by 0.11 m (tests/controller/test_modes.py).
+K_P, W_V, ACC_MAX = 0.5, 4.0, 3.0  # 1/s, rad/s, m/s^2
+VEL_MAX_XY, VEL_MAX_UP, VEL_MAX_DN = 12.0, 3.0, 1.5  # m/s
+K_YAW, YAW_RATE_MAX = 3.0, 0.785398  # 1/s, rad/s (45 deg/s)
+TAU_YAW = 1.0 / (4.0 * K_YAW)  # s
+
+
+def _clip(x: float, lim: float) -> float:
+    return max(-lim, min(lim, x))
+
+
 def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
-    """One control period of OFFBOARD: the reference takes the setpoint's given parts; a
-    position not given advances with the given velocity (so velocity control does not fight a
-    fixed point)."""
+    """One control period dt [s] of OFFBOARD: the reference (position, velocity, acceleration,
+    jerk; heading and its rates) moves towards the setpoint, shaped as above. A position given
+    is approached (the velocity given as feedforward); without one, the velocity given (else
+    zero) is tracked and the position follows from it. The yaw given is approached the short
+    way round; else the yaw rate given (else zero) is tracked."""
     if v.offboard_ref is None:
         return v
-    p, vel, acc, psi = v.offboard_ref
-    vel = sp.v if sp.v is not None else (0.0, 0.0, 0.0)
-    acc = sp.a if sp.a is not None else (0.0, 0.0, 0.0)
-    p = sp.p if sp.p is not None else tuple(p[i] + vel[i] * dt for i in range(3))
-    psi = (sp.psi,) if sp.psi is not None else psi
-    return v._replace(offboard_ref=(p, vel, acc, psi))  # type: ignore[arg-type]
+    p, vel, acc, (psi, r, r_dot), jerk, slewed = v.offboard_ref
+    ff = sp.v if sp.v is not None else (0.0, 0.0, 0.0)
+    v_cmd = list(ff)
+    if sp.p is not None:  # towards it, no faster than a stop at half ACC_MAX allows (no overshoot)
+        e = [sp.p[i] - p[i] for i in range(3)]
+        d = hypot(*e)
+        speed = min(K_P * d, (ACC_MAX * d) ** 0.5)
+        v_cmd = [ff[i] + (e[i] / d * speed if d > 0.0 else 0.0) for i in range(3)]
+    xy = hypot(v_cmd[0], v_cmd[1])
+    if xy > VEL_MAX_XY:
+        v_cmd[0], v_cmd[1] = v_cmd[0] * VEL_MAX_XY / xy, v_cmd[1] * VEL_MAX_XY / xy
+    v_cmd[2] = max(-VEL_MAX_DN, min(VEL_MAX_UP, v_cmd[2]))
+    w = W_V
+    out: tuple[list[float], ...] = ([], [], [], [], [])
+    for i in range(3):
+        u = slewed[i] + _clip(v_cmd[i] - slewed[i], ACC_MAX * dt)
+        snap = w**3 * (u - vel[i]) - 3 * w**2 * acc[i] - 3 * w * jerk[i]
+        j_i = jerk[i] + snap * dt
+        a_i = acc[i] + j_i * dt
+        v_i = vel[i] + a_i * dt
+        for k, x in enumerate((p[i] + v_i * dt, v_i, a_i, j_i, u)):
+            out[k].append(x)
+    if sp.psi is not None:
+        r_cmd = _clip(K_YAW * atan2(sin(sp.psi - psi), cos(sp.psi - psi)), YAW_RATE_MAX)
+    else:
+        r_cmd = _clip(sp.psi_rate or 0.0, YAW_RATE_MAX)
+    r_dot = (r_cmd - r) / TAU_YAW
+    r += r_dot * dt
+    psi += r * dt
+    p2, v2, a2, j2, u2 = (tuple(x) for x in out)
+    return v._replace(offboard_ref=(p2, v2, a2, (psi, r, r_dot), j2, u2))
 
 
 ORBIT_ENTRY_SPEED = 2.0  # m/s, peak speed of the leg onto the circle

@@ -75,6 +75,11 @@ FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 # DEV type: QGroundControl warns about an OFFICIAL release older than the latest stable.
 PX4_VERSION = (1, 15, 0, mavlink2.FIRMWARE_VERSION_TYPE_DEV)
 INT32_MAX = 2**31 - 1
+OFFSET_FRAMES = (mavlink2.MAV_FRAME_LOCAL_OFFSET_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED,
+                 mavlink2.MAV_FRAME_BODY_FRD)  # fmt: skip
+BODY_FRAMES = (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED,
+               mavlink2.MAV_FRAME_BODY_FRD)  # fmt: skip
+OFFBOARD_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, *OFFSET_FRAMES, mavlink2.MAV_FRAME_BODY_NED)
 ORBIT_RADIUS_M = 5.0  # DO_ORBIT with a NaN radius
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
 # Only what is served is claimed (no fence or rally lists: the geofence is parameters).
@@ -242,12 +247,12 @@ class VehicleProcess:
             else:
                 self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6)
                 if self.v.offboard_ref is not None:  # setpoints are clamped into the fence
-                    p, vel, acc, psi = self.v.offboard_ref
+                    p, vel, acc, psi, jerk, slewed = self.v.offboard_ref
                     fs = self.failsafe
                     clamped = modes.clamp_to_fence(p, fs.fence_radius_m, fs.fence_alt_m)
                     if clamped != tuple(p):
                         vel = acc = (0.0, 0.0, 0.0)
-                    self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi))
+                    self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi, jerk, slewed))
         ref = self.ref = modes.reference(self.v, s, self.t)
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
@@ -403,23 +408,45 @@ class VehicleProcess:
         self.send_param(name, self.param_values())
 
     def on_setpoint(self, m) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED in LOCAL_NED, its type mask honoured; held for
-        SETPOINT_TIMEOUT_S of wall time."""
-        if m.coordinate_frame != mavlink2.MAV_FRAME_LOCAL_NED:
-            self.statustext(
-                mavlink2.MAV_SEVERITY_WARNING, f"setpoint frame {m.coordinate_frame} refused"
-            )
+        """SET_POSITION_TARGET_LOCAL_NED, its type mask honoured, in the frames common.xml
+        defines: LOCAL_NED; LOCAL_OFFSET_NED (position from where the vehicle is); BODY_NED
+        (position as LOCAL_NED, velocity and acceleration in the body's heading frame: forward,
+        right, down, as PX4 rotates them, by yaw only); BODY_OFFSET_NED and BODY_FRD (all of
+        it from the vehicle, in its heading frame). The yaw is NED [rad]; the yaw rate [rad/s]
+        counts when the yaw is ignored. Held for SETPOINT_TIMEOUT_S of wall time."""
+        frame = m.coordinate_frame
+        if frame not in OFFBOARD_FRAMES:
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"setpoint frame {frame} refused")
             return
-        mask = m.type_mask
+        if self.s is None:  # no state yet to take offsets or a heading from
+            return
+        mask, s = m.type_mask, self.s
+        yaw_ned = math.pi / 2 - s[5]  # the vehicle's heading, NED [rad]
+        here_ned = enu_to_ned((s[0], s[1], s[2]))
 
-        def part(bits: int, xyz: tuple[float, float, float]) -> tuple[float, float, float] | None:
+        def body_to_ned(xyz: tuple[float, float, float]) -> tuple[float, float, float]:
+            c, n = math.cos(yaw_ned), math.sin(yaw_ned)
+            return (c * xyz[0] - n * xyz[1], n * xyz[0] + c * xyz[1], xyz[2])
+
+        def part(bits: int, xyz: tuple[float, float, float], is_position: bool):
             if mask & bits == bits or not _finite(*xyz):
                 return None
+            absolute = is_position and frame == mavlink2.MAV_FRAME_BODY_NED
+            if frame in BODY_FRAMES and not absolute:
+                xyz = body_to_ned(xyz)
+            if is_position and frame in OFFSET_FRAMES:
+                xyz = (here_ned[0] + xyz[0], here_ned[1] + xyz[1], here_ned[2] + xyz[2])
             return ned_to_enu(xyz)  # the paper's frame
 
         yaw = None if mask & 1024 or not _finite(m.yaw) else math.pi / 2 - m.yaw
-        self.setpoint = modes.Setpoint(part(7, (m.x, m.y, m.z)), part(56, (m.vx, m.vy, m.vz)),
-                                       part(448, (m.afx, m.afy, m.afz)), yaw)  # fmt: skip
+        rate = None if mask & 2048 or not _finite(m.yaw_rate) else -m.yaw_rate  # NED z is down
+        self.setpoint = modes.Setpoint(
+            part(7, (m.x, m.y, m.z), True),
+            part(56, (m.vx, m.vy, m.vz), False),
+            part(448, (m.afx, m.afy, m.afz), False),
+            yaw,
+            rate,
+        )
         self.setpoint_wall = time.monotonic()
 
     def ftp_nak(self, m) -> None:
@@ -533,7 +560,7 @@ class VehicleProcess:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S:
                 self.statustext(mavlink2.MAV_SEVERITY_WARNING, "offboard refused: no setpoints")
                 return mavlink2.MAV_RESULT_DENIED
-            self.v, why = modes.offboard(self.v, self.s)
+            self.v, why = modes.offboard(self.v, self.s, self.t)
             return self._report(why, "mode: offboard")
         if int(main) != modes.MAIN_AUTO or int(sub) not in codec.MODES:
             self.statustext(

@@ -66,6 +66,24 @@ def test_mavsdk_actions_arm_take_off_go_to_orbit_and_land_as_its_examples_do(tmp
     assert abs(steps["landed"]["off_centre_m"] - 3.0) < 0.5
 
 
+def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):
+    """MAVSDK's Offboard: set_velocity_body with a yaw rate (MAV_FRAME_BODY_NED, which the
+    vehicle refused before), set_position_ned with a heading, set_velocity_ned, stop (hold)."""
+    steps = run_client(tmp_path, "mavsdk_offboard.py", "--controller", "hybrid-bl")
+    body = steps["body velocity"]  # forward is wherever the nose points, turning with it
+    # within the hybrid-bl laws' own ripple about a constant-velocity reference (about 15 %)
+    assert body["speed_min"] > 1.2 and body["speed_max"] < 1.8
+    # The course trails the nose by the shaping's and the laws' lag as the nose turns right at
+    # 20 deg/s (the filter alone: 3 / W_V = 0.75 s, 15 deg), never leads it.
+    assert body["course_lag_deg_min"] > 0.0 and body["course_lag_deg_max"] < 40.0
+    assert body["yaw_rate_deg_s"] == pytest.approx(20.0, abs=4.0), body  # mean of 3 s of ATTITUDE
+    assert steps["position"]["heading"] == pytest.approx(180.0, abs=2.0)
+    ned = steps["ned velocity"]
+    # one sample, within the laws' ripple about a moving reference (+-0.26 m/s measured)
+    assert ned["north"] == pytest.approx(1.0, abs=0.3) and abs(ned["east"]) < 0.3
+    assert "landed" in steps
+
+
 class MavProxy:
     """MAVProxy as a ground station listening on a UDP port, driven through its stdin (its
     --cmd runs before any vehicle is seen); every output line is kept."""

@@ -6,13 +6,17 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from quadlink.common.frames import Home, enu_to_ned, ned_to_geodetic
 from quadlink.config import Config
 from quadlink.controller import mission as ms
 from quadlink.controller import modes
+from quadlink.controller.flight import control_init, control_step, make_laws
+from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
+from quadlink.sitl.plant import plant_advance
 
 HOME = Home()
 CFG = Config()
@@ -81,6 +85,72 @@ def test_offboard_entered_from_any_mode_follows_the_setpoint(first):
     v = enter(v._replace(landed=False), first, 1.0)
     v = enter(v, "offboard", 2.0)
     assert v.main_mode == modes.MAIN_OFFBOARD and v.mode_name == "offboard"
-    v = modes.follow(v, modes.Setpoint(FAR, None, None, 1.0), 0.004)
+    for _ in range(round(60.0 / 0.004)):  # shaped: it takes its time, without a step
+        v = modes.follow(v, modes.Setpoint(FAR, None, None, 1.0), 0.004)
     r = modes.reference(v, S, 2.0)
-    assert (r.x[0], r.y[0], r.z[0]) == FAR
+    assert math.dist((r.x[0], r.y[0], r.z[0]), FAR) < 0.01 and r.psi[0] == pytest.approx(1.0)
+
+
+HOVER = State(z=3.0)
+
+
+def fly_offboard(setpoints, t_end: float, start: State = HOVER):
+    """Hovering at `start`, OFFBOARD with setpoints(t) -> Setpoint, the hybrid-bl laws on the
+    Eq. 1 plant, as the vehicle's loop does it. Returns rows of (t, the 12 states, the
+    reference's psi, its velocity x, y, z)."""
+    p, rotors = CFG.plant, CFG.rotor
+    laws = make_laws("hybrid-bl", CFG.nominal, CFG.gains, CFG.pid, rotors)
+    d = make_disturbance(CFG.disturbance, p, "none")
+    dt_us, h_us, n = CFG.sim.control_dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps
+    w0 = (p.m * p.g / (4 * p.kt)) ** 0.5  # hover
+    s, w = start, (w0,) * 4
+    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v, _ = modes.offboard(v._replace(landed=False), s, 0.0)
+    rows, c = [], None
+    for k in range(round(t_end * 1e6 / dt_us)):
+        t = k * dt_us * 1e-6
+        v = modes.follow(v, setpoints(t), dt_us * 1e-6)
+        ref = modes.reference(v, s, t)
+        c = control_init(laws, s, ref) if c is None else c
+        out, c = control_step(laws, s, ref, c, dt_us * 1e-6)
+        rows.append((t, *s, ref.psi[0], ref.x[1], ref.y[1], ref.z[1]))
+        s, w = plant_advance(s, w, out.w, k * dt_us, h_us, n, p, rotors, d)
+    return np.array(rows)
+
+
+def test_a_commanded_heading_is_reached_without_overshoot_within_3_s():
+    """A 90 deg yaw setpoint (the issue: raw, it overshot to 106-114 deg and was not settled
+    after 4 s): rate limited to 45 deg/s and shaped, the vehicle is within 2 deg after 3 s."""
+    target = math.pi / 2  # psi, the paper's frame: 90 deg to the left of east
+    rows = fly_offboard(lambda t: modes.Setpoint((0.0, 0.0, 3.0), None, None, target), 6.0)
+    t, psi = rows[:, 0], rows[:, 6]
+    assert np.all(np.abs(psi[t >= 3.0] - target) < math.radians(2.0))
+    assert psi.max() - target < math.radians(2.0)  # no overshoot worth the name
+    rate = np.diff(rows[:, 13]) / np.diff(t)  # the reference's heading rate
+    assert rate.max() <= modes.YAW_RATE_MAX + 1e-9
+
+
+def test_a_velocity_reversal_is_shaped_without_overshoot():
+    """+2 m/s east for 5 s, then -2 m/s (the issue: as raw steps the vehicle peaked at
+    -3.7 m/s). The reference's velocity never goes beyond the setpoint; the vehicle's stays
+    within 15 % of it: what is left is the hybrid-bl laws' own ripple about a constant-velocity
+    reference (+-0.26 m/s, period about 2.5 s, measured over 30 s at 2 m/s), not the step."""
+    rows = fly_offboard(lambda t: modes.Setpoint(None, (2.0 if t < 5.0 else -2.0, 0.0, 0.0),
+                                                 None, 0.0), 11.0)  # fmt: skip
+    t, vx, ref_vx = rows[:, 0], rows[:, 7], rows[:, 14]
+    assert ref_vx.max() <= 2.0 + 1e-9 and ref_vx.min() >= -2.0 - 1e-9
+    assert ref_vx[(t > 3.0) & (t < 5.0)] == pytest.approx(2.0, abs=0.01)
+    assert ref_vx[t > 9.0] == pytest.approx(-2.0, abs=0.01)
+    assert vx.max() <= 2.3 and vx.min() >= -2.3
+    assert np.abs(rows[:, 4]).max() < 0.05 and np.abs(rows[:, 3] - 3.0).max() < 0.1  # level
+
+
+def test_a_far_position_setpoint_is_approached_within_the_speed_limits():
+    rows = fly_offboard(lambda t: modes.Setpoint((30.0, -20.0, 8.0), None, None, 0.0), 40.0)
+    x, y, z = rows[:, 1], rows[:, 2], rows[:, 3]
+    assert math.dist((x[-1], y[-1], z[-1]), (30.0, -20.0, 8.0)) < 0.1
+    assert np.hypot(rows[:, 14], rows[:, 15]).max() <= modes.VEL_MAX_XY + 1e-9
+    assert rows[:, 16].max() <= modes.VEL_MAX_UP + 1e-9
+    assert np.hypot(rows[:, 7], rows[:, 8]).max() <= 1.15 * modes.VEL_MAX_XY
+    overshoot = max(x.max() - 30.0, -20.0 - y.min(), z.max() - 8.0)
+    assert overshoot < 0.3

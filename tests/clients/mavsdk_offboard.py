@@ -1,0 +1,75 @@
+"""A MAVSDK-Python 4 offboard script as MAVSDK's offboard examples write it, run as its own
+process by tests/test_clients.py: take off, start offboard with a body-frame velocity and a yaw
+rate, then a NED position with a heading, then a NED velocity; stop offboard (hold) and land.
+Prints one JSON line per step with what MAVSDK's own telemetry saw; exits 0 when every step
+passed, 1 with the failing step otherwise."""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityBodyYawspeed, VelocityNedYaw
+from mavsdk.plugins.telemetry import FlightMode, Telemetry
+from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
+
+
+def main(port: int) -> None:
+    _sdk, system = autopilot(port)
+    tel, action, offboard = Telemetry(system), Action(system), Offboard(system)
+    wait("global position and home", lambda: (h := tel.health()) and h.is_global_position_ok
+         and h.is_home_position_ok, 15.0)  # fmt: skip
+    tel.set_rate_position_velocity_ned(20.0)
+    action.arm()
+    action.takeoff()
+    wait("in the air, holding", lambda: tel.position().relative_altitude_m > 2.3
+         and tel.flight_mode() == FlightMode.HOLD, 30.0)  # fmt: skip
+
+    def ned():
+        pv = tel.position_velocity_ned()
+        return pv.position, pv.velocity
+
+    # Body frame: 1.5 m/s forward while turning at 20 deg/s: the velocity turns with the nose.
+    offboard.set_velocity_body(VelocityBodyYawspeed(1.5, 0.0, 0.0, 20.0))
+    offboard.start()
+    wait("offboard", lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5.0)
+    time.sleep(3.0)
+    # Rates from the vehicle's own ATTITUDE (the stack may run faster than real time, so not
+    # from wall-clock differences).
+    speeds, lags, rates = [], [], []
+    t_end = time.monotonic() + 3.0
+    while time.monotonic() < t_end:
+        _, v = ned()
+        course = math.degrees(math.atan2(v.east_m_s, v.north_m_s))
+        lags.append((tel.heading().heading_deg - course + 180.0) % 360.0 - 180.0)
+        speeds.append(math.hypot(v.north_m_s, v.east_m_s))
+        rates.append(math.degrees(tel.attitude_angular_velocity_body().yaw_rad_s))
+        time.sleep(0.05)
+    say("body velocity", speed_min=min(speeds), speed_max=max(speeds), course_lag_deg_min=min(lags),
+        course_lag_deg_max=max(lags), yaw_rate_deg_s=sum(rates) / len(rates))  # fmt: skip
+
+    # NED position with a heading.
+    offboard.set_position_ned(PositionNedYaw(5.0, -3.0, -4.0, 180.0))
+    wait("at the position", lambda: math.dist((lambda p: (p.north_m, p.east_m, p.down_m))(
+        ned()[0]), (5.0, -3.0, -4.0)) < 0.2, 40.0)  # fmt: skip
+    wait("facing south", lambda: abs((tel.heading().heading_deg - 180.0 + 180.0) % 360.0
+                                     - 180.0) < 2.0, 10.0)  # fmt: skip
+    say("position", heading=tel.heading().heading_deg)
+
+    # NED velocity: 1 m/s north.
+    offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, 180.0))
+    time.sleep(4.0)
+    _, v = ned()
+    say("ned velocity", north=v.north_m_s, east=v.east_m_s, down=v.down_m_s)
+
+    offboard.stop()
+    wait("hold after offboard", lambda: tel.flight_mode() == FlightMode.HOLD, 5.0)
+    action.land()
+    wait("landed and disarmed", lambda: not tel.armed() and not tel.in_air(), 60.0)
+    say("landed")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]))
