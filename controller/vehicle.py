@@ -36,6 +36,7 @@ import select
 import socket
 import time
 from collections.abc import Callable
+from functools import partial
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -760,21 +761,18 @@ class VehicleProcess:
                 sensors | prearm, sensors | prearm, sensors | (prearm if armable else 0),
                 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # fmt: skip
             return
-        if mid == mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT:
-            if self.gps is not None:
-                self.vlink.send(mavlink2.MAVLink_gps_raw_int_message(
-                    **codec.gps_raw_int(_fields(self.gps))))  # fmt: skip
-            return
-        if mid == mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU:
-            if self.imu is not None:
-                self.vlink.send(
-                    mavlink2.MAVLink_highres_imu_message(**codec.highres_imu(_fields(self.imu)))
-                )
-            return
-        if mid == mavlink2.MAVLINK_MSG_ID_SCALED_IMU:
-            if self.imu is not None:
-                self.vlink.send(mavlink2.MAVLink_scaled_imu_message(
-                    **codec.scaled_imu(ms_boot, _fields(self.imu))))  # fmt: skip
+        relays = {  # the simulator's receivers, as PX4's sensors would report them
+            mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: (
+                self.gps, codec.gps_raw_int, mavlink2.MAVLink_gps_raw_int_message),
+            mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU: (
+                self.imu, codec.highres_imu, mavlink2.MAVLink_highres_imu_message),
+            mavlink2.MAVLINK_MSG_ID_SCALED_IMU: (
+                self.imu, partial(codec.scaled_imu, ms_boot), mavlink2.MAVLink_scaled_imu_message),
+        }  # fmt: skip
+        if mid in relays:
+            source, encode, message = relays[mid]
+            if source is not None:
+                self.vlink.send(message(**encode(_fields(source))))
             return
         if mid == mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT:
             n = len(self.mission.items)
