@@ -121,3 +121,28 @@ def test_up_flies_each_paper_scenario_file_with_the_in_process_metrics(tmp_path,
         rmse = float(row.group(6))
         w = want[axis].rmse_after_transient
         assert abs(rmse - w) < 0.05 + 0.1 * w, (axis, rmse, w, out)
+
+
+@pytest.mark.slow
+def test_a_mavsdk_script_flies_against_quadlink_up_no_mission_unchanged(tmp_path):
+    """Issue 11's test of done: `quadlink up --no-mission` in real time, as a user runs it, and
+    MAVSDK-Python's script (tests/clients/mavsdk_actions.py: take-off altitude, arm, take off,
+    go to, orbit, land) on the port the bridge sends offboard traffic to, 14540 + instance."""
+    instance = 44
+    proc = up(tmp_path, instance, "--no-mission", fast=False)
+    try:
+        line = ""
+        while "running (" not in line:
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, "quadlink up ended before it ran"
+        client = Path(__file__).parent / "clients" / "mavsdk_actions.py"
+        run = subprocess.run([sys.executable, str(client), str(14540 + instance)],
+                             capture_output=True, text=True, timeout=240)  # fmt: skip
+        steps = [line for line in run.stdout.splitlines() if line.startswith("{")]
+        assert run.returncode == 0, (steps, run.stderr[-2000:])
+        for step in ("took off", "went", "orbited", "landed"):
+            assert any(f'"step": "{step}"' in s for s in steps), steps
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    assert ports_free(instance)
