@@ -373,40 +373,32 @@ class VehicleProcess:
         if kind == "PARAM_REQUEST_READ":
             self.send_param(name, values)
             return
-        if name in params_mav.VEHICLE_PARAMS:
-            try:
-                self.vehicle_cfg = params_mav.apply_vehicle(name, float(m.param_value),
-                                                            self.vehicle_cfg)  # fmt: skip
-            except ConfigError as e:
-                self.send_param(name, values)
-                self.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e))
-                return
-            self.send_param(name, self.param_values())
-            return
-        if name.startswith("FS_"):
-            try:
-                self.failsafe = params_mav.apply_failsafe(name, float(m.param_value), self.failsafe)
-            except ConfigError as e:
-                self.send_param(name, values)
-                self.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e))
-                return
-            self.send_param(name, self.param_values())
-            return
         try:
-            gains, pid_gains, ctrl, scen = params_mav.apply(
-                name, float(m.param_value), self.laws.gains, self.laws.pid,
-                "pid" if self.laws.kind == "pid" else "hybrid", self.scenario_name)  # fmt: skip
+            self.set_param(name, float(m.param_value))
         except ConfigError as e:
             self.send_param(name, values)  # the old value: refused
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e))
             return
+        self.send_param(name, self.param_values())
+
+    def set_param(self, name: str, value: float) -> None:
+        """Set one parameter, effective at the next control period; ConfigError (naming it)
+        when the configuration would refuse the value, and then nothing changes."""
+        if name in params_mav.VEHICLE_PARAMS:
+            self.vehicle_cfg = params_mav.apply_vehicle(name, value, self.vehicle_cfg)
+            return
+        if name.startswith("FS_"):
+            self.failsafe = params_mav.apply_failsafe(name, value, self.failsafe)
+            return
+        gains, pid_gains, ctrl, scen = params_mav.apply(
+            name, value, self.laws.gains, self.laws.pid,
+            "pid" if self.laws.kind == "pid" else "hybrid", self.scenario_name)  # fmt: skip
         old_kind = self.laws.kind
         self.laws = make_laws(ctrl, self.laws.p, gains, pid_gains, self.laws.rotors)
         if self.laws.kind != old_kind:
             self.c = None  # the other law starts afresh (the hybrid one bumpless)
         if scen != self.scenario_name:
             self.scenario_name, self.scenario = scen, self.cfg.scenario(scen)[0]
-        self.send_param(name, self.param_values())
 
     def on_setpoint(self, m) -> None:
         """SET_POSITION_TARGET_LOCAL_NED, its type mask honoured, in the frames common.xml
