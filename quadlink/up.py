@@ -137,9 +137,13 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
             from quadlink.bridge.record import Recorder
 
             recorder = Recorder(out / "flight.mcap", cfg.zenoh, cfg.bridge.vehicle_key(i))
-        children.append(Child("controller", ["controller", "--vehicle", *common,
-                                             "--controller", args.controller],
-                              out / "logs" / "controller.log"))  # fmt: skip
+        controller = Child("controller", ["controller", "--vehicle", *common,
+                                          "--controller", args.controller],
+                           out / "logs" / "controller.log")  # fmt: skip
+        children.append(controller)
+        # Ready when it serves ground stations (connected to the simulator first): "running"
+        # is then true for a ground station that connects at once.
+        controller.wait_for(r"vehicle sysid \d+: telemetry to", READY_TIMEOUT_S)
         pids = ", ".join(f"{c.name} {c.proc.pid}" for c in children)
         say(f"running ({pids}; logs in {out / 'logs'}); ground stations: UDP 14550, MAVSDK "
             f"udpin://0.0.0.0:{14540 + i}")  # fmt: skip
