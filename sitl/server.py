@@ -10,7 +10,9 @@ States (DESIGN.md): LISTEN -> CONNECTED -> FREEWHEEL -> LOCKSTEP.
   time (scaled by the speed factor; the very first sensors wait FIRST_ANSWER_WAIT_S) for an
   answer; without one, the plant advances one control period under the held command (motors
   off until a good answer arrives) and repeats. PX4 needs these sensors to boot; a peer that
-  answers at once never sees a freewheel step.
+  answers at once never sees a freewheel step. A state message (HIL_STATE_QUATERNION,
+  ODOMETRY) that SET_MESSAGE_INTERVAL turns on goes out at once for the sensors already sent, so
+  a peer that answers on it can answer them.
 - LOCKSTEP: a HIL_ACTUATOR_CONTROLS answering the current sensors (time_usec equal to theirs) is
   applied, the plant advances exactly one control period (its physics substeps inside), and the
   sensors for the new time go out. Answers stamped otherwise are held as the command but never
@@ -55,7 +57,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.common import mavlink_codec as codec
 from quadlink.common.faults import FaultLog
-from quadlink.common.frames import to_wire
+from quadlink.common.frames import WireState, to_wire
 from quadlink.common.wire import pack
 from quadlink.sitl.config import SimulatorSettings
 from quadlink.sitl.disturbances import make_disturbance
@@ -339,7 +341,7 @@ class Session:
 
     def on_command_long(self, m) -> None:
         """MAV_CMD_SET_MESSAGE_INTERVAL; anything else is answered UNSUPPORTED."""
-        result = MAV_RESULT_UNSUPPORTED
+        result, was = MAV_RESULT_UNSUPPORTED, 0
         if m.command == MAV_CMD_SET_MESSAGE_INTERVAL:
             msg_id, interval = m.param1, m.param2
             if not (math.isfinite(msg_id) and math.isfinite(interval)):
@@ -350,6 +352,7 @@ class Session:
                 result = MAV_RESULT_DENIED
             else:
                 msg_id, interval = int(msg_id), int(interval)
+                was = self.intervals_us[msg_id]
                 self.intervals_us[msg_id] = (
                     self.default_intervals()[msg_id] if interval == 0 else max(-1, interval)
                 )
@@ -359,6 +362,17 @@ class Session:
         self.send("command_ack", dict(command=m.command, result=result, progress=0,
                                       result_param2=0, target_system=m.get_srcSystem(),
                                       target_component=m.get_srcComponent()))  # fmt: skip
+        if (
+            result == MAV_RESULT_ACCEPTED
+            and was < 0
+            and msg_id in (MSG_HIL_STATE_QUATERNION, MSG_ODOMETRY)
+            and self.sent_at
+        ):
+            # A state message just turned on goes out at once for the sensors already sent: a
+            # peer that answers on it answers them, rather than the simulator stepping (in
+            # freewheel) or waiting (in lockstep) without it.
+            self.due(msg_id)
+            self.send_state(msg_id, self.truth())
 
     # ------------------------------------------------------------ plant
     def apply(self, m) -> bool:
@@ -412,8 +426,7 @@ class Session:
         """HIL_SENSOR first (as Gazebo sends it: PX4 stamps what follows with the time it sets),
         then HIL_GPS, HIL_STATE_QUATERNION, ODOMETRY and SYSTEM_TIME when due."""
         f, c = self.flight, self.cfg
-        a = acceleration(f.s, f.w, f.t_us * 1e-6, c.plant, self.d, c.rotor)
-        w = to_wire(f.s, a, c.plant.g)  # the truth; the sensors read it with their noise
+        w = self.truth()  # the sensors read it with their noise
         readings = imu_readings(w, c.sitl.mag_field_ned_gauss, self.home.alt_m, self.noise,
                                 self.rng)  # fmt: skip
         self.send("hil_sensor", codec.hil_sensor(f.t_us, readings))
@@ -423,19 +436,32 @@ class Session:
             if clips:
                 self.fault("int16 clipped", "HIL_GPS velocity beyond 327 m/s")
             self.send("hil_gps", fields)
-        if self.due(MSG_HIL_STATE_QUATERNION):
-            fields, clips = codec.hil_state_quaternion(f.t_us, w, self.home)
-            if clips:
-                self.fault("int16 clipped", "HIL_STATE_QUATERNION velocity or acceleration")
-            self.send("hil_state_quaternion", fields)
-        if self.due(MSG_ODOMETRY):
-            self.send("odometry", codec.odometry(f.t_us, w))
+        for msg_id in (MSG_HIL_STATE_QUATERNION, MSG_ODOMETRY):
+            if self.due(msg_id):
+                self.send_state(msg_id, w)
         if self.due(MSG_SYSTEM_TIME):
             self.send("system_time", dict(time_unix_usec=self.epoch_us + f.t_us,
                                           time_boot_ms=f.t_us // 1000))  # fmt: skip
         self.last_burst = bytes(self.out)
         self.flush()
         self.sent_at = time.perf_counter()
+
+    def truth(self) -> WireState:
+        """The current state as the wire carries it (ground truth, before sensor noise)."""
+        f, c = self.flight, self.cfg
+        a = acceleration(f.s, f.w, f.t_us * 1e-6, c.plant, self.d, c.rotor)
+        return to_wire(f.s, a, c.plant.g)
+
+    def send_state(self, msg_id: int, w: WireState) -> None:
+        """HIL_STATE_QUATERNION or ODOMETRY of the current time."""
+        t = self.flight.t_us
+        if msg_id == MSG_ODOMETRY:
+            self.send("odometry", codec.odometry(t, w))
+            return
+        fields, clips = codec.hil_state_quaternion(t, w, self.home)
+        if clips:
+            self.fault("int16 clipped", "HIL_STATE_QUATERNION velocity or acceleration")
+        self.send("hil_state_quaternion", fields)
 
     def resend(self, why: str) -> None:
         """The last step's sensor messages again, byte for byte (same time, same noise)."""

@@ -144,7 +144,9 @@ class Px4LikeClient:
         needs the step's ground truth (sent after HIL_SENSOR) answers on `trigger` instead,
         once it carries the sensor's time."""
         sensors = []
-        latest: dict = {}
+        # What came before (while waiting for an ACK, say) counts: the sensors of the current
+        # time may have arrived then, their state message only now.
+        latest: dict = {k: v[-1] for k, v in self.received.items()}
         while len(sensors) < steps:
             m = self.next()
             latest[m.get_type()] = m

@@ -133,6 +133,9 @@ def test_two_lockstep_runs_are_identical_bit_for_bit_whatever_the_timing(sitl):
     rng = random.Random(7)
     jittery = flight_record(proc.port, lambda: rng.choice((0.0, 0.0, 0.0005, 0.003)))
     assert calm == jittery
+    # ODOMETRY, turned on after the first sensors went out, came at once for them: both runs
+    # answered the very first sensors, so no freewheel step (timed by the host) came first.
+    assert calm[0][0] == Config().sim.control_dt_us
     assert calm[-1][3] < -1.0  # it climbed
 
 
