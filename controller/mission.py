@@ -4,7 +4,7 @@ Items are MISSION_ITEM_INT's fields, kept as uploaded so a download returns them
 Supported (anything else is refused at upload with MAV_MISSION_UNSUPPORTED):
 
 - NAV_TAKEOFF (22): p4 yaw [deg], z altitude; straight up where the vehicle is (lat/lon ignored).
-- NAV_WAYPOINT (16): p1 hold [s], p2 acceptance radius [m] (0: ACCEPTANCE_M), p4 yaw [deg],
+- NAV_WAYPOINT (16): p1 hold [s], p2 acceptance radius [m] (0: NAV_ACC_RAD), p4 yaw [deg],
   x/y/z; a leg there, then the hold.
 - NAV_LOITER_TIME (19): p1 time [s], x/y/z (lat = lon = 0: here); a leg there, then hovering.
 - NAV_DELAY (93): p1 delay [s] (not the time of day); hovering where the previous item ended
@@ -55,8 +55,11 @@ OPERATION_CANCELLED = 15
 MAX_ITEMS = 500  # the upload a vehicle accepts: more is MAV_MISSION_NO_SPACE
 MAX_RANGE_M = 10_000.0  # the flat-earth local frame's honest reach around home
 
-CRUISE_SPEED, CLIMB_SPEED, DESCENT_SPEED = 2.0, 1.0, 0.7  # m/s, peak speeds of the legs
-ACCEPTANCE_M = 0.5  # default acceptance radius (param2 = 0)
+# The legs' peak speeds and the acceptance radius of an item without one: the vehicle's
+# MPC_XY_CRUISE, MPC_TKO_SPEED, MPC_LAND_SPEED and NAV_ACC_RAD ([vehicle]) give them; these are
+# their defaults.
+CRUISE_SPEED, CLIMB_SPEED, DESCENT_SPEED = 2.0, 1.0, 0.7  # m/s
+ACCEPTANCE_M = 0.5
 TAKEOFF_ACCEPTANCE_M = 0.3
 LANDED_Z = 0.05  # m: on the ground
 GROUND_AIM_Z = -0.5  # a landing aims below the ground so touchdown is firm
@@ -194,6 +197,7 @@ class Run(NamedTuple):
     hold_until: float = 0.0
     end: Point = (0.0, 0.0, 0.0, 0.0)  # where the reference ends so far: the next leg starts here
     speeds: tuple[float, float, float] = (CRUISE_SPEED, CLIMB_SPEED, DESCENT_SPEED)
+    acceptance_m: float = ACCEPTANCE_M  # a waypoint without its own radius is reached this close
     scenario: Callable[[int], tuple[Trajectory, float]] | None = None
     reports: bool = True  # False: a paper scenario flown without an uploaded mission
 
@@ -218,9 +222,20 @@ def _yaw(it: Item, psi: float) -> float:
 
 def start(items: Sequence[Item], home: Home, here: Point, t: float, seq: int = 0,
           scenario: Callable[[int], tuple[Trajectory, float]] | None = None,
-          reports: bool = True) -> tuple[Run, list[Event]]:  # fmt: skip
-    """Begin a mission at item `seq` from the point `here` (where the vehicle holds)."""
-    run = Run(tuple(items), home, end=here, scenario=scenario, reports=reports)
+          reports: bool = True,
+          speeds: tuple[float, float, float] = (CRUISE_SPEED, CLIMB_SPEED, DESCENT_SPEED),
+          acceptance_m: float = ACCEPTANCE_M) -> tuple[Run, list[Event]]:  # fmt: skip
+    """Begin a mission at item `seq` from the point `here` (where the vehicle holds); speeds
+    (cruise, climb, descent) [m/s] until a DO_CHANGE_SPEED item."""
+    run = Run(
+        tuple(items),
+        home,
+        end=here,
+        speeds=speeds,
+        acceptance_m=acceptance_m,
+        scenario=scenario,
+        reports=reports,
+    )
     return _begin(run, seq, t)
 
 
@@ -296,7 +311,7 @@ def _arrived(run: Run, s: Sequence[float], t: float) -> bool:
         return True
     if it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
         return on_ground(s)
-    radius = TAKEOFF_ACCEPTANCE_M if it.command == NAV_TAKEOFF else ACCEPTANCE_M
+    radius = TAKEOFF_ACCEPTANCE_M if it.command == NAV_TAKEOFF else run.acceptance_m
     if it.command == NAV_WAYPOINT and isfinite(it.param2) and it.param2 > 0.0:
         radius = it.param2
     return hypot(s[0] - target[0], s[1] - target[1], s[2] - target[2]) < radius

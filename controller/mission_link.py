@@ -7,7 +7,7 @@ end (controller.mission.check_mission), and ends with one MISSION_ACK. A refused
 old mission. Download: MISSION_REQUEST_LIST, MISSION_COUNT, then MISSION_ITEM_INT per
 MISSION_REQUEST_INT (MISSION_ITEM per the deprecated MISSION_REQUEST). MISSION_CLEAR_ALL and
 MISSION_SET_CURRENT as the spec says. Only mission_type MISSION is served: fence and rally are
-answered MAV_MISSION_UNSUPPORTED (the geofence is the FS_FENCE_* parameters).
+answered MAV_MISSION_UNSUPPORTED (the geofence is the GF_MAX_* parameters).
 """
 
 from __future__ import annotations

@@ -30,6 +30,7 @@ from quadlink.common.mavlink_codec import (
     SUB_TAKEOFF,
 )
 from quadlink.controller import mission as ms
+from quadlink.controller.params import VehicleConfig
 from quadlink.controller.references import (
     Ref,
     Trajectory,
@@ -40,12 +41,10 @@ from quadlink.controller.references import (
 )
 
 Point = tuple[float, float, float, float]  # x, y, z [m], psi [rad]
-RTL_SPEED = 2.0  # m/s, peak speed of the way home
+VC = VehicleConfig()  # PX4's speeds and distances the modes fly (controller.params_mav names them)
 MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR = 1, 2
 MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4
 
-TAKEOFF_SPEED = 1.0  # m/s, peak climb of the take-off segment
-LAND_SPEED = 0.7  # m/s, peak descent
 ARRIVED_M = 0.1  # a segment is done when the vehicle is this close to its end and slow
 
 
@@ -63,7 +62,8 @@ class Vehicle(NamedTuple):
     # (psi, its rate and acceleration), jerk, and the slewed velocity the filter follows.
     offboard_ref: tuple[tuple[float, ...], ...] | None = None
     run: ms.Run | None = None  # the mission's progress (kept while paused)
-    ground_since: float | None = None  # armed and landed since then [s]: the preflight disarm
+    ground_since: float | None = None  # armed and landed since then [s]: the auto-disarm
+    flown: bool = False  # in the air since it was armed: COM_DISARM_LAND, else _PRFLT applies
 
     @property
     def custom_mode(self) -> int:
@@ -99,8 +99,8 @@ def _auto(v: Vehicle, sub_mode: int, **changes) -> Vehicle:
     return v._replace(main_mode=MAIN_AUTO, sub_mode=sub_mode, offboard_ref=None, **changes)
 
 
-def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None, t: float = 0.0
-        ) -> tuple[Vehicle, str | None]:  # fmt: skip
+def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None, t: float = 0.0,
+        vc: VehicleConfig = VC) -> tuple[Vehicle, str | None]:  # fmt: skip
     """Arm if the pre-arm checks pass: the simulator link is alive and the state is valid; in
     AUTO.TAKEOFF (commanded while disarmed) the climb starts. Returns the vehicle and the reason
     for a refusal (None when armed)."""
@@ -112,7 +112,7 @@ def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None, t: float = 0.0
         return v, None
     if v.sub_mode == SUB_TAKEOFF and v.main_mode == MAIN_AUTO and v.target is not None:
         # A take-off commanded while disarmed (as QGroundControl does it) climbs once armed.
-        return takeoff(v._replace(armed=True), s, t, v.target[2])
+        return takeoff(v._replace(armed=True), s, t, v.target[2], vc)
     return _auto(v, SUB_LOITER, armed=True, trajectory=None, target=(s[0], s[1], s[2], s[5])), None
 
 
@@ -223,15 +223,14 @@ def reposition(v: Vehicle, s: tuple[float, ...], t: float,
 # Setpoint shaping, before the laws see a setpoint (PX4 shapes its offboard setpoints too; its
 # defaults where it has one). The velocity asked (the one given, or K_P times the distance to a
 # position given, plus the velocity given) is capped at MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP and
-# _DN, slewed at ACC_MAX (MPC_ACC_HOR) and passed through a critically damped third-order
-# filter, a triple pole at -W_V (d3v + 3 W d2v + 3 W^2 dv + W^3 v = W^3 v_slewed), so the
-# reference's velocity never overshoots and its acceleration and jerk are continuous (the
-# laws' feedforward uses both, paper-notes 7). The heading is approached at K_YAW, at most
-# YAW_RATE_MAX (MPC_YAWRAUTO_MAX), through a critically damped lag.
+# _DN ([vehicle] vel_max_*), slewed at ACC_MAX (MPC_ACC_HOR) and passed through a critically
+# damped third-order filter, a triple pole at -W_V (d3v + 3 W d2v + 3 W^2 dv + W^3 v =
+# W^3 v_slewed), so the reference's velocity never overshoots and its acceleration and jerk are
+# continuous (the laws' feedforward uses both, paper-notes 7). The heading is approached at
+# K_YAW, at most YAW_RATE_MAX (MPC_YAWRAUTO_MAX), through a critically damped lag.
 # K_P is half PX4's MPC_XY_P (0.95): with the laws' own lag on top of the filter's, 1.0 let a
 # 37 m move overshoot by 0.86 m in process, 0.5 by 0.11 m (tests/controller/test_modes.py).
 K_P, W_V, ACC_MAX = 0.5, 4.0, 3.0  # 1/s, rad/s, m/s^2
-VEL_MAX_XY, VEL_MAX_UP, VEL_MAX_DN = 12.0, 3.0, 1.5  # m/s
 K_YAW, YAW_RATE_MAX = 3.0, 0.785398  # 1/s, rad/s (45 deg/s)
 TAU_YAW = 1.0 / (4.0 * K_YAW)  # s
 
@@ -240,7 +239,7 @@ def _clip(x: float, lim: float) -> float:
     return max(-lim, min(lim, x))
 
 
-def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
+def follow(v: Vehicle, sp: Setpoint, dt: float, vc: VehicleConfig = VC) -> Vehicle:
     """One control period dt [s] of OFFBOARD: the reference (position, velocity, acceleration,
     jerk; heading and its rates) moves towards the setpoint, shaped as above. A position given
     is approached (the velocity given as feedforward); without one, the velocity given (else
@@ -257,9 +256,9 @@ def follow(v: Vehicle, sp: Setpoint, dt: float) -> Vehicle:
         speed = min(K_P * d, (ACC_MAX * d) ** 0.5)
         v_cmd = [ff[i] + (e[i] / d * speed if d > 0.0 else 0.0) for i in range(3)]
     xy = hypot(v_cmd[0], v_cmd[1])
-    if xy > VEL_MAX_XY:
-        v_cmd[0], v_cmd[1] = v_cmd[0] * VEL_MAX_XY / xy, v_cmd[1] * VEL_MAX_XY / xy
-    v_cmd[2] = max(-VEL_MAX_DN, min(VEL_MAX_UP, v_cmd[2]))
+    if xy > vc.vel_max_xy:
+        v_cmd[0], v_cmd[1] = v_cmd[0] * vc.vel_max_xy / xy, v_cmd[1] * vc.vel_max_xy / xy
+    v_cmd[2] = max(-vc.vel_max_down, min(vc.vel_max_up, v_cmd[2]))
     w = W_V
     out: tuple[list[float], ...] = ([], [], [], [], [])
     for i in range(3):
@@ -313,10 +312,10 @@ def orbit_circle(v: Vehicle, s: tuple[float, ...], t: float, centre: tuple[float
                       target=None, offboard_ref=None), None  # fmt: skip
 
 
-def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float
+def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float, vc: VehicleConfig = VC
             ) -> tuple[Vehicle, str | None]:  # fmt: skip
-    """Climb straight up to `altitude` [m] above the ground, then hold. Disarmed, the vehicle
-    enters AUTO.TAKEOFF and climbs once armed, as PX4 does."""
+    """Climb straight up to `altitude` [m] above the ground at MPC_TKO_SPEED, then hold.
+    Disarmed, the vehicle enters AUTO.TAKEOFF and climbs once armed, as PX4 does."""
     if not (isfinite(altitude) and altitude > 0.0):
         return v, f"takeoff refused: altitude {altitude}"
     if not v.armed:
@@ -325,30 +324,54 @@ def takeoff(v: Vehicle, s: tuple[float, ...], t: float, altitude: float
     def up(p: Point) -> Point:
         return (p[0], p[1], altitude, p[3])
 
-    traj, here = _after_stop(v, s, t, lambda p: waypoints([p, up(p)], speed=TAKEOFF_SPEED))
+    traj, here = _after_stop(v, s, t, lambda p: waypoints([p, up(p)], speed=vc.takeoff_speed))
     return _auto(v, SUB_TAKEOFF, trajectory=traj, t_start=t, target=up(here)), None
 
 
-def land(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
-    """Descend straight down to the ground; the vehicle disarms once landed."""
+def land(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConfig = VC
+         ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Descend straight down to the ground at MPC_LAND_SPEED; the vehicle disarms
+    COM_DISARM_LAND after touchdown."""
     if not v.armed:
         return v, "land refused: disarmed"
 
     def down(p: Point) -> Point:
         return (p[0], p[1], -0.5, p[3])  # aim below the ground so touchdown is firm
 
-    traj, here = _after_stop(v, s, t, lambda p: waypoints([p, down(p)], speed=LAND_SPEED))
+    traj, here = _after_stop(v, s, t, lambda p: waypoints([p, down(p)], speed=vc.land_speed))
     return _auto(v, SUB_LAND, trajectory=traj, t_start=t, target=down(here)), None
 
 
-def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
-    """Fly back above home (the origin) at the current altitude, then straight down; the vehicle
-    disarms once landed, as after LAND."""
+def rtl_path(p: Point, vc: VehicleConfig = VC) -> Trajectory:
+    """PX4's return from p: climb to RTL_RETURN_ALT if below it (at MPC_Z_VEL_MAX_UP), fly above
+    home (the origin) at MPC_XY_CRUISE, come down to RTL_DESCEND_ALT at MPC_Z_VEL_MAX_DN if
+    above it, then land at MPC_LAND_SPEED."""
+    x, y, z, psi = p
+    z_ret = max(z, vc.rtl_return_alt_m)
+    z_slow = min(z_ret, vc.rtl_descend_alt_m)
+    legs = [
+        ((x, y, z_ret, psi), vc.vel_max_up),
+        ((0.0, 0.0, z_ret, psi), vc.cruise_speed),
+        ((0.0, 0.0, z_slow, psi), vc.vel_max_down),
+        ((0.0, 0.0, -0.5, psi), vc.land_speed),
+    ]
+    pts, speeds = [p], []
+    for q, speed in legs:  # no zero-length legs (each would hover a second)
+        if hypot(q[0] - pts[-1][0], q[1] - pts[-1][1], q[2] - pts[-1][2]) > 1e-6:
+            pts.append(q)
+            speeds.append(speed)
+    return waypoints(pts, speeds)
+
+
+def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConfig = VC
+                     ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Return home along rtl_path, from where what the laws track comes to rest; the vehicle
+    disarms COM_DISARM_LAND after touchdown, as after LAND."""
     if not v.armed:
         return v, "return refused: disarmed"
 
     def home(p: Point) -> Trajectory:
-        return waypoints([p, (0.0, 0.0, p[2], p[3]), (0.0, 0.0, -0.5, p[3])], speed=RTL_SPEED)
+        return rtl_path(p, vc)
 
     traj, here = _after_stop(v, s, t, home)
     return _auto(v, SUB_RTL, trajectory=traj, t_start=t, target=(0.0, 0.0, -0.5, here[3])), None
@@ -356,7 +379,8 @@ def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicl
 
 def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ...], t: float,
             scenario: Callable[[int], tuple[Trajectory, float]], default_scenario: int,
-            first: int | None = None) -> tuple[Vehicle, list[ms.Event], str | None]:  # fmt: skip
+            first: int | None = None, vc: VehicleConfig = VC
+            ) -> tuple[Vehicle, list[ms.Event], str | None]:  # fmt: skip
     """Enter AUTO.MISSION: resume the paused mission, or start `items` at `first` (the
     scenario `default_scenario` when no mission is uploaded). Returns the vehicle, the mission
     events and the reason for a refusal."""
@@ -364,43 +388,58 @@ def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ..
         return v, [], "mission refused: disarmed"
     # Start where the laws' reference is, braked to rest first if it moves: no step in it.
     brake, here = _stop_here(reference(v, s, t))
+    speeds = (vc.cruise_speed, vc.takeoff_speed, vc.land_speed)
     if not items:
         stand_in = [ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=float(default_scenario))]
-        run, events = ms.start(stand_in, home, here, t, 0, scenario, reports=False)
+        run, events = ms.start(stand_in, home, here, t, 0, scenario, reports=False,
+                               speeds=speeds, acceptance_m=vc.acceptance_radius_m)  # fmt: skip
     elif first is None and v.run is not None and v.run.items == tuple(items):
         run, events = ms.resume(v.run, here, t)
     else:
         if first is not None and not 0 <= first < len(items):
             return v, [], f"mission refused: no item {first}"
-        run, events = ms.start(items, home, here, t, first or 0, scenario)
+        run, events = ms.start(items, home, here, t, first or 0, scenario, speeds=speeds,
+                               acceptance_m=vc.acceptance_radius_m)  # fmt: skip
     if run.leg is not None:
         run = run._replace(leg=_then(brake, run.leg))
     v = _auto(v, SUB_MISSION, trajectory=None, t_start=t, target=None, run=run)
     return v, events, None
 
 
-def update(v: Vehicle, s: tuple[float, ...], t: float, disarm_preflight_s: float = 0.0
+def update(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConfig = VC
            ) -> tuple[Vehicle, str | None, list[ms.Event]]:  # fmt: skip
-    """What happens by itself: a finished take-off holds, a finished landing disarms, a mission
-    moves on, a vehicle armed on the ground for disarm_preflight_s [s] without taking off
-    disarms (PX4's COM_DISARM_PRFLT; <= 0: never). Returns the vehicle, a message for the
-    pilot when something changed, and the mission's events."""
+    """What happens by itself: a finished take-off holds, a mission moves on, and a vehicle on
+    the ground disarms: COM_DISARM_LAND [s] after a landing (< 0: never), COM_DISARM_PRFLT [s]
+    after arming without a take-off (<= 0: never). Returns the vehicle, a message for the pilot
+    when something changed, and the mission's events."""
     on_ground = ms.on_ground(s)
     flying_mission = v.sub_mode == SUB_MISSION and v.run is not None
     landed = on_ground and (
         not v.armed or v.sub_mode in (SUB_LAND, SUB_RTL, SUB_LOITER)
         or (flying_mission and ms.landing(v.run)))  # type: ignore[arg-type]  # fmt: skip
-    since = (v.ground_since if v.ground_since is not None else t) if landed and v.armed else None
-    v = v._replace(landed=landed, ground_since=since)
-    if since is not None and 0.0 < disarm_preflight_s <= t - since:
-        v = _auto(v, SUB_LOITER, armed=False, trajectory=None, target=None, ground_since=None)
-        return v, f"disarmed: no take-off within {disarm_preflight_s:g} s of arming", []
+    # A mission's landing item counts from its end (its "landed" event, below), not touchdown.
+    timing = landed and v.armed and not flying_mission
+    since = (v.ground_since if v.ground_since is not None else t) if timing else None
+    flown = v.armed and (v.flown or not landed)
+    v = v._replace(landed=landed, ground_since=since, flown=flown)
+    wait = vc.disarm_land_s if flown else vc.disarm_preflight_s
+    if since is not None and (wait >= 0.0 if flown else wait > 0.0) and t - since >= wait:
+        v = _auto(v, SUB_LOITER, armed=False, trajectory=None, target=None, ground_since=None,
+                  flown=False)  # fmt: skip
+        if flown:
+            return v, "landed: disarmed", []
+        return v, f"disarmed: no take-off within {wait:g} s of arming", []
     if flying_mission and v.armed:
+        leg_end = v.run.target  # type: ignore[union-attr]
         run, events = ms.step(v.run, s, t)  # type: ignore[arg-type]
         v = v._replace(run=run)
         if any(e.kind == "landed" for e in events):
-            v = v._replace(armed=False, sub_mode=SUB_LOITER, landed=True, target=None)
-            return v, "mission complete: landed, disarmed", events
+            # On the ground, held where the landing leg ended (below the ground: a firm
+            # touchdown) until COM_DISARM_LAND disarms (above).
+            aim = fixed_point(*(leg_end or (s[0], s[1], ms.GROUND_AIM_Z, s[5])))
+            v = v._replace(sub_mode=SUB_LOITER, landed=True, target=None, trajectory=aim,
+                           t_start=t)  # fmt: skip
+            return v, "mission complete: landed", events
         if any(e.kind == "done" for e in events):
             return v, "mission complete", events
         return v, None, events
@@ -410,9 +449,6 @@ def update(v: Vehicle, s: tuple[float, ...], t: float, disarm_preflight_s: float
             # Hold where the take-off's reference ended: no step back to the vehicle's position.
             v = v._replace(sub_mode=SUB_LOITER, trajectory=fixed_point(*v.target), t_start=t)
             return v, "takeoff complete: holding", []
-    if v.sub_mode in (SUB_LAND, SUB_RTL) and v.armed and on_ground and t - v.t_start > 1.0:
-        return v._replace(armed=False, trajectory=None, sub_mode=SUB_LOITER,
-                          landed=True), "landed: disarmed", []  # fmt: skip
     return v, None, []
 
 

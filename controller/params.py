@@ -70,12 +70,22 @@ class PidGains:
 class Failsafe:
     """[failsafe]: what the vehicle does when its ground station goes silent while armed."""
 
-    gcs_loss_action: str = param("return", choices=("continue", "return", "land"))
-    gcs_loss_timeout_s: float = param(10.0, "s", lo=0.0, lo_open=True)  # PX4's COM_DL_LOSS_T
-    # Geofence around home, 0 = off (PX4's GF_MAX_HOR_DIST, GF_MAX_VER_DIST): setpoints are
-    # clamped into it and a breach returns the vehicle home.
-    fence_radius_m: float = param(0.0, "m", lo=0.0)
-    fence_alt_m: float = param(0.0, "m", lo=0.0)
+    gcs_loss_action: str = param(
+        "return", choices=("continue", "hold", "return", "land", "terminate", "disarm"),
+        doc="NAV_DLL_ACT: continue (PX4's disabled), hold, return, land, terminate (motors "
+        "off), disarm (motors off)",
+    )  # fmt: skip
+    gcs_loss_timeout_s: float = param(10.0, "s", lo=0.0, lo_open=True,
+                                      doc="COM_DL_LOSS_T (whole seconds on the wire)")  # fmt: skip
+    # Geofence around home, 0 = off: setpoints are clamped into it and a breach triggers
+    # fence_action.
+    fence_radius_m: float = param(0.0, "m", lo=0.0, doc="GF_MAX_HOR_DIST")
+    fence_alt_m: float = param(0.0, "m", lo=0.0, doc="GF_MAX_VER_DIST")
+    fence_action: str = param(
+        "return", choices=("none", "warning", "hold", "return", "terminate", "land"),
+        doc="GF_ACTION on a breach: none, warning (STATUSTEXT only), hold, return, terminate "
+        "(motors off), land",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,4 +102,32 @@ class VehicleConfig:
     disarm_preflight_s: float = param(
         10.0, "s", doc="COM_DISARM_PRFLT: armed on the ground this long without a take-off "
         "disarms; <= 0: never"
+    )  # fmt: skip
+    disarm_land_s: float = param(
+        2.0, "s", doc="COM_DISARM_LAND: on the ground this long after a landing disarms; < 0: "
+        "never"
+    )  # fmt: skip
+    # Speeds are the peak speeds of the legs the modes fly (septic segments, rest to rest).
+    cruise_speed: float = param(2.0, "m/s", lo=0.0, lo_open=True,
+                                doc="MPC_XY_CRUISE: go-to, return and mission legs")  # fmt: skip
+    vel_max_xy: float = param(
+        12.0, "m/s", lo=0.0, lo_open=True, doc="MPC_XY_VEL_MAX: caps offboard and any speed asked"
+    )
+    vel_max_up: float = param(3.0, "m/s", lo=0.0, lo_open=True, doc="MPC_Z_VEL_MAX_UP")
+    vel_max_down: float = param(1.5, "m/s", lo=0.0, lo_open=True, doc="MPC_Z_VEL_MAX_DN")
+    takeoff_speed: float = param(1.0, "m/s", lo=0.0, lo_open=True,
+                                 doc="MPC_TKO_SPEED: take-off climb")  # fmt: skip
+    land_speed: float = param(0.7, "m/s", lo=0.0, lo_open=True,
+                              doc="MPC_LAND_SPEED: descent below rtl_descend_alt_m")  # fmt: skip
+    acceptance_radius_m: float = param(
+        0.5, "m", lo=0.0, lo_open=True, doc="NAV_ACC_RAD: a mission waypoint without its own "
+        "acceptance radius is reached this close"
+    )  # fmt: skip
+    rtl_return_alt_m: float = param(
+        0.0, "m", lo=0.0, doc="RTL_RETURN_ALT: a return climbs to at least this high above home "
+        "first (PX4's 60 m is for real airspace; 0 returns at the current altitude)"
+    )  # fmt: skip
+    rtl_descend_alt_m: float = param(
+        30.0, "m", lo=2.0, doc="RTL_DESCEND_ALT: above home a return comes down at "
+        "vel_max_down to this height, then at land_speed"
     )  # fmt: skip

@@ -1,29 +1,81 @@
-"""The controller's gains as MAVLink parameters: names, REAL32 values, validation. Pure.
+"""The vehicle's MAVLink parameters: names, types, values, validation. Pure.
 
-Every field of [gains] (Table 2 and the hybrid controller's open choices) is a parameter named
-QL_<FIELD> and every field of [pid] PID_<FIELD>, upper case, at most 16 characters (a few are
-abbreviated, see ALIASES); QL_CTRL picks the law (0 hybrid, 1 PID) and QL_SCENARIO what AUTO.MISSION
-flies (0 fixed point, 1 take-off, 2 spiral). Values are REAL32 on the wire, as MAVSDK,
-QGroundControl and MAVProxy all read floats alike (DESIGN.md); booleans are 0/1 and the
-switching function is 0 (sign) or 1 (sat). A value the configuration would refuse is refused.
+Two families:
+- quadlink's own, REAL32: every field of [gains] (Table 2 and the hybrid controller's open
+  choices) is QL_<FIELD> and every field of [pid] PID_<FIELD>, upper case, at most 16 characters
+  (a few are abbreviated, see ALIASES); QL_CTRL picks the law (0 hybrid, 1 PID) and QL_SCENARIO
+  what AUTO.MISSION flies without a mission (0 fixed point, 1 take-off, 2 spiral). Booleans are
+  0/1 and the switching function is 0 (sign) or 1 (sat).
+- PX4's, by PX4's name, type and unit (PX4_PARAMS): each is a field of [vehicle] or [failsafe]
+  and does what it does in PX4 (the field's doc says how here), or a read-only constant that
+  says what this vehicle is (QGroundControl's setup checks read them).
+INT32 values travel byte-wise in the float field, as PX4 sends them and says in
+AUTOPILOT_VERSION (MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE); a PARAM_SET of an INT32
+parameter is read byte-wise when typed INT32 and as its number when typed REAL32 (a client that
+casts). A value the configuration would refuse is refused.
 """
 
 from __future__ import annotations
 
+import struct
 from dataclasses import fields, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 from quadlink.common.schema import ConfigError, validate
 from quadlink.controller.params import Failsafe, PidGains, Table2, VehicleConfig
 
+REAL32, INT32 = 9, 6  # MAV_PARAM_TYPE
 CONTROLLER_CODES = ("hybrid", "pid")
-GCS_LOSS_CODES = ("continue", "return", "land")
 SCENARIO_CODES = ("fixed-point", "takeoff", "spiral")
 SWITCHING_CODES = ("sign", "sat")
-# PX4's parameters, by PX4's name, that are fields of [vehicle] here (REAL32 in PX4 too).
-VEHICLE_PARAMS = {"MIS_TAKEOFF_ALT": "takeoff_alt_m", "COM_DISARM_PRFLT": "disarm_preflight_s"}
 ALIASES = {"attitude_filter_wn": "ATT_WN", "attitude_feedforward": "ATT_FF",
            "boundary_layer": "BL_WIDTH", "integral_limit": "INT_LIM"}  # fmt: skip
+
+
+class Px4Param(NamedTuple):
+    """One of PX4's parameters: the [table] field it is, or a constant (table "")."""
+
+    name: str
+    type: int
+    table: str = ""  # "vehicle" or "failsafe"
+    field: str = ""
+    codes: tuple[str, ...] = ()  # an enum: PX4's value i is the field's choice codes[i]
+    value: int = 0  # a constant's value
+
+
+# PX4's values of its enums (PX4-Autopilot's parameter definitions); "" is one not offered here.
+NAV_DLL_ACT = ("continue", "hold", "return", "land", "", "terminate", "disarm")
+GF_ACTION = ("none", "warning", "hold", "return", "terminate", "land")
+PX4_PARAMS = (
+    Px4Param("MIS_TAKEOFF_ALT", REAL32, "vehicle", "takeoff_alt_m"),
+    Px4Param("COM_DISARM_PRFLT", REAL32, "vehicle", "disarm_preflight_s"),
+    Px4Param("COM_DISARM_LAND", REAL32, "vehicle", "disarm_land_s"),
+    Px4Param("MPC_XY_CRUISE", REAL32, "vehicle", "cruise_speed"),
+    Px4Param("MPC_XY_VEL_MAX", REAL32, "vehicle", "vel_max_xy"),
+    Px4Param("MPC_Z_VEL_MAX_UP", REAL32, "vehicle", "vel_max_up"),
+    Px4Param("MPC_Z_VEL_MAX_DN", REAL32, "vehicle", "vel_max_down"),
+    Px4Param("MPC_TKO_SPEED", REAL32, "vehicle", "takeoff_speed"),
+    Px4Param("MPC_LAND_SPEED", REAL32, "vehicle", "land_speed"),
+    Px4Param("NAV_ACC_RAD", REAL32, "vehicle", "acceptance_radius_m"),
+    Px4Param("RTL_RETURN_ALT", REAL32, "vehicle", "rtl_return_alt_m"),
+    Px4Param("RTL_DESCEND_ALT", REAL32, "vehicle", "rtl_descend_alt_m"),
+    Px4Param("NAV_DLL_ACT", INT32, "failsafe", "gcs_loss_action", NAV_DLL_ACT),
+    Px4Param("COM_DL_LOSS_T", INT32, "failsafe", "gcs_loss_timeout_s"),
+    Px4Param("GF_ACTION", INT32, "failsafe", "fence_action", GF_ACTION),
+    Px4Param("GF_MAX_HOR_DIST", REAL32, "failsafe", "fence_radius_m"),
+    Px4Param("GF_MAX_VER_DIST", REAL32, "failsafe", "fence_alt_m"),
+    # What the vehicle is. SYS_AUTOSTART 4001: PX4's generic quadcopter airframe. The sensor
+    # ids (nonzero: calibrated) are the values PX4's SITL gives its simulated IMU and
+    # magnetometer. COM_RC_IN_MODE 1: no RC, MAVLink only.
+    Px4Param("SYS_AUTOSTART", INT32, value=4001),
+    Px4Param("SYS_HITL", INT32, value=0),
+    Px4Param("SYS_HAS_MAG", INT32, value=1),
+    Px4Param("CAL_ACC0_ID", INT32, value=1310988),
+    Px4Param("CAL_GYRO0_ID", INT32, value=1310988),
+    Px4Param("CAL_MAG0_ID", INT32, value=197388),
+    Px4Param("COM_RC_IN_MODE", INT32, value=1),
+)
+PX4 = {p.name: p for p in PX4_PARAMS}
 
 
 def _name(prefix: str, field: str) -> str:
@@ -36,8 +88,26 @@ def parameter_names() -> list[str]:
     """Every parameter, in the order of their indices."""
     names = [_name("QL_", f.name) for f in fields(Table2)]
     names += [_name("PID_", f.name) for f in fields(PidGains)]
-    return [*names, "QL_CTRL", "QL_SCENARIO", "FS_GCS_ACTION", "FS_GCS_TIMEOUT", "FS_FENCE_RADIUS",
-            "FS_FENCE_ALT", *VEHICLE_PARAMS]  # fmt: skip
+    return [*names, "QL_CTRL", "QL_SCENARIO", *PX4]
+
+
+def param_type(name: str) -> int:
+    """MAV_PARAM_TYPE of a parameter."""
+    return PX4[name].type if name in PX4 else REAL32
+
+
+def to_wire(value: float, type_: int) -> float:
+    """The float field of PARAM_VALUE: the value, or an INT32's bytes."""
+    if type_ == INT32:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
+
+
+def from_wire(param_value: float, sent_type: int, type_: int) -> float:
+    """The value a PARAM_SET asks for (see the module docstring for INT32)."""
+    if type_ == INT32 and sent_type == INT32:
+        return float(struct.unpack("<i", struct.pack("<f", param_value))[0])
+    return param_value
 
 
 def _encode(v: Any, field: str) -> float:
@@ -46,45 +116,48 @@ def _encode(v: Any, field: str) -> float:
     return float(v)
 
 
+def _px4_value(p: Px4Param, tables: dict[str, Any]) -> float:
+    if not p.table:
+        return float(p.value)
+    v = getattr(tables[p.table], p.field)
+    if p.codes:
+        return float(p.codes.index(v))
+    return float(round(v)) if p.type == INT32 else float(v)
+
+
 def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
            failsafe: Failsafe | None = None, vehicle: VehicleConfig | None = None
            ) -> dict[str, float]:  # fmt: skip
-    """Every parameter's value as the wire carries it."""
+    """Every parameter's value (INT32 ones as numbers; to_wire encodes them)."""
     out = {_name("QL_", f.name): _encode(getattr(gains, f.name), f.name) for f in fields(gains)}
     out.update({_name("PID_", f.name): float(getattr(pid, f.name)) for f in fields(pid)})
     out["QL_CTRL"] = float(CONTROLLER_CODES.index(controller))
     out["QL_SCENARIO"] = float(SCENARIO_CODES.index(scenario))
-    failsafe = failsafe or Failsafe()
-    out["FS_GCS_ACTION"] = float(GCS_LOSS_CODES.index(failsafe.gcs_loss_action))
-    out["FS_GCS_TIMEOUT"] = failsafe.gcs_loss_timeout_s
-    out["FS_FENCE_RADIUS"] = failsafe.fence_radius_m
-    out["FS_FENCE_ALT"] = failsafe.fence_alt_m
-    vehicle = vehicle or VehicleConfig()
-    out.update({name: float(getattr(vehicle, key)) for name, key in VEHICLE_PARAMS.items()})
+    tables = {"failsafe": failsafe or Failsafe(), "vehicle": vehicle or VehicleConfig()}
+    out.update({p.name: _px4_value(p, tables) for p in PX4_PARAMS})
     return out
 
 
-def apply_vehicle(name: str, value: float, vehicle: VehicleConfig) -> VehicleConfig:
-    """vehicle with one of VEHICLE_PARAMS set; ConfigError (naming it) if refused."""
-    changed = replace(vehicle, **{VEHICLE_PARAMS[name]: value})
-    try:
-        validate(changed, "vehicle")
-    except ConfigError as e:
-        raise ConfigError(f"{name}: {e}") from None
-    return changed
-
-
-def apply_failsafe(name: str, value: float, failsafe: Failsafe) -> Failsafe:
-    """failsafe with FS_GCS_ACTION (0 continue, 1 return, 2 land) or FS_GCS_TIMEOUT [s] set."""
+def apply_px4(name: str, value: float, table: Any) -> Any:
+    """`table` ([vehicle] or [failsafe], the one PX4[name].table names) with one of PX4's
+    parameters set; ConfigError (naming it) if refused, a constant included."""
+    p = PX4[name]
+    if not p.table:
+        raise ConfigError(f"{name} is read-only here: it says what this vehicle is")
     if value != value or value in (float("inf"), float("-inf")):
         raise ConfigError(f"{name} = {value}: must be a finite number")
-    if name == "FS_GCS_ACTION":
-        return replace(failsafe, gcs_loss_action=_code(value, GCS_LOSS_CODES, name))
-    key = {"FS_GCS_TIMEOUT": "gcs_loss_timeout_s", "FS_FENCE_RADIUS": "fence_radius_m",
-           "FS_FENCE_ALT": "fence_alt_m"}[name]  # fmt: skip
-    changed = replace(failsafe, **{key: value})
+    if p.type == INT32 and value != int(value):
+        raise ConfigError(f"{name} = {value:g}: must be a whole number")
+    if p.codes:
+        offered = [f"{i} {c}" for i, c in enumerate(p.codes) if c]
+        if value != int(value) or not 0 <= int(value) < len(p.codes) or not p.codes[int(value)]:
+            raise ConfigError(f"{name} = {value:g}: must be one of {', '.join(offered)}")
+        new: Any = p.codes[int(value)]
+    else:
+        new = value
+    changed = replace(table, **{p.field: new})
     try:
-        validate(changed, "failsafe")
+        validate(changed, p.table)
     except ConfigError as e:
         raise ConfigError(f"{name}: {e}") from None
     return changed

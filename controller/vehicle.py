@@ -86,6 +86,7 @@ SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SE
 # Only what is served is claimed (no fence or rally lists: the geofence is parameters).
 CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
@@ -196,6 +197,7 @@ class VehicleProcess:
                           else mavlink2.MAV_AUTOPILOT_GENERIC)  # fmt: skip
         self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
         self.gcs_lost = False
+        self.fence_breached = False  # outside the geofence, its action taken
         self.mission = MissionProtocol(vlink.mav.srcSystem, vlink.send, self.statustext,
                                        self.check_mission, self.mission_busy,
                                        self.set_mission_current)  # fmt: skip
@@ -228,8 +230,7 @@ class VehicleProcess:
             return
         t_us, self.sensor_t = self.sensor_t, None
         self.s, self.t = s, t_us * 1e-6
-        self.v, text, events = modes.update(self.v, s, self.t,
-                                            self.vehicle_cfg.disarm_preflight_s)  # fmt: skip
+        self.v, text, events = modes.update(self.v, s, self.t, self.vehicle_cfg)
         self.on_mission_events(events)
         if text:
             self.statustext(mavlink2.MAV_SEVERITY_INFO, text)
@@ -246,7 +247,7 @@ class VehicleProcess:
                     mavlink2.MAV_SEVERITY_WARNING, "offboard setpoints stopped: holding"
                 )
             else:
-                self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6)
+                self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6, self.vehicle_cfg)
                 if self.v.offboard_ref is not None:  # setpoints are clamped into the fence
                     p, vel, acc, psi, jerk, slewed = self.v.offboard_ref
                     fs = self.failsafe
@@ -264,27 +265,42 @@ class VehicleProcess:
         self.answer(t_us, self.last_u, True)
 
     def check_fence(self, s: tuple[float, ...]) -> None:
-        """A geofence breach (armed, not already going home): return to launch."""
+        """A geofence breach (armed, not already going home or down): GF_ACTION, once per
+        breach (a hold or warning acts again only after the vehicle is back inside)."""
         fs = self.failsafe
-        if not self.v.armed or self.v.sub_mode in (modes.SUB_RTL, modes.SUB_LAND):
+        if not modes.outside_fence(s, fs.fence_radius_m, fs.fence_alt_m):
+            self.fence_breached = False
             return
-        if modes.outside_fence(s, fs.fence_radius_m, fs.fence_alt_m):
-            self.v, _ = modes.return_to_launch(self.v, s, self.t)
-            self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, "geofence breach: return")
+        if (not self.v.armed or self.fence_breached
+                or self.v.sub_mode in (modes.SUB_RTL, modes.SUB_LAND)):  # fmt: skip
+            return
+        self.fence_breached = True
+        self.failsafe_action(fs.fence_action, s)
+        self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"geofence breach: {fs.fence_action}")
 
     def check_gcs_link(self, s: tuple[float, ...]) -> None:
-        """Ground station silent for gcs_loss_timeout_s while armed: continue, return or land."""
+        """Ground station silent for COM_DL_LOSS_T while armed: NAV_DLL_ACT."""
         if self.gcs_heartbeat_wall is None or self.gcs_lost or not self.v.armed:
             return
         if time.monotonic() - self.gcs_heartbeat_wall <= self.failsafe.gcs_loss_timeout_s:
             return
         self.gcs_lost = True
         action = self.failsafe.gcs_loss_action
-        if action == "return":
-            self.v, _ = modes.return_to_launch(self.v, s, self.t)
-        elif action == "land":
-            self.v, _ = modes.land(self.v, s, self.t)
+        self.failsafe_action(action, s)
         self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"ground station lost: {action}")
+
+    def failsafe_action(self, action: str, s: tuple[float, ...]) -> None:
+        """What NAV_DLL_ACT and GF_ACTION name: hold, return, land, or terminate and disarm
+        (motors off: the vehicle falls, as PX4's flight termination); anything else (continue,
+        none, warning) leaves the flight as it is."""
+        if action == "hold":
+            self.v = modes.hold(self.v, s, self.t)
+        elif action == "return":
+            self.v, _ = modes.return_to_launch(self.v, s, self.t, self.vehicle_cfg)
+        elif action == "land":
+            self.v, _ = modes.land(self.v, s, self.t, self.vehicle_cfg)
+        elif action in ("terminate", "disarm"):
+            self.v, _ = modes.disarm(self.v, force=True)
 
     def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
         if self.hil is None:
@@ -345,14 +361,16 @@ class VehicleProcess:
                                  self.failsafe, self.vehicle_cfg)  # fmt: skip
 
     def send_param(self, name: str, values: dict[str, float]) -> None:
-        """One PARAM_VALUE: REAL32, the same param_count always, its own index."""
+        """One PARAM_VALUE: its type (INT32 byte-wise), the same param_count always, its own
+        index."""
         names = params_mav.parameter_names()
+        kind = params_mav.param_type(name)
         self.vlink.send(mavlink2.MAVLink_param_value_message(
-            name.encode(), values[name], mavlink2.MAV_PARAM_TYPE_REAL32, len(names),
+            name.encode(), params_mav.to_wire(values[name], kind), kind, len(names),
             names.index(name)))  # fmt: skip
 
     def on_param(self, m) -> None:
-        """PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET (REAL32); an unknown name gets
+        """PARAM_REQUEST_LIST, PARAM_REQUEST_READ, PARAM_SET; an unknown name gets
         PARAM_ERROR DOES_NOT_EXIST, as PX4 answers it."""
         names = params_mav.parameter_names()
         values = self.param_values()
@@ -364,31 +382,46 @@ class VehicleProcess:
         name = m.param_id.rstrip("\x00") if isinstance(m.param_id, str) else ""
         if kind == "PARAM_REQUEST_READ" and 0 <= m.param_index < len(names):
             name = names[m.param_index]
+        index = m.param_index if kind == "PARAM_REQUEST_READ" else -1
         if name not in values:  # as PX4 answers an unknown name (MAVSDK stops retrying)
-            self.vlink.send(mavlink2.MAVLink_param_error_message(
-                m.get_srcSystem(), m.get_srcComponent(), name.encode()[:16], m.param_index
-                if kind == "PARAM_REQUEST_READ" else -1,
-                mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST))  # fmt: skip
+            self.param_error(m, name, index, mavlink2.MAV_PARAM_ERROR_DOES_NOT_EXIST)
             return
         if kind == "PARAM_REQUEST_READ":
             self.send_param(name, values)
             return
         try:
-            self.set_param(name, float(m.param_value))
+            self.set_param(
+                name,
+                params_mav.from_wire(
+                    float(m.param_value), m.param_type, params_mav.param_type(name)
+                ),
+            )
         except ConfigError as e:
-            self.send_param(name, values)  # the old value: refused
+            # Refused: PARAM_ERROR ends MAVSDK's wait at once; the old value echoed is how
+            # QGroundControl and MAVProxy learn it.
+            px4 = params_mav.PX4.get(name)
+            read_only = px4 is not None and not px4.table
+            self.param_error(m, name, -1, mavlink2.MAV_PARAM_ERROR_READ_ONLY if read_only
+                             else mavlink2.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)  # fmt: skip
+            self.send_param(name, values)
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, str(e))
             return
         self.send_param(name, self.param_values())
 
+    def param_error(self, m, name: str, index: int, error: int) -> None:
+        """PARAM_ERROR to the sender of request or set m."""
+        self.vlink.send(mavlink2.MAVLink_param_error_message(
+            m.get_srcSystem(), m.get_srcComponent(), name.encode()[:16], index, error))  # fmt: skip
+
     def set_param(self, name: str, value: float) -> None:
         """Set one parameter, effective at the next control period; ConfigError (naming it)
         when the configuration would refuse the value, and then nothing changes."""
-        if name in params_mav.VEHICLE_PARAMS:
-            self.vehicle_cfg = params_mav.apply_vehicle(name, value, self.vehicle_cfg)
+        px4 = params_mav.PX4.get(name)
+        if px4 is not None and px4.table == "failsafe":
+            self.failsafe = params_mav.apply_px4(name, value, self.failsafe)
             return
-        if name.startswith("FS_"):
-            self.failsafe = params_mav.apply_failsafe(name, value, self.failsafe)
+        if px4 is not None:
+            self.vehicle_cfg = params_mav.apply_px4(name, value, self.vehicle_cfg)
             return
         gains, pid_gains, ctrl, scen = params_mav.apply(
             name, value, self.laws.gains, self.laws.pid,
@@ -466,7 +499,7 @@ class VehicleProcess:
             if not _finite(p1):
                 return mavlink2.MAV_RESULT_DENIED
             if p1 == 1.0:
-                self.v, why = modes.arm(self.v, sim_alive, self.s, self.t)
+                self.v, why = modes.arm(self.v, sim_alive, self.s, self.t, self.vehicle_cfg)
             else:
                 self.v, why = modes.disarm(self.v, _finite(p2) and int(p2) == 21196)
             return self._report(why, "armed" if self.v.armed else "disarmed")
@@ -483,12 +516,12 @@ class VehicleProcess:
         if c == mavlink2.MAV_CMD_NAV_LAND:
             if self.s is None:
                 return mavlink2.MAV_RESULT_DENIED
-            self.v, why = modes.land(self.v, self.s, self.t)
+            self.v, why = modes.land(self.v, self.s, self.t, self.vehicle_cfg)
             return self._report(why, "landing")
         if c == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             if self.s is None:
                 return mavlink2.MAV_RESULT_DENIED
-            self.v, why = modes.return_to_launch(self.v, self.s, self.t)
+            self.v, why = modes.return_to_launch(self.v, self.s, self.t, self.vehicle_cfg)
             return self._report(why, "mode: return")
         if c == mavlink2.MAV_CMD_MISSION_START:
             return self.start_mission(int(p1) if _finite(p1) and p1 >= 0 else 0)
@@ -541,7 +574,7 @@ class VehicleProcess:
         if self.failsafe.fence_alt_m > 0.0:
             alt = min(alt, self.failsafe.fence_alt_m)
         armed = self.v.armed
-        self.v, why = modes.takeoff(self.v, self.s, self.t, alt)
+        self.v, why = modes.takeoff(self.v, self.s, self.t, alt, self.vehicle_cfg)
         return self._report(why, f"takeoff to {alt:.1f} m" + ("" if armed else " once armed"))
 
     def set_mode(self, base: float, main: float, sub: float) -> int:
@@ -566,24 +599,27 @@ class VehicleProcess:
         if sub_mode == modes.SUB_TAKEOFF:
             return self.takeoff(self.s[2] + self.vehicle_cfg.takeoff_alt_m)
         elif sub_mode == modes.SUB_LAND:
-            self.v, why = modes.land(self.v, self.s, self.t)
+            self.v, why = modes.land(self.v, self.s, self.t, self.vehicle_cfg)
         elif sub_mode == modes.SUB_MISSION:
             return self.start_mission(None)
         elif sub_mode == modes.SUB_RTL:
-            self.v, why = modes.return_to_launch(self.v, self.s, self.t)
+            self.v, why = modes.return_to_launch(self.v, self.s, self.t, self.vehicle_cfg)
         else:
             self.v, why = modes.hold(self.v, self.s, self.t), None
         return self._report(why, f"mode: {self.v.mode_name}")
 
     def reposition(self, m) -> int:
         """DO_REPOSITION as PX4 reads it: fly to latitude/longitude/altitude (unset latitude and
-        longitude: stay over here; NaN altitude: keep it) at param1 m/s (else the cruise speed),
+        longitude: stay over here; NaN altitude: keep it) at param1 m/s (else MPC_XY_CRUISE; at
+        most MPC_XY_VEL_MAX),
         heading param4 [rad] (NaN: keep), clamped into the geofence, then hold there. With all
         three unset it is a pause: brake and hold (QGroundControl's Pause)."""
         if self.s is None:
             return mavlink2.MAV_RESULT_DENIED
         s = self.s
-        speed = m.param1 if _finite(m.param1) and m.param1 > 0.0 else ms.CRUISE_SPEED
+        vc = self.vehicle_cfg
+        speed = min(m.param1 if _finite(m.param1) and m.param1 > 0.0 else vc.cruise_speed,
+                    vc.vel_max_xy)  # fmt: skip
         if m.get_type() == "COMMAND_INT":  # 0 or INT32_MAX: not set
             frame, z = m.frame, float(m.z)
             latlon = None if {m.x, m.y} <= {0, INT32_MAX} else (m.x, m.y)
@@ -657,7 +693,8 @@ class VehicleProcess:
             return mavlink2.MAV_RESULT_DENIED
         code = params_mav.SCENARIO_CODES.index(self.scenario_name)
         self.v, events, why = modes.mission(self.v, self.mission.items, self.home, self.s,
-                                            self.t, self.scenario_of, code, first)  # fmt: skip
+                                            self.t, self.scenario_of, code, first,
+                                            self.vehicle_cfg)  # fmt: skip
         what = f"{len(self.mission.items)} items" if self.mission.items else self.scenario_name
         result = self._report(why, f"mode: mission ({what})")
         self.on_mission_events(events)

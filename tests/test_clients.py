@@ -66,6 +66,25 @@ def test_mavsdk_actions_arm_take_off_go_to_orbit_and_land_as_its_examples_do(tmp
     assert abs(steps["landed"]["off_centre_m"] - 3.0) < 0.5
 
 
+def test_mavsdk_param_sets_px4_parameters_and_the_vehicle_flies_them(tmp_path):
+    """MAVSDK's Param plugin: PX4's INT32 parameters read as ints (byte-wise), REAL32 as
+    floats; a read-only one refused; MPC_XY_CRUISE sets a go-to's speed, RTL_RETURN_ALT makes
+    the return climb before it turns home, COM_DISARM_LAND disarms it on the ground."""
+    steps = run_client(tmp_path, "mavsdk_params.py", "--controller", "hybrid-bl")
+    ints, floats = steps["all"]["ints"], steps["all"]["float_names"]
+    assert ints["SYS_AUTOSTART"] == 4001 and ints["COM_RC_IN_MODE"] == 1
+    assert ints["NAV_DLL_ACT"] == 2 and ints["GF_ACTION"] == 3 and ints["COM_DL_LOSS_T"] == 10
+    assert {"MPC_XY_CRUISE", "RTL_RETURN_ALT", "QL_M3", "MIS_TAKEOFF_ALT"} <= set(floats)
+    assert steps["set"]["nav_dll_act"] == 3
+    assert steps["set"]["sys_autostart_set"] == "READ_ONLY"  # PARAM_ERROR: no retries
+    assert steps["set"]["sys_autostart"] == 4001
+    # A go-to's legs peak at the cruise speed (2 m/s by default): the laws track it closely.
+    assert steps["went"]["peak_speed"] == pytest.approx(4.0, abs=0.4)
+    ret = steps["returned"]
+    assert ret["top"] == pytest.approx(6.0, abs=0.3) and ret["alt_leaving"] > 5.5
+    assert ret["off_home_m"] < 0.3 and abs(ret["rel_alt"]) < 0.1 and not ret["armed"]
+
+
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):
     """MAVSDK's Offboard: set_velocity_body with a yaw rate (MAV_FRAME_BODY_NED, which the
     vehicle refused before), set_position_ned with a heading, set_velocity_ned, stop (hold)."""

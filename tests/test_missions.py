@@ -56,7 +56,7 @@ def test_a_four_waypoint_mission_is_flown_item_by_item_lands_and_disarms(tmp_pat
         assert math.hypot(pos.x, pos.y) < 0.2 and abs(pos.z) < 0.05
         texts = [m.text for m in gcs.seen if m.get_type() == "STATUSTEXT"]
         assert "mission: 6 items accepted" in texts
-        assert "mission complete: landed, disarmed" in texts
+        assert "mission complete: landed" in texts and "landed: disarmed" in texts
 
 
 @pytest.fixture
@@ -84,8 +84,8 @@ def test_an_invalid_item_is_refused_with_its_code_and_the_old_mission_stays(vehi
 
 def test_the_geofence_refuses_a_mission_that_leaves_it_and_fence_lists_are_unsupported(vehicle):
     gcs = vehicle
-    gcs.send(mavlink2.MAVLink_param_set_message(1, 1, b"FS_FENCE_RADIUS", 4.5, 9))
-    gcs.next("PARAM_VALUE", 3.0, lambda m: m.param_id == "FS_FENCE_RADIUS" and m.param_value > 4)
+    gcs.send(mavlink2.MAVLink_param_set_message(1, 1, b"GF_MAX_HOR_DIST", 4.5, 9))
+    gcs.next("PARAM_VALUE", 3.0, lambda m: m.param_id == "GF_MAX_HOR_DIST" and m.param_value > 4)
     assert gcs.upload([TAKEOFF, at(4, 0, 3)]).type == ms.ACCEPTED
     assert gcs.upload([TAKEOFF, at(4, 0, 3), at(8, 0, 3)]).type == ms.DENIED
     assert "geofence" in gcs.next("STATUSTEXT", 2.0, lambda m: "item 2" in m.text).text

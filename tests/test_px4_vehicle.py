@@ -9,6 +9,7 @@ import contextlib
 import math
 import time
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.common.version import VERSION
@@ -207,3 +208,56 @@ def test_qgc_orbit_is_flown_and_reported_as_px4_reports_it(stack):
     set_mode(gcs, AUTO, LOITER)
     gcs.next("HEARTBEAT", 1.3, lambda m: m.custom_mode == custom(AUTO, LOITER))
     gcs.next("LOCAL_POSITION_NED", 20.0, lambda m: math.hypot(m.vx, m.vy) < 0.05)
+
+
+def int32(m) -> int:
+    """An INT32 PARAM_VALUE's number: its bytes are the float field's (PX4's byte-wise form)."""
+    import struct
+
+    assert m.param_type == mavlink2.MAV_PARAM_TYPE_INT32, (m.param_id, m.param_type)
+    return struct.unpack("<i", struct.pack("<f", m.param_value))[0]
+
+
+def test_qgc_reads_px4_parameters_byte_wise_and_its_setup_checks_pass(stack):
+    """What QGroundControl's PX4 plugin reads at connection (gcs-behaviour.md): the setup
+    checks that would send a new user to Vehicle Setup, and the failsafe parameters its Fly
+    view warns about when missing; each with PX4's type. A PARAM_SET of an INT32 in QGC's form
+    (byte-wise, typed INT32) changes what the vehicle does."""
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    assert gcs.command(512, 148.0).result == 0
+    caps = gcs.next("AUTOPILOT_VERSION").capabilities
+    assert caps & mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    gcs.send(mavlink2.MAVLink_param_request_list_message(1, 1))
+    first = gcs.next("PARAM_VALUE", 5.0)
+    got = {first.param_id: first}
+    while len(got) < first.param_count:
+        m = gcs.next("PARAM_VALUE", 5.0)
+        got[m.param_id] = m
+    assert int32(got["SYS_AUTOSTART"]) != 0  # QGC: airframe set
+    assert all(int32(got[n]) != 0 for n in ("CAL_GYRO0_ID", "CAL_ACC0_ID", "CAL_MAG0_ID"))
+    assert int32(got["COM_RC_IN_MODE"]) == 1  # no RC: no RC_MAP_* checks
+    for name in ("NAV_DLL_ACT", "GF_ACTION", "COM_DL_LOSS_T"):
+        int32(got[name])
+    for name in ("RTL_RETURN_ALT", "GF_MAX_HOR_DIST", "GF_MAX_VER_DIST", "MPC_XY_VEL_MAX",
+                 "COM_DISARM_LAND", "MPC_LAND_SPEED", "MIS_TAKEOFF_ALT"):  # fmt: skip
+        assert got[name].param_type == mavlink2.MAV_PARAM_TYPE_REAL32, name
+    # GF_ACTION 2 (hold) in QGC's form: a fence lowered under the flying vehicle holds it
+    # where it is (the default, 3, would return it home).
+    import struct
+
+    hold = struct.unpack("<f", struct.pack("<i", 2))[0]
+    gcs.send(mavlink2.MAVLink_param_set_message(1, 1, b"GF_ACTION", hold, 6))
+    assert int32(gcs.next("PARAM_VALUE", 5.0, lambda m: m.param_id == "GF_ACTION")) == 2
+    refused = gcs.param_set("SYS_AUTOSTART", 4002.0)
+    assert int32(refused) == 4001  # read-only: the old value echoed
+    assert "read-only" in gcs.next("STATUSTEXT", 2.0, lambda m: "SYS_AUTOSTART" in m.text).text
+    assert gcs.command(22, -1.0, 0, 0, math.nan, math.nan, math.nan, HOME_ALT_M + 5.0).result == 0
+    assert gcs.command(400, 1.0).result == 0
+    gcs.next("HEARTBEAT", 30.0, lambda m: m.custom_mode == custom(AUTO, LOITER))
+    assert gcs.param_set("GF_MAX_VER_DIST", 3.0).param_value == 3.0
+    assert gcs.next("STATUSTEXT", 5.0, lambda m: "geofence" in m.text).text == (
+        "geofence breach: hold")  # fmt: skip
+    time.sleep(2.0)
+    assert gcs.next("HEARTBEAT").custom_mode == custom(AUTO, LOITER)
+    assert rel_alt(gcs) == pytest.approx(5.0, abs=0.3)

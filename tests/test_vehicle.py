@@ -60,9 +60,16 @@ def test_autopilot_version_and_home_are_served_and_unknown_requests_refused(stac
     assert gcs.command(400, math.nan).result == 2  # a NaN arm request is refused, not taken
 
 
+# PX4's INT32 parameters among the vehicle's (PX4-Autopilot's parameter definitions)
+PX4_INT32 = {"NAV_DLL_ACT", "COM_DL_LOSS_T", "GF_ACTION", "SYS_AUTOSTART", "SYS_HITL",
+             "SYS_HAS_MAG", "CAL_ACC0_ID", "CAL_GYRO0_ID", "CAL_MAG0_ID",
+             "COM_RC_IN_MODE"}  # fmt: skip
+
+
 def test_parameters_list_set_and_refuse(stack):
-    """Every PARAM_VALUE is REAL32 with the same count and its own index; a good PARAM_SET is
-    echoed with the new value, a bad one refused with the old value echoed and a STATUSTEXT."""
+    """Every PARAM_VALUE has the same count and its own index, and the type of its parameter
+    (quadlink's REAL32; PX4's INT32 ones INT32); a good PARAM_SET is echoed with the new value,
+    a bad one refused with the old value echoed and a STATUSTEXT."""
     gcs = stack
     gcs.next("HEARTBEAT")
     gcs.sock.sendto(mavlink2.MAVLink_param_request_list_message(1, 1).pack(gcs.mav), gcs.vehicle)
@@ -70,7 +77,8 @@ def test_parameters_list_set_and_refuse(stack):
     got = {first.param_index: first}
     while len(got) < first.param_count:
         m = gcs.next("PARAM_VALUE")
-        assert m.param_count == first.param_count and m.param_type == 9
+        assert m.param_count == first.param_count
+        assert m.param_type == (6 if m.param_id in PX4_INT32 else 9), m.param_id
         got[m.param_index] = m
     values = {m.param_id: m.param_value for m in got.values()}
     assert values["QL_M3"] == 4.0 and values["QL_LAMBDA1"] == 1.0 and values["QL_CTRL"] == 0.0

@@ -149,8 +149,84 @@ def test_a_far_position_setpoint_is_approached_within_the_speed_limits():
     rows = fly_offboard(lambda t: modes.Setpoint((30.0, -20.0, 8.0), None, None, 0.0), 40.0)
     x, y, z = rows[:, 1], rows[:, 2], rows[:, 3]
     assert math.dist((x[-1], y[-1], z[-1]), (30.0, -20.0, 8.0)) < 0.1
-    assert np.hypot(rows[:, 14], rows[:, 15]).max() <= modes.VEL_MAX_XY + 1e-9
-    assert rows[:, 16].max() <= modes.VEL_MAX_UP + 1e-9
-    assert np.hypot(rows[:, 7], rows[:, 8]).max() <= 1.15 * modes.VEL_MAX_XY
+    assert np.hypot(rows[:, 14], rows[:, 15]).max() <= modes.VC.vel_max_xy + 1e-9
+    assert rows[:, 16].max() <= modes.VC.vel_max_up + 1e-9
+    assert np.hypot(rows[:, 7], rows[:, 8]).max() <= 1.15 * modes.VC.vel_max_xy
     overshoot = max(x.max() - 30.0, -20.0 - y.min(), z.max() - 8.0)
     assert overshoot < 0.3
+
+
+def path_samples(traj, dt: float = 0.01) -> np.ndarray:
+    """(t, x, y, z, vx, vy, vz) of a trajectory's reference, every dt [s] to its end."""
+    rows = []
+    for t in np.arange(0.0, traj.end + dt, dt):
+        r = traj.r(float(t))
+        rows.append((t, r.x[0], r.y[0], r.z[0], r.x[1], r.y[1], r.z[1]))
+    return np.array(rows)
+
+
+def test_a_return_climbs_to_rtl_return_alt_flies_home_and_slows_below_rtl_descend_alt():
+    """PX4's return profile from (12, -5) at 3 m: up to RTL_RETURN_ALT (8 m) over the vehicle
+    before any horizontal move, home at MPC_XY_CRUISE, down at MPC_Z_VEL_MAX_DN to
+    RTL_DESCEND_ALT (4 m) and at MPC_LAND_SPEED below it, to the ground over home."""
+    from quadlink.controller.params import VehicleConfig
+
+    vc = VehicleConfig(rtl_return_alt_m=8.0, rtl_descend_alt_m=4.0, cruise_speed=3.0)
+    rows = path_samples(modes.rtl_path((12.0, -5.0, 3.0, 0.0), vc))
+    t, x, y, z, vx, vy, vz = rows.T
+    horizontal = np.hypot(vx, vy) > 1e-6
+    assert z.max() == pytest.approx(8.0) and np.all(z[horizontal] > 8.0 - 1e-9)
+    assert np.hypot(vx, vy).max() == pytest.approx(3.0, rel=0.01)  # the cruise speed's peak
+    assert vz.max() == pytest.approx(vc.vel_max_up, rel=0.01)
+    above, below = z > 4.0 + 1e-6, (z < 4.0 - 1e-6) & (np.arange(len(z)) > np.argmax(z))
+    assert -vz[above].min() == pytest.approx(vc.vel_max_down, rel=0.01)
+    assert -vz[below].min() == pytest.approx(vc.land_speed, rel=0.01)
+    assert (x[-1], y[-1], z[-1]) == pytest.approx((0.0, 0.0, -0.5))
+    # Already above RTL_RETURN_ALT: no climb (the return starts straight home).
+    rows = path_samples(modes.rtl_path((12.0, -5.0, 10.0, 0.0), vc))
+    assert rows[:, 3].max() == pytest.approx(10.0) and rows[:, 6].max() < 1e-9
+
+
+def landed_vehicle(vc) -> tuple[modes.Vehicle, float]:
+    """A vehicle that flew and touched down in LAND; the time it touched down [s]."""
+    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, _, _ = modes.update(v._replace(sub_mode=modes.SUB_TAKEOFF), S, 1.0, vc)  # in the air
+    assert v.flown
+    v, _ = modes.land(v, S, 2.0, vc)
+    return v, 30.0
+
+
+@pytest.mark.parametrize("disarm_land_s", [0.0, 2.0, 5.0, -1.0])
+def test_com_disarm_land_disarms_that_long_after_touchdown_and_never_when_negative(disarm_land_s):
+    from quadlink.controller.params import VehicleConfig
+
+    vc = VehicleConfig(disarm_land_s=disarm_land_s)
+    v, t0 = landed_vehicle(vc)
+    ground = State(x=2.0, y=1.0, z=0.0)
+    disarmed_at = None
+    for k in range(0, 2000):  # 8 s of control periods on the ground
+        t = t0 + 0.004 * k
+        v, text, _ = modes.update(v, ground, t, vc)
+        if not v.armed:
+            disarmed_at = t - t0
+            assert text == "landed: disarmed"
+            break
+    if disarm_land_s < 0.0:
+        assert disarmed_at is None
+    else:
+        assert disarmed_at == pytest.approx(disarm_land_s, abs=0.005)
+
+
+def test_offboard_speeds_are_capped_at_the_vehicles_mpc_limits():
+    from quadlink.controller.params import VehicleConfig
+
+    vc = VehicleConfig(vel_max_xy=3.0, vel_max_up=1.0)
+    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, _ = modes.offboard(v._replace(landed=False), S)
+    far = modes.Setpoint((60.0, 40.0, 30.0), None, None, 0.0)
+    vmax_xy = vmax_up = 0.0
+    for _ in range(5000):  # 20 s
+        v = modes.follow(v, far, 0.004, vc)
+        _, vel, *_ = v.offboard_ref
+        vmax_xy, vmax_up = max(vmax_xy, math.hypot(vel[0], vel[1])), max(vmax_up, vel[2])
+    assert vmax_xy == pytest.approx(3.0, abs=0.01) and vmax_up == pytest.approx(1.0, abs=0.01)

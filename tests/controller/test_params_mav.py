@@ -47,17 +47,40 @@ def test_a_gain_change_in_hover_moves_the_commands_only_a_little():
         assert max(abs(a - b) for a, b in zip(after.w, before.w, strict=True)) < 5.0  # rad/s
 
 
-def test_failsafe_parameters():
-    from quadlink.controller.params import Failsafe
-    from quadlink.controller.params_mav import apply_failsafe
+def test_px4_parameters_have_px4_types_and_enum_values():
+    """PX4's enums by PX4's numbers; INT32 ones travel byte-wise; constants are read-only."""
+    from quadlink.controller.params import Failsafe, VehicleConfig
+    from quadlink.controller.params_mav import (
+        INT32,
+        REAL32,
+        apply_px4,
+        from_wire,
+        param_type,
+        to_wire,
+    )
 
-    v = values(Table2(), PidGains(), "hybrid", "spiral", Failsafe())
-    assert (v["FS_GCS_ACTION"], v["FS_GCS_TIMEOUT"]) == (1.0, 10.0)  # return, PX4's 10 s
-    assert apply_failsafe("FS_GCS_ACTION", 2.0, Failsafe()).gcs_loss_action == "land"
-    with pytest.raises(ConfigError, match=r"0\.\.2"):
-        apply_failsafe("FS_GCS_ACTION", 3.0, Failsafe())
+    v = values(Table2(), PidGains(), "hybrid", "spiral", Failsafe(), VehicleConfig())
+    assert (v["NAV_DLL_ACT"], v["COM_DL_LOSS_T"], v["GF_ACTION"]) == (2.0, 10.0, 3.0)  # returns
+    assert v["SYS_AUTOSTART"] == 4001.0 and v["COM_RC_IN_MODE"] == 1.0
+    assert v["CAL_ACC0_ID"] and v["CAL_GYRO0_ID"] and v["CAL_MAG0_ID"]
+    assert (param_type("NAV_DLL_ACT"), param_type("MPC_XY_CRUISE")) == (INT32, REAL32)
+    assert param_type("QL_M3") == REAL32
+    wire = to_wire(4001, INT32)
+    assert wire != 4001.0 and from_wire(wire, INT32, INT32) == 4001.0  # the int's bytes
+    assert from_wire(3.0, REAL32, INT32) == 3.0  # a client that casts
+    assert apply_px4("NAV_DLL_ACT", 3.0, Failsafe()).gcs_loss_action == "land"
+    assert apply_px4("GF_ACTION", 2.0, Failsafe()).fence_action == "hold"
+    assert apply_px4("MPC_XY_CRUISE", 5.0, VehicleConfig()).cruise_speed == 5.0
+    with pytest.raises(ConfigError, match=r"one of 0 continue, 1 hold.*6 disarm"):
+        apply_px4("NAV_DLL_ACT", 4.0, Failsafe())  # PX4's 4 is not offered here
+    with pytest.raises(ConfigError, match="whole number"):
+        apply_px4("COM_DL_LOSS_T", 2.5, Failsafe())
     with pytest.raises(ConfigError, match=r"failsafe\.gcs_loss_timeout_s"):
-        apply_failsafe("FS_GCS_TIMEOUT", 0.0, Failsafe())
+        apply_px4("COM_DL_LOSS_T", 0.0, Failsafe())
+    with pytest.raises(ConfigError, match="read-only"):
+        apply_px4("SYS_AUTOSTART", 4002.0, VehicleConfig())
+    with pytest.raises(ConfigError, match=r"vehicle\.rtl_descend_alt_m"):
+        apply_px4("RTL_DESCEND_ALT", 1.0, VehicleConfig())  # PX4's minimum is 2 m
 
 
 def test_setpoints_are_clamped_into_the_geofence():
