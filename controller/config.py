@@ -8,7 +8,13 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from quadlink.common.schema import ConfigError, param
-from quadlink.controller.params import Failsafe, PidGains, Table2, VehicleConfig
+from quadlink.controller.params import (
+    BatteryConfig,
+    Failsafe,
+    PidGains,
+    Table2,
+    VehicleConfig,
+)
 from quadlink.controller.references import Trajectory, fixed_point, spiral, takeoff
 from quadlink.sitl.config import SimulatorSettings
 from quadlink.sitl.params import Table1
@@ -71,6 +77,7 @@ class ControllerSettings(SimulatorSettings, Protocol):
     pid: PidGains
     failsafe: Failsafe
     vehicle: VehicleConfig
+    battery: BatteryConfig
 
     @property
     def nominal(self) -> Table1: ...

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from quadlink.common.schema import param
+from quadlink.common.schema import ConfigError, param
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,3 +131,35 @@ class VehicleConfig:
         30.0, "m", lo=2.0, doc="RTL_DESCEND_ALT: above home a return comes down at "
         "vel_max_down to this height, then at land_speed"
     )  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True)
+class BatteryConfig:
+    """[battery]: the simulated pack (controller.battery) and PX4's low-battery failsafe (each
+    field names the PX4 parameter it is)."""
+
+    cells: int = param(4, lo=1, hi=10, doc="BAT1_N_CELLS: LiPo cells in series")
+    capacity_mah: float = param(5000.0, "mAh", lo=0.0, lo_open=True, doc="BAT1_CAPACITY")
+    v_charged: float = param(4.05, "V", lo=0.0, lo_open=True, doc="BAT1_V_CHARGED: a full "
+                             "cell, open circuit")  # fmt: skip
+    v_empty: float = param(3.6, "V", lo=0.0, lo_open=True, doc="BAT1_V_EMPTY: an empty cell")
+    r_internal: float = param(0.03, "ohm", lo=0.0, doc="BAT1_R_INTERNAL: the pack's")
+    efficiency: float = param(0.7, lo=0.0, lo_open=True, hi=1.0,
+                              doc="motors and ESCs, shaft power over electrical")  # fmt: skip
+    idle_w: float = param(5.0, "W", lo=0.0, doc="drawn while armed besides the motors")
+    low_thr: float = param(0.15, lo=0.0, hi=1.0, doc="BAT_LOW_THR: a warning below this charge")
+    crit_thr: float = param(0.07, lo=0.0, hi=1.0, doc="BAT_CRIT_THR: low_action's first step")
+    emergen_thr: float = param(0.05, lo=0.0, hi=1.0, doc="BAT_EMERGEN_THR: land (unless warning)")
+    low_action: str = param(
+        "warning", choices=("warning", "land", "return"),
+        doc="COM_LOW_BAT_ACT: warning (STATUSTEXT only), land at critical, or return at "
+        "critical and land at emergency",
+    )  # fmt: skip
+
+    def check(self, where: str) -> None:
+        """The thresholds in PX4's order and the cells' voltages the right way round."""
+        if not self.emergen_thr <= self.crit_thr <= self.low_thr:
+            raise ConfigError(f"[{where}] emergen_thr <= crit_thr <= low_thr must hold, got "
+                              f"{self.emergen_thr}, {self.crit_thr}, {self.low_thr}")  # fmt: skip
+        if not self.v_empty < self.v_charged:
+            raise ConfigError(f"[{where}] v_empty must be below v_charged")

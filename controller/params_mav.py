@@ -22,7 +22,7 @@ from dataclasses import fields, replace
 from typing import Any, NamedTuple
 
 from quadlink.common.schema import ConfigError, validate
-from quadlink.controller.params import Failsafe, PidGains, Table2, VehicleConfig
+from quadlink.controller.params import BatteryConfig, Failsafe, PidGains, Table2, VehicleConfig
 
 REAL32, INT32 = 9, 6  # MAV_PARAM_TYPE
 CONTROLLER_CODES = ("hybrid", "pid")
@@ -37,7 +37,7 @@ class Px4Param(NamedTuple):
 
     name: str
     type: int
-    table: str = ""  # "vehicle" or "failsafe"
+    table: str = ""  # "vehicle", "failsafe" or "battery"
     field: str = ""
     codes: tuple[str, ...] = ()  # an enum: PX4's value i is the field's choice codes[i]
     value: int = 0  # a constant's value
@@ -46,6 +46,7 @@ class Px4Param(NamedTuple):
 # PX4's values of its enums (PX4-Autopilot's parameter definitions); "" is one not offered here.
 NAV_DLL_ACT = ("continue", "hold", "return", "land", "", "terminate", "disarm")
 GF_ACTION = ("none", "warning", "hold", "return", "terminate", "land")
+COM_LOW_BAT_ACT = ("warning", "", "land", "return")
 PX4_PARAMS = (
     Px4Param("MIS_TAKEOFF_ALT", REAL32, "vehicle", "takeoff_alt_m"),
     Px4Param("COM_DISARM_PRFLT", REAL32, "vehicle", "disarm_preflight_s"),
@@ -64,6 +65,15 @@ PX4_PARAMS = (
     Px4Param("GF_ACTION", INT32, "failsafe", "fence_action", GF_ACTION),
     Px4Param("GF_MAX_HOR_DIST", REAL32, "failsafe", "fence_radius_m"),
     Px4Param("GF_MAX_VER_DIST", REAL32, "failsafe", "fence_alt_m"),
+    Px4Param("BAT1_N_CELLS", INT32, "battery", "cells"),
+    Px4Param("BAT1_CAPACITY", REAL32, "battery", "capacity_mah"),
+    Px4Param("BAT1_V_CHARGED", REAL32, "battery", "v_charged"),
+    Px4Param("BAT1_V_EMPTY", REAL32, "battery", "v_empty"),
+    Px4Param("BAT1_R_INTERNAL", REAL32, "battery", "r_internal"),
+    Px4Param("BAT_LOW_THR", REAL32, "battery", "low_thr"),
+    Px4Param("BAT_CRIT_THR", REAL32, "battery", "crit_thr"),
+    Px4Param("BAT_EMERGEN_THR", REAL32, "battery", "emergen_thr"),
+    Px4Param("COM_LOW_BAT_ACT", INT32, "battery", "low_action", COM_LOW_BAT_ACT),
     # What the vehicle is. SYS_AUTOSTART 4001: PX4's generic quadcopter airframe. The sensor
     # ids (nonzero: calibrated) are the values PX4's SITL gives its simulated IMU and
     # magnetometer. COM_RC_IN_MODE 1: no RC, MAVLink only.
@@ -126,21 +136,22 @@ def _px4_value(p: Px4Param, tables: dict[str, Any]) -> float:
 
 
 def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
-           failsafe: Failsafe | None = None, vehicle: VehicleConfig | None = None
-           ) -> dict[str, float]:  # fmt: skip
+           failsafe: Failsafe | None = None, vehicle: VehicleConfig | None = None,
+           battery: BatteryConfig | None = None) -> dict[str, float]:  # fmt: skip
     """Every parameter's value (INT32 ones as numbers; to_wire encodes them)."""
     out = {_name("QL_", f.name): _encode(getattr(gains, f.name), f.name) for f in fields(gains)}
     out.update({_name("PID_", f.name): float(getattr(pid, f.name)) for f in fields(pid)})
     out["QL_CTRL"] = float(CONTROLLER_CODES.index(controller))
     out["QL_SCENARIO"] = float(SCENARIO_CODES.index(scenario))
-    tables = {"failsafe": failsafe or Failsafe(), "vehicle": vehicle or VehicleConfig()}
+    tables = {"failsafe": failsafe or Failsafe(), "vehicle": vehicle or VehicleConfig(),
+              "battery": battery or BatteryConfig()}  # fmt: skip
     out.update({p.name: _px4_value(p, tables) for p in PX4_PARAMS})
     return out
 
 
 def apply_px4(name: str, value: float, table: Any) -> Any:
-    """`table` ([vehicle] or [failsafe], the one PX4[name].table names) with one of PX4's
-    parameters set; ConfigError (naming it) if refused, a constant included."""
+    """`table` (the one PX4[name].table names) with one of PX4's parameters set; ConfigError
+    (naming it) if refused, a constant included."""
     p = PX4[name]
     if not p.table:
         raise ConfigError(f"{name} is read-only here: it says what this vehicle is")
@@ -155,9 +166,14 @@ def apply_px4(name: str, value: float, table: Any) -> Any:
         new: Any = p.codes[int(value)]
     else:
         new = value
+    if isinstance(getattr(table, p.field), int) and not p.codes:
+        new = int(value)
     changed = replace(table, **{p.field: new})
     try:
         validate(changed, p.table)
+        check = getattr(changed, "check", None)
+        if check is not None:
+            check(p.table)
     except ConfigError as e:
         raise ConfigError(f"{name}: {e}") from None
     return changed

@@ -54,8 +54,8 @@ from quadlink.common.frames import (
 from quadlink.common.schema import ConfigError
 from quadlink.common.version import VERSION
 from quadlink.common.wire import pack
+from quadlink.controller import battery, modes, params_mav
 from quadlink.controller import mission as ms
-from quadlink.controller import modes, params_mav
 from quadlink.controller.config import ControllerSettings
 from quadlink.controller.flight import Laws, control_init, control_step, make_laws
 from quadlink.controller.hil import (
@@ -82,6 +82,8 @@ BODY_FRAMES = (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED,
                mavlink2.MAV_FRAME_BODY_FRD)  # fmt: skip
 OFFBOARD_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, *OFFSET_FRAMES, mavlink2.MAV_FRAME_BODY_NED)
 ORBIT_RADIUS_M = 5.0  # DO_ORBIT with a NaN radius
+# Where each table PX4's parameters live in is held ([failsafe], [vehicle], [battery]).
+TABLE_ATTRS = {"failsafe": "failsafe", "vehicle": "vehicle_cfg", "battery": "battery_cfg"}
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
 # Only what is served is claimed (no fence or rally lists: the geofence is parameters).
 CAPABILITIES = (
@@ -99,7 +101,8 @@ STREAMS = {  # message id: (name, default interval [s])
         ("ATTITUDE_QUATERNION", 0.05), ("VFR_HUD", 0.25), ("POSITION_TARGET_LOCAL_NED", 0.1),
         ("LOCAL_POSITION_NED", 0.1), ("GLOBAL_POSITION_INT", 0.1), ("EXTENDED_SYS_STATE", 1.0),
         ("HOME_POSITION", 2.0), ("MISSION_CURRENT", 1.0), ("DEBUG_FLOAT_ARRAY", 0.1),
-        ("GPS_RAW_INT", 1.0), ("HIGHRES_IMU", -1.0), ("SCALED_IMU", -1.0),  # -1: on request
+        ("GPS_RAW_INT", 1.0), ("BATTERY_STATUS", 1.0),
+        ("HIGHRES_IMU", -1.0), ("SCALED_IMU", -1.0),  # -1: on request
     )
 }  # fmt: skip
 
@@ -192,6 +195,9 @@ class VehicleProcess:
         self.setpoint_wall = -math.inf
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
         self.failsafe = cfg.failsafe
+        self.battery_cfg = cfg.battery
+        self.battery = battery.Battery()
+        self.battery_level = battery.CHARGE_OK  # the worst level reached and acted on
         self.vehicle_cfg = cfg.vehicle  # MIS_TAKEOFF_ALT and COM_DISARM_PRFLT change it
         self.autopilot = (mavlink2.MAV_AUTOPILOT_PX4 if cfg.vehicle.autopilot == "px4"
                           else mavlink2.MAV_AUTOPILOT_GENERIC)  # fmt: skip
@@ -237,7 +243,10 @@ class VehicleProcess:
         if not self.v.armed:
             self.c, self.last_u = None, (0.0,) * 4
             self.answer(t_us, self.last_u, False)
+            self.battery = battery.step(self.battery, (0.0,) * 4, self.laws.p.kb,
+                                        self.dt_us * 1e-6, self.battery_cfg, False)  # fmt: skip
             return
+        self.check_battery(s)
         self.check_gcs_link(s)
         self.check_fence(s)
         if self.v.main_mode == modes.MAIN_OFFBOARD:
@@ -263,6 +272,29 @@ class VehicleProcess:
                           ref.x[0], ref.y[0], ref.z[0], ref.psi[0])  # fmt: skip
         self.last_u = tuple(w / self.laws.rotors.omega_max for w in out.w)
         self.answer(t_us, self.last_u, True)
+        # The autopilot's model of its rotors (the nominal kb), as PX4's SITL battery.
+        self.battery = battery.step(self.battery, out.w, self.laws.p.kb, self.dt_us * 1e-6,
+                                    self.battery_cfg, True)  # fmt: skip
+
+    def check_battery(self, s: tuple[float, ...]) -> None:
+        """PX4's low-battery failsafe, once per level: below BAT_LOW_THR a warning; below
+        BAT_CRIT_THR, COM_LOW_BAT_ACT (warning, land, or return); below BAT_EMERGEN_THR a
+        landing (unless warning only)."""
+        b = self.battery_cfg
+        level = battery.charge_state(self.battery.soc, b.low_thr, b.crit_thr, b.emergen_thr)
+        if level <= self.battery_level:
+            return
+        self.battery_level = level
+        left = f"{100.0 * self.battery.soc:.0f}% left"
+        if level == battery.CHARGE_LOW:
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"battery low: {left}")
+            return
+        action = b.low_action
+        if level == battery.CHARGE_EMERGENCY and action != "warning":
+            action = "land"
+        self.failsafe_action(action, s)
+        name = "critical" if level == battery.CHARGE_CRITICAL else "emergency"
+        self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"battery {name}: {left}, {action}")
 
     def check_fence(self, s: tuple[float, ...]) -> None:
         """A geofence breach (armed, not already going home or down): GF_ACTION, once per
@@ -358,7 +390,7 @@ class VehicleProcess:
         """Every parameter's current value."""
         kind = "pid" if self.laws.kind == "pid" else "hybrid"
         return params_mav.values(self.laws.gains, self.laws.pid, kind, self.scenario_name,
-                                 self.failsafe, self.vehicle_cfg)  # fmt: skip
+                                 self.failsafe, self.vehicle_cfg, self.battery_cfg)  # fmt: skip
 
     def send_param(self, name: str, values: dict[str, float]) -> None:
         """One PARAM_VALUE: its type (INT32 byte-wise), the same param_count always, its own
@@ -417,11 +449,9 @@ class VehicleProcess:
         """Set one parameter, effective at the next control period; ConfigError (naming it)
         when the configuration would refuse the value, and then nothing changes."""
         px4 = params_mav.PX4.get(name)
-        if px4 is not None and px4.table == "failsafe":
-            self.failsafe = params_mav.apply_px4(name, value, self.failsafe)
-            return
         if px4 is not None:
-            self.vehicle_cfg = params_mav.apply_px4(name, value, self.vehicle_cfg)
+            attr = TABLE_ATTRS.get(px4.table, "vehicle_cfg")  # a constant: refused there
+            setattr(self, attr, params_mav.apply_px4(name, value, getattr(self, attr)))
             return
         gains, pid_gains, ctrl, scen = params_mav.apply(
             name, value, self.laws.gains, self.laws.pid,
@@ -783,12 +813,25 @@ class VehicleProcess:
             return
         if mid == 1:
             sensors = 0x1 | 0x2 | 0x4 | 0x8 | 0x20  # gyro, accel, mag, baro, GPS
+            sensors |= mavlink2.MAV_SYS_STATUS_SENSOR_BATTERY
             prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK  # MAVSDK's is_armable reads it
             sim_alive = time.monotonic() - self.last_sensor_wall < SIM_ALIVE_S
             armable = modes.arm(modes.Vehicle(), sim_alive, s)[1] is None
+            bat = battery.battery_status(self.battery, self.battery_cfg, self.battery_level)
+            healthy = sensors & ~(
+                mavlink2.MAV_SYS_STATUS_SENSOR_BATTERY
+                if self.battery_level >= battery.CHARGE_CRITICAL
+                else 0
+            )
             self.vlink.send(mavlink2.MAVLink_sys_status_message(
-                sensors | prearm, sensors | prearm, sensors | (prearm if armable else 0),
-                0, 0, -1, -1, 0, 0, 0, 0, 0, 0))  # fmt: skip
+                sensors | prearm, sensors | prearm, healthy | (prearm if armable else 0), 0,
+                round(self.battery.voltage * 1000.0), bat["current_battery"],
+                bat["battery_remaining"], 0, 0, 0, 0, 0, 0))  # fmt: skip
+            return
+        if mid == mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS:
+            if self.battery.voltage > 0.0:  # after the first step
+                self.vlink.send(mavlink2.MAVLink_battery_status_message(**battery.battery_status(
+                    self.battery, self.battery_cfg, self.battery_level)))  # fmt: skip
             return
         relays = {  # the simulator's receivers, as PX4's sensors would report them
             mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: (

@@ -19,7 +19,13 @@ from typing import Any
 from quadlink.bridge.params import BridgeConfig, ZenohConfig
 from quadlink.common.schema import ConfigError, as_table, from_table
 from quadlink.controller.config import FixedPointScenario, SpiralScenario, TakeoffScenario, scenario
-from quadlink.controller.params import Failsafe, PidGains, Table2, VehicleConfig
+from quadlink.controller.params import (
+    BatteryConfig,
+    Failsafe,
+    PidGains,
+    Table2,
+    VehicleConfig,
+)
 from quadlink.controller.references import Trajectory
 from quadlink.sitl.config import SimConfig, SitlConfig
 from quadlink.sitl.disturbances import DisturbanceConfig
@@ -44,6 +50,7 @@ class Config:
     sensor_noise: SensorNoise = field(default_factory=SensorNoise)
     failsafe: Failsafe = field(default_factory=Failsafe)
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    battery: BatteryConfig = field(default_factory=BatteryConfig)
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     controller_model: Table1 | None = None
@@ -61,8 +68,8 @@ class Config:
 _TABLES = {
     "plant": Table1, "rotor": Rotors, "gains": Table2, "pid": PidGains, "sim": SimConfig,
     "disturbance": DisturbanceConfig, "sitl": SitlConfig, "sensor_noise": SensorNoise,
-    "failsafe": Failsafe, "vehicle": VehicleConfig, "bridge": BridgeConfig,
-    "zenoh": ZenohConfig,
+    "failsafe": Failsafe, "vehicle": VehicleConfig, "battery": BatteryConfig,
+    "bridge": BridgeConfig, "zenoh": ZenohConfig,
 }  # fmt: skip
 _SCENARIO_TABLES = {
     "fixed_point": FixedPointScenario, "takeoff": TakeoffScenario, "spiral": SpiralScenario,

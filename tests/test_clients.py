@@ -85,6 +85,24 @@ def test_mavsdk_param_sets_px4_parameters_and_the_vehicle_flies_them(tmp_path):
     assert ret["off_home_m"] < 0.3 and abs(ret["rel_alt"]) < 0.1 and not ret["armed"]
 
 
+def test_mavsdk_sees_the_battery_drain_and_the_low_battery_return(tmp_path):
+    """MAVSDK's battery telemetry (BATTERY_STATUS) from the simulated pack; PX4's
+    COM_LOW_BAT_ACT 3 set through MAVSDK: below BAT_CRIT_THR the vehicle, 12 m out, returns
+    home and lands there."""
+    steps = run_client(tmp_path, "mavsdk_battery.py", "--controller", "hybrid-bl")
+    full = steps["full"]
+    assert full["percent"] == pytest.approx(100.0, abs=0.5)
+    assert full["voltage"] == pytest.approx(4 * 4.05, abs=0.05)  # 4S, open circuit, full
+    assert steps["there"]["percent"] > 45.0
+    ret = steps["returned"]
+    assert "RETURN_TO_LAUNCH" in ret["modes"], ret
+    # The vehicle's own word, at the control period the charge crossed BAT_CRIT_THR 0.45.
+    assert any(t.startswith("battery low: 60% left") for t in ret["texts"]), ret["texts"]
+    assert "battery critical: 45% left, return" in ret["texts"], ret["texts"]
+    assert abs(ret["north_m"]) < 0.3 and abs(ret["rel_alt"]) < 0.1 and not ret["armed"]
+    assert 2.0 < ret["percent"] < 45.0 and ret["voltage"] < full["voltage"]
+
+
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):
     """MAVSDK's Offboard: set_velocity_body with a yaw rate (MAV_FRAME_BODY_NED, which the
     vehicle refused before), set_position_ned with a heading, set_velocity_ned, stop (hold)."""
@@ -111,7 +129,7 @@ class MavProxy:
         exe = Path(sys.executable).parent / "mavproxy.py"
         self.proc = subprocess.Popen(
             [sys.executable, str(exe), f"--master=udpin:127.0.0.1:{port}", "--no-state",
-             "--default-modules=link,wp,param,arm,cmdlong,misc", "--cmd=set requireexit true"],
+             "--default-modules=link,wp,param,arm,cmdlong,misc,mode", "--cmd=set requireexit true"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1", "HOME": str(home)},
         )  # fmt: skip
@@ -163,8 +181,8 @@ WPL = """QGC WPL 110
 
 def test_mavproxy_loads_the_parameters_and_a_waypoint_file_and_arms(tmp_path):
     """MAVProxy's own output says it: every parameter received (over PARAM_REQUEST_LIST after
-    our FTP NAK), the WPL 110 file's items sent and ACCEPTED, an UNSUPPORTED item refused,
-    armed."""
+    our FTP NAK), PX4's mode names, an INT32 parameter read and set, the WPL 110 file's items
+    sent and ACCEPTED, an UNSUPPORTED item refused, armed."""
     from quadlink.controller.params_mav import parameter_names
 
     good, bad = tmp_path / "square.txt", tmp_path / "servo.txt"
@@ -176,6 +194,19 @@ def test_mavproxy_loads_the_parameters_and_a_waypoint_file_and_arms(tmp_path):
         try:
             mp.expect("online system 1")
             assert f"Received {len(parameter_names())} parameters" in mp.expect("parameters", 20.0)
+            assert any("Mode LOITER" in ln for ln in mp.out)  # PX4's name, from the HEARTBEAT
+            # PX4's INT32 parameters, which MAVProxy reads and writes byte-wise for a PX4.
+            mp.do("param show NAV_DLL_ACT")
+            assert mp.expect("NAV_DLL_ACT").split()[-1] == "2"
+            mp.do("param set NAV_DLL_ACT 3")
+            deadline = time.monotonic() + 10.0
+            while time.monotonic() < deadline:
+                mp.do("param show NAV_DLL_ACT")
+                if mp.expect("NAV_DLL_ACT").split()[-1] == "3":
+                    break
+                time.sleep(0.2)
+            else:
+                raise AssertionError("NAV_DLL_ACT never became 3: " + "\n".join(mp.out))
             mp.do(f"wp load {bad}")
             mp.expect("Got MISSION_ACK: TYPE_MISSION: UNSUPPORTED")
             mp.do(f"wp load {good}")

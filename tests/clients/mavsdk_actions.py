@@ -12,7 +12,7 @@ import time
 
 from mavsdk.plugins.action import Action, OrbitYawBehavior
 from mavsdk.plugins.telemetry import FixType, FlightMode, Telemetry
-from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
+from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame (WGS-84 equatorial radius)
 
@@ -20,11 +20,7 @@ R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame (WGS-84 equatorial r
 def main(port: int) -> None:
     _sdk, system = autopilot(port)
     tel, action = Telemetry(system), Action(system)
-    # As MAVSDK's takeoff_and_land example: wait for a global position and home first.
-    wait("global position and home", lambda: (h := tel.health()) and h.is_global_position_ok
-         and h.is_home_position_ok, 15.0)  # fmt: skip
-    home = wait("position", lambda: (p := tel.position()) and math.isfinite(p.latitude_deg)
-                and p.latitude_deg != 0.0 and p, 15.0)  # fmt: skip
+    home = home_position(tel)
     say("connected", flight_mode=tel.flight_mode().name)
 
     # Telemetry a new user's script prints first: the GPS, whether it may arm, the IMU.

@@ -13,7 +13,7 @@ import time
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.param import Param, ParamError
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
-from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
+from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 
@@ -21,9 +21,7 @@ R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 def main(port: int) -> None:
     _sdk, system = autopilot(port)
     tel, action, param = Telemetry(system), Action(system), Param(system)
-    wait("global position and home", lambda: (h := tel.health()) and h.is_global_position_ok
-         and h.is_home_position_ok, 15.0)  # fmt: skip
-    home = tel.position()
+    home = home_position(tel)
 
     every = param.get_all_params()
     ints = {p.name: p.value for p in every.int_params}

@@ -36,3 +36,14 @@ def autopilot(port: int):
         say("timeout", waiting_for="autopilot")
         sys.exit(1)
     return sdk, system
+
+
+def home_position(tel):
+    """MAVSDK's position once global position and home are good and the position is real (as
+    MAVSDK's takeoff_and_land example waits), taken as home: the vehicle is on the ground."""
+    import math
+
+    wait("global position and home", lambda: (h := tel.health()) and h.is_global_position_ok
+         and h.is_home_position_ok, 15.0)  # fmt: skip
+    return wait("position", lambda: (p := tel.position()) and math.isfinite(p.latitude_deg)
+                and p.latitude_deg != 0.0 and p, 15.0)  # fmt: skip

@@ -81,6 +81,13 @@ def test_px4_parameters_have_px4_types_and_enum_values():
         apply_px4("SYS_AUTOSTART", 4002.0, VehicleConfig())
     with pytest.raises(ConfigError, match=r"vehicle\.rtl_descend_alt_m"):
         apply_px4("RTL_DESCEND_ALT", 1.0, VehicleConfig())  # PX4's minimum is 2 m
+    from quadlink.controller.params import BatteryConfig
+
+    assert (v["COM_LOW_BAT_ACT"], v["BAT1_N_CELLS"], v["BAT_CRIT_THR"]) == (0.0, 4.0, 0.07)
+    assert apply_px4("COM_LOW_BAT_ACT", 3.0, BatteryConfig()).low_action == "return"
+    assert apply_px4("BAT1_N_CELLS", 6.0, BatteryConfig()).cells == 6
+    with pytest.raises(ConfigError, match=r"BAT_CRIT_THR.*crit_thr <= low_thr"):
+        apply_px4("BAT_CRIT_THR", 0.2, BatteryConfig())  # above BAT_LOW_THR
 
 
 def test_setpoints_are_clamped_into_the_geofence():
