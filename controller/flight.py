@@ -7,12 +7,13 @@ control_step, so the two fly the same code and their trajectories can be compare
 from __future__ import annotations
 
 from dataclasses import replace
+from math import cos
 from typing import NamedTuple
 
 from quadlink.controller.allocation import Allocation, allocate
-from quadlink.controller.laws import HybridState, hybrid_init, hybrid_step
+from quadlink.controller.laws import HybridState, Jet, attitude_laws, hybrid_init, hybrid_step
 from quadlink.controller.params import PidGains, Table2
-from quadlink.controller.pid import PidState, pid_step
+from quadlink.controller.pid import PidState, pid_attitude, pid_step
 from quadlink.controller.references import Ref
 from quadlink.sitl.mixing import AIRFRAMES, w_r_of
 from quadlink.sitl.params import Rotors, Table1
@@ -74,3 +75,28 @@ def control_step(laws: Laws, s: tuple[float, ...], ref: Ref, c: HybridState | Pi
         c_next = HybridState(h[0], h[1], h[2], h[3], w_r_of(a.w, AIRFRAMES[laws.rotors.airframe]))
     return ControlOutput(a.w, a, (out.U1, out.U2, out.U3, out.U4),
                          (out.phi_d, out.theta_d, out.psi_d), internals), c_next  # fmt: skip
+
+
+def attitude_step(laws: Laws, s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_d: Jet,
+                  thrust: float | None, w_prev: tuple[float, ...] = (0.0,) * 4
+                  ) -> ControlOutput:  # fmt: skip
+    """An attitude setpoint flown by the law's own attitude loop, the position laws standing
+    aside (offboard SET_ATTITUDE_TARGET): the hybrid laws' Eqs. 27, 30, 31 or the PID's
+    attitude and rate loops, each reference (angle, rate, acceleration) [rad, rad/s, rad/s^2].
+    thrust is the collective thrust over its maximum, 4 kt omega_max^2, as PX4 normalises it;
+    None holds the weight (m g / (cos phi cos theta)). w_prev [rad/s]: the last rotor command,
+    for the gyroscopic speed (Eq. 3) the hybrid laws cancel."""
+    p = laws.p
+    w_r = w_r_of(w_prev, AIRFRAMES[laws.rotors.airframe])
+    if laws.kind == "pid":
+        U2, U3, U4 = pid_attitude(s, phi_d[:2], theta_d[:2], psi_d[:2], p, laws.pid)  # type: ignore[arg-type]
+    else:
+        U2, U3, U4, _, _, _ = attitude_laws(s, phi_d, theta_d, psi_d, w_r, p, laws.gains)
+    u1_max = 4.0 * p.kt * laws.rotors.omega_max**2
+    if thrust is None:
+        U1 = p.m * p.g / max(0.1, cos(s[3]) * cos(s[4]))
+    else:
+        U1 = max(0.0, min(1.0, thrust)) * u1_max
+    a = allocate(U1, U2, U3, U4, p, laws.rotors)
+    return ControlOutput(a.w, a, (U1, U2, U3, U4), (phi_d[0], theta_d[0], psi_d[0]),
+                         (0.0, 0.0, 0.0, 0.0, 0.0))  # fmt: skip

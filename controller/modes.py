@@ -13,7 +13,7 @@ paper's frame [m].
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from math import atan2, cos, hypot, isfinite, pi, sin
+from math import atan2, cos, exp, hypot, isfinite, pi, sin
 from typing import NamedTuple
 
 from quadlink.common.frames import Home
@@ -30,6 +30,7 @@ from quadlink.common.mavlink_codec import (
     SUB_TAKEOFF,
 )
 from quadlink.controller import mission as ms
+from quadlink.controller.laws import filter_step
 from quadlink.controller.params import VehicleConfig
 from quadlink.controller.references import (
     Ref,
@@ -64,6 +65,9 @@ class Vehicle(NamedTuple):
     run: ms.Run | None = None  # the mission's progress (kept while paused)
     ground_since: float | None = None  # armed and landed since then [s]: the auto-disarm
     flown: bool = False  # in the air since it was armed: COM_DISARM_LAND, else _PRFLT applies
+    # OFFBOARD with an attitude setpoint: the shaped attitude reference, (angle, rate,
+    # acceleration) for phi, theta, psi; None otherwise.
+    attitude_ref: tuple[tuple[float, float, float], ...] | None = None
 
     @property
     def custom_mode(self) -> int:
@@ -96,7 +100,8 @@ def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
 def _auto(v: Vehicle, sub_mode: int, **changes) -> Vehicle:
     """v in AUTO.<sub_mode>: every mode but OFFBOARD enters through here, so none leaves the
     offboard setpoints in charge (reference() follows them while main_mode is OFFBOARD)."""
-    return v._replace(main_mode=MAIN_AUTO, sub_mode=sub_mode, offboard_ref=None, **changes)
+    return v._replace(main_mode=MAIN_AUTO, sub_mode=sub_mode, offboard_ref=None,
+                      attitude_ref=None, **changes)  # fmt: skip
 
 
 def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None, t: float = 0.0,
@@ -176,6 +181,27 @@ class Setpoint(NamedTuple):
     psi_rate: float | None = None
 
 
+class AttitudeSetpoint(NamedTuple):
+    """An offboard attitude setpoint (SET_ATTITUDE_TARGET) in the paper's frame: Euler angles
+    (None: rate control, the angles as they are) and Euler-angle rates [rad, rad/s] (0 where
+    ignored), and the collective thrust over its maximum (None: hold the weight)."""
+
+    angles: tuple[float, float, float] | None
+    rates: tuple[float, float, float]
+    thrust: float | None
+
+
+def track_state(v: Vehicle, s: tuple[float, ...]) -> Vehicle:
+    """OFFBOARD's reference moved to the vehicle's state (position, velocity, heading and its
+    rate; no acceleration): while an attitude setpoint flies the vehicle, a position setpoint
+    or a mode that follows starts from where and how fast it is, without a step."""
+    if v.offboard_ref is None:
+        return v
+    vel = (s[6], s[7], s[8])
+    return v._replace(offboard_ref=((s[0], s[1], s[2]), vel, (0.0, 0.0, 0.0),
+                                    (s[5], s[11], 0.0), (0.0, 0.0, 0.0), vel))  # fmt: skip
+
+
 def offboard(v: Vehicle, s: tuple[float, ...], t: float | None = None
              ) -> tuple[Vehicle, str | None]:  # fmt: skip
     """Enter OFFBOARD from what the laws track at t (where the vehicle is when t is None):
@@ -187,7 +213,7 @@ def offboard(v: Vehicle, s: tuple[float, ...], t: float | None = None
            tuple(a[3] for a in r[:3]), tuple(a[1] for a in r[:3]))  # fmt: skip
     # sub_mode LOITER: nothing of the mode left behind acts by itself (a landing's disarm).
     return v._replace(main_mode=MAIN_OFFBOARD, sub_mode=SUB_LOITER, trajectory=None,
-                      offboard_ref=ref, target=None), None  # fmt: skip
+                      offboard_ref=ref, target=None, attitude_ref=None), None  # fmt: skip
 
 
 def clamp_to_fence(p: tuple[float, float, float], radius: float, alt: float
@@ -269,15 +295,47 @@ def follow(v: Vehicle, sp: Setpoint, dt: float, vc: VehicleConfig = VC) -> Vehic
         v_i = vel[i] + a_i * dt
         for k, x in enumerate((p[i] + v_i * dt, v_i, a_i, j_i, u)):
             out[k].append(x)
-    if sp.psi is not None:
-        r_cmd = _clip(K_YAW * atan2(sin(sp.psi - psi), cos(sp.psi - psi)), YAW_RATE_MAX)
+    p2, v2, a2, j2, u2 = (tuple(x) for x in out)
+    yaw = _yaw_step((psi, r, r_dot), sp.psi, sp.psi_rate, dt)
+    return v._replace(offboard_ref=(p2, v2, a2, yaw, j2, u2), attitude_ref=None)
+
+
+def _yaw_step(yaw: tuple[float, float, float], goal: float | None, rate: float | None,
+              dt: float) -> tuple[float, float, float]:  # fmt: skip
+    """The heading reference (psi, its rate and acceleration) after dt: towards `goal` the
+    short way at K_YAW, else at `rate` (else 0), at most YAW_RATE_MAX, through a critically
+    damped lag TAU_YAW."""
+    psi, r, _ = yaw
+    if goal is not None:
+        r_cmd = _clip(K_YAW * atan2(sin(goal - psi), cos(goal - psi)), YAW_RATE_MAX)
     else:
-        r_cmd = _clip(sp.psi_rate or 0.0, YAW_RATE_MAX)
+        r_cmd = _clip(rate or 0.0, YAW_RATE_MAX)
     r_dot = (r_cmd - r) / TAU_YAW
     r += r_dot * dt
-    psi += r * dt
-    p2, v2, a2, j2, u2 = (tuple(x) for x in out)
-    return v._replace(offboard_ref=(p2, v2, a2, (psi, r, r_dot), j2, u2))
+    return (psi + r * dt, r, r_dot)
+
+
+def follow_attitude(v: Vehicle, sp: AttitudeSetpoint, s: tuple[float, ...], dt: float,
+                    wn: float) -> Vehicle:  # fmt: skip
+    """One control period dt [s] of OFFBOARD with an attitude setpoint, shaped before the laws
+    see it (an attitude step would otherwise reach them whole, and with the paper's attitude
+    gains, kp = kd = 1, overshoot it and couple into the other axes): from the vehicle's own
+    attitude and rates at entry, each Euler angle moves to the one asked through the laws'
+    command filter (critically damped, third order, bandwidth wn: QL_ATT_WN); asked rates pass
+    a first-order lag at wn and integrate into the angles. The heading turns as offboard
+    position setpoints turn it (_yaw_step: at most 45 deg/s; a quadcopter's yaw authority is
+    small). The offboard reference follows the vehicle meanwhile (track_state)."""
+    ref = v.attitude_ref or tuple((s[3 + i], s[9 + i], 0.0) for i in range(3))
+    if sp.angles is not None:
+        shaped = [filter_step(ref[i], sp.angles[i], wn, dt) for i in range(2)]
+        yaw = _yaw_step(ref[2], sp.angles[2], None, dt)
+    else:
+        k = 1.0 - exp(-wn * dt)
+        rates = [ref[i][1] + (sp.rates[i] - ref[i][1]) * k for i in range(2)]
+        shaped = [(ref[i][0] + rates[i] * dt, rates[i], wn * (sp.rates[i] - rates[i]))
+                  for i in range(2)]  # fmt: skip
+        yaw = _yaw_step(ref[2], None, sp.rates[2], dt)
+    return track_state(v, s)._replace(attitude_ref=(*shaped, yaw))
 
 
 ORBIT_ENTRY_SPEED = 2.0  # m/s, peak speed of the leg onto the circle

@@ -51,6 +51,18 @@ def _clamp(v: float, limit: float) -> float:
     return min(limit, max(-limit, v))
 
 
+def pid_attitude(s: tuple[float, ...], phi_d: tuple[float, float], theta_d: tuple[float, float],
+                 psi_d: tuple[float, float], p: Table1, k: PidGains
+                 ) -> tuple[float, float, float]:  # fmt: skip
+    """The attitude loops: attitude P -> rate setpoint (plus the rate asked), rate P ->
+    angular acceleration -> U2, U3 [N], U4 [N m]. Each reference is (angle, rate)."""
+    phi, theta, psi, phi_dot, theta_dot, psi_dot = s[3], s[4], s[5], s[9], s[10], s[11]
+    U2 = p.Ix / p.l * k.k_rate * (k.k_att * (phi_d[0] - phi) + phi_d[1] - phi_dot)
+    U3 = p.Iy / p.l * k.k_rate * (k.k_att * (theta_d[0] - theta) + theta_d[1] - theta_dot)
+    U4 = p.Iz / p.C * k.k_rate_yaw * (k.k_yaw * wrap_pi(psi_d[0] - psi) + psi_d[1] - psi_dot)
+    return U2, U3, U4
+
+
 def pid_step(
     s: tuple[float, ...], ref: Ref, c: PidState, dt: float, p: Table1, k: PidGains
 ) -> tuple[PidOutput, PidState]:
@@ -75,10 +87,7 @@ def pid_step(
     a_x, a_y = limit_tilt(a_x, a_y, a_z, tilt_max)
     phi_d, theta_d = attitude_from_acceleration(a_x, a_y, a_z, psi)
     U1 = thrust(a_z, phi, theta, p.m, tilt_max)
-    # Attitude P -> rate setpoint, rate P -> angular acceleration.
-    U2 = p.Ix / p.l * k.k_rate * (k.k_att * (phi_d - phi) - phi_dot)
-    U3 = p.Iy / p.l * k.k_rate * (k.k_att * (theta_d - theta) - theta_dot)
-    U4 = p.Iz / p.C * k.k_rate_yaw * (k.k_yaw * wrap_pi(rpsi[0] - psi) - psi_dot)
+    U2, U3, U4 = pid_attitude(s, (phi_d, 0.0), (theta_d, 0.0), (rpsi[0], 0.0), p, k)
     lim_xy = k.integral_limit / k.ki_vel_xy if k.ki_vel_xy > 0.0 else 0.0
     lim_z = k.integral_limit / k.ki_vel_z if k.ki_vel_z > 0.0 else 0.0
     c_next = PidState(

@@ -45,6 +45,9 @@ from quadlink.common.frames import (
     Home,
     body_rates,
     enu_to_ned,
+    euler_from_frd_ned,
+    euler_from_quaternion,
+    euler_rates,
     euler_to_frd_ned,
     flu_to_frd,
     ned_to_enu,
@@ -57,7 +60,7 @@ from quadlink.common.wire import pack
 from quadlink.controller import battery, modes, params_mav
 from quadlink.controller import mission as ms
 from quadlink.controller.config import ControllerSettings
-from quadlink.controller.flight import Laws, control_init, control_step, make_laws
+from quadlink.controller.flight import Laws, attitude_step, control_init, control_step, make_laws
 from quadlink.controller.hil import (
     STATE_WAIT_S,
     GroundTruth,
@@ -81,6 +84,8 @@ OFFSET_FRAMES = (mavlink2.MAV_FRAME_LOCAL_OFFSET_NED, mavlink2.MAV_FRAME_BODY_OF
 BODY_FRAMES = (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED,
                mavlink2.MAV_FRAME_BODY_FRD)  # fmt: skip
 OFFBOARD_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, *OFFSET_FRAMES, mavlink2.MAV_FRAME_BODY_NED)
+GLOBAL_SETPOINT_FRAMES = (mavlink2.MAV_FRAME_GLOBAL_INT, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                          mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)  # fmt: skip
 ORBIT_RADIUS_M = 5.0  # DO_ORBIT with a NaN radius
 # Where each table PX4's parameters live in is held ([failsafe], [vehicle], [battery]).
 TABLE_ATTRS = {"failsafe": "failsafe", "vehicle": "vehicle_cfg", "battery": "battery_cfg"}
@@ -92,6 +97,8 @@ CAPABILITIES = (
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
 STREAMS = {  # message id: (name, default interval [s])
@@ -191,7 +198,7 @@ class VehicleProcess:
         # The last step's laws' internals, in codec.DEBUG_FIELDS order.
         self.internals: tuple[float, ...] | None = None
         self.ref: Ref | None = None  # the last step's reference
-        self.setpoint: modes.Setpoint | None = None
+        self.setpoint: modes.Setpoint | modes.AttitudeSetpoint | None = None
         self.setpoint_wall = -math.inf
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
         self.failsafe = cfg.failsafe
@@ -255,6 +262,9 @@ class VehicleProcess:
                 self.statustext(
                     mavlink2.MAV_SEVERITY_WARNING, "offboard setpoints stopped: holding"
                 )
+            elif isinstance(self.setpoint, modes.AttitudeSetpoint):
+                self.fly_attitude(t_us, s, self.setpoint)
+                return
             else:
                 self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6, self.vehicle_cfg)
                 if self.v.offboard_ref is not None:  # setpoints are clamped into the fence
@@ -268,6 +278,24 @@ class VehicleProcess:
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
+        self.command_rotors(t_us, s, ref, out)
+
+    def fly_attitude(self, t_us: int, s: tuple[float, ...], sp: modes.AttitudeSetpoint) -> None:
+        """OFFBOARD with an attitude setpoint, shaped (modes.follow_attitude): the law's
+        attitude loop flies it (flight.attitude_step), OFFBOARD's reference follows the
+        vehicle, and the position laws start afresh (bumpless) when a position setpoint or a
+        mode takes over."""
+        self.v = modes.follow_attitude(self.v, sp, s, self.dt_us * 1e-6,
+                                       self.laws.gains.attitude_filter_wn)  # fmt: skip
+        w_prev = tuple(u * self.laws.rotors.omega_max for u in self.last_u)
+        out = attitude_step(self.laws, s, *self.v.attitude_ref, sp.thrust, w_prev)  # type: ignore[misc]
+        self.c = None
+        self.command_rotors(t_us, s, modes.reference(self.v, s, self.t), out)
+
+    def command_rotors(self, t_us: int, s: tuple[float, ...], ref: Ref, out) -> None:
+        """Answer the sensors with this period's rotor commands; log the laws' internals; drain
+        the battery by them."""
+        self.ref = ref
         self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w, *s[:6],
                           ref.x[0], ref.y[0], ref.z[0], ref.psi[0])  # fmt: skip
         self.last_u = tuple(w / self.laws.rotors.omega_max for w in out.w)
@@ -350,40 +378,57 @@ class VehicleProcess:
             m.command, result, 0, 0, m.get_srcSystem(), m.get_srcComponent()))  # fmt: skip
 
     def on_gcs(self, msgs: list) -> None:
+        """Each ground-station message in turn; a handler's failure on one (a bug) is logged
+        and reported, and neither the flight nor the next message is lost."""
         for m in msgs:
-            name = m.get_type()
-            if name == "HEARTBEAT" and m.get_srcSystem() != self.vlink.mav.srcSystem:
-                self.gcs_heartbeat_wall = time.monotonic()
-                if self.gcs_lost:
-                    self.gcs_lost = False
-                    self.statustext(mavlink2.MAV_SEVERITY_INFO, "ground station back")
-            elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
-                if m.target_system in (0, self.vlink.mav.srcSystem):
-                    self.on_param(m)
-            elif name == "SET_MODE":
-                # QGroundControl's mode changes: no ACK, the HEARTBEAT shows the new mode.
-                if m.target_system == self.vlink.mav.srcSystem:
-                    main, sub = (m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF
-                    self.set_mode(float(m.base_mode), float(main), float(sub))
-            elif name == "SET_POSITION_TARGET_LOCAL_NED":
-                if m.target_system in (0, self.vlink.mav.srcSystem):
-                    self.on_setpoint(m)
-            elif name.startswith("MISSION_"):
-                self.mission.on_message(m)
-            elif name == "FILE_TRANSFER_PROTOCOL":
-                self.ftp_nak(m)
-            elif name in ("COMMAND_LONG", "COMMAND_INT"):
-                if m.target_system not in (0, self.vlink.mav.srcSystem):
-                    continue
-                try:
-                    result = self.command(m)
-                except Exception:  # a handler's bug must not take the vehicle down
-                    log.exception("command %d failed", m.command)
-                    result = mavlink2.MAV_RESULT_FAILED
-                self.ack(m, result)
-                for send in self.after_ack:  # a requested message follows its ACK
-                    send()
-                self.after_ack.clear()
+            try:
+                self.on_gcs_message(m)
+            except Exception:
+                log.exception("handling %s failed; message ignored", m.get_type())
+                self.statustext(mavlink2.MAV_SEVERITY_ERROR,
+                                f"internal error on {m.get_type()}: ignored")  # fmt: skip
+
+    def on_gcs_message(self, m) -> None:
+        """One message from a ground station, by type."""
+        name = m.get_type()
+        if name == "HEARTBEAT" and m.get_srcSystem() != self.vlink.mav.srcSystem:
+            self.gcs_heartbeat_wall = time.monotonic()
+            if self.gcs_lost:
+                self.gcs_lost = False
+                self.statustext(mavlink2.MAV_SEVERITY_INFO, "ground station back")
+        elif name in ("PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"):
+            if m.target_system in (0, self.vlink.mav.srcSystem):
+                self.on_param(m)
+        elif name == "SET_MODE":
+            # QGroundControl's mode changes: no ACK, the HEARTBEAT shows the new mode.
+            if m.target_system == self.vlink.mav.srcSystem:
+                main, sub = (m.custom_mode >> 16) & 0xFF, (m.custom_mode >> 24) & 0xFF
+                self.set_mode(float(m.base_mode), float(main), float(sub))
+        elif name == "SET_POSITION_TARGET_LOCAL_NED":
+            if m.target_system in (0, self.vlink.mav.srcSystem):
+                self.on_setpoint(m)
+        elif name == "SET_POSITION_TARGET_GLOBAL_INT":
+            if m.target_system in (0, self.vlink.mav.srcSystem):
+                self.on_global_setpoint(m)
+        elif name == "SET_ATTITUDE_TARGET":
+            if m.target_system in (0, self.vlink.mav.srcSystem):
+                self.on_attitude_target(m)
+        elif name.startswith("MISSION_"):
+            self.mission.on_message(m)
+        elif name == "FILE_TRANSFER_PROTOCOL":
+            self.ftp_nak(m)
+        elif name in ("COMMAND_LONG", "COMMAND_INT"):
+            if m.target_system not in (0, self.vlink.mav.srcSystem):
+                return
+            try:
+                result = self.command(m)
+            except Exception:  # a handler's bug must not take the vehicle down
+                log.exception("command %d failed", m.command)
+                result = mavlink2.MAV_RESULT_FAILED
+            self.ack(m, result)
+            for send in self.after_ack:  # a requested message follows its ACK
+                send()
+            self.after_ack.clear()
 
     # ------------------------------------------------------------ parameters
     def param_values(self) -> dict[str, float]:
@@ -494,15 +539,62 @@ class VehicleProcess:
                 xyz = (here_ned[0] + xyz[0], here_ned[1] + xyz[1], here_ned[2] + xyz[2])
             return ned_to_enu(xyz)  # the paper's frame
 
+        self.take_setpoint(m, part(7, (m.x, m.y, m.z), True), part(56, (m.vx, m.vy, m.vz), False),
+                           part(448, (m.afx, m.afy, m.afz), False))  # fmt: skip
+
+    def on_global_setpoint(self, m) -> None:
+        """SET_POSITION_TARGET_GLOBAL_INT (MAVSDK's set_position_global): latitude and
+        longitude [degE7], altitude AMSL (GLOBAL_INT) or above home (GLOBAL_RELATIVE_ALT_INT,
+        and GLOBAL_TERRAIN_ALT_INT: the ground here is flat at home's altitude); velocity and
+        acceleration NED; yaw and yaw rate as SET_POSITION_TARGET_LOCAL_NED."""
+        frame, mask = m.coordinate_frame, m.type_mask
+        if frame not in GLOBAL_SETPOINT_FRAMES:
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"setpoint frame {frame} refused")
+            return
+        if self.s is None:
+            return
+        if frame == mavlink2.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT:
+            frame = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        p = None
+        if mask & 7 != 7 and _finite(m.alt) and not {m.lat_int, m.lon_int} <= {0, INT32_MAX}:
+            p = ms.global_to_local(frame, m.lat_int, m.lon_int, m.alt, self.home)
+
+        def ned(bits: int, xyz: tuple[float, float, float]):
+            return None if mask & bits == bits or not _finite(*xyz) else ned_to_enu(xyz)
+
+        self.take_setpoint(m, p, ned(56, (m.vx, m.vy, m.vz)), ned(448, (m.afx, m.afy, m.afz)))
+
+    def on_attitude_target(self, m) -> None:
+        """SET_ATTITUDE_TARGET (MAVSDK's set_attitude and set_attitude_rate): the quaternion
+        (FRD to NED) unless ignored (bit 128), body rates FRD (bits 1, 2, 4 ignore each; turned
+        into Euler-angle rates at the present attitude), thrust 0..1 (bit 64 ignores it). Held
+        for SETPOINT_TIMEOUT_S, as position setpoints."""
+        if self.s is None:
+            return
+        mask, s = m.type_mask, self.s
+        angles = None
+        if not mask & 128:
+            q = tuple(m.q)
+            if not _finite(*q) or abs(math.fsum(c * c for c in q) - 1.0) > 0.1:
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, "attitude setpoint refused: "
+                                "not a unit quaternion")  # fmt: skip
+                return
+            angles = euler_from_frd_ned(*euler_from_quaternion(q))  # type: ignore[arg-type]
+        body = [0.0 if mask & bit or not _finite(r) else r for bit, r in
+                ((1, m.body_roll_rate), (2, m.body_pitch_rate), (4, m.body_yaw_rate))]  # fmt: skip
+        p, q_, r = body[0], -body[1], -body[2]  # FRD to FLU
+        rates = euler_rates(s[3], s[4], p, q_, r)
+        thrust = m.thrust if not mask & 64 and _finite(m.thrust) else None
+        self.setpoint = modes.AttitudeSetpoint(angles, rates, thrust)
+        self.setpoint_wall = time.monotonic()
+
+    def take_setpoint(self, m, p, v, a) -> None:
+        """The offboard setpoint of m (position, velocity, acceleration already in the paper's
+        frame, None where ignored) with m's yaw and yaw rate; held for SETPOINT_TIMEOUT_S."""
+        mask = m.type_mask
         yaw = None if mask & 1024 or not _finite(m.yaw) else math.pi / 2 - m.yaw
         rate = None if mask & 2048 or not _finite(m.yaw_rate) else -m.yaw_rate  # NED z is down
-        self.setpoint = modes.Setpoint(
-            part(7, (m.x, m.y, m.z), True),
-            part(56, (m.vx, m.vy, m.vz), False),
-            part(448, (m.afx, m.afy, m.afz), False),
-            yaw,
-            rate,
-        )
+        self.setpoint = modes.Setpoint(p, v, a, yaw, rate)
         self.setpoint_wall = time.monotonic()
 
     def ftp_nak(self, m) -> None:

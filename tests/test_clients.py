@@ -105,7 +105,8 @@ def test_mavsdk_sees_the_battery_drain_and_the_low_battery_return(tmp_path):
 
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):
     """MAVSDK's Offboard: set_velocity_body with a yaw rate (MAV_FRAME_BODY_NED, which the
-    vehicle refused before), set_position_ned with a heading, set_velocity_ned, stop (hold)."""
+    vehicle refused before), set_position_ned with a heading, set_velocity_ned, set_attitude,
+    set_attitude_rate, set_position_global, stop (hold)."""
     steps = run_client(tmp_path, "mavsdk_offboard.py", "--controller", "hybrid-bl")
     body = steps["body velocity"]  # forward is wherever the nose points, turning with it
     # within the hybrid-bl laws' own ripple about a constant-velocity reference (about 15 %)
@@ -118,6 +119,15 @@ def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(
     ned = steps["ned velocity"]
     # one sample, within the laws' ripple about a moving reference (+-0.26 m/s measured)
     assert ned["north"] == pytest.approx(1.0, abs=0.3) and abs(ned["east"]) < 0.3
+    # Attitude and thrust (SET_ATTITUDE_TARGET): 10 deg right, nose east; the position laws
+    # stand aside, so the tilted thrust carries the vehicle to its right, south.
+    att = steps["attitude"]
+    assert att["roll"] == pytest.approx(10.0, abs=1.0) and abs(att["yaw"] - 90.0) < 2.0
+    assert att["north"] < -0.5
+    rate = steps["attitude rate"]  # body rates: level, 30 deg/s to the left
+    assert rate["yaw_rate_deg_s"] == pytest.approx(-30.0, abs=3.0) and abs(rate["roll"]) < 2.0
+    glob = steps["global position"]  # SET_POSITION_TARGET_GLOBAL_INT, facing north
+    assert glob["error_m"] < 0.2 and min(glob["heading"], 360.0 - glob["heading"]) < 2.0
     assert "landed" in steps
 
 
