@@ -70,23 +70,30 @@ class Vehicle(NamedTuple):
     attitude_ref: tuple[tuple[float, float, float], ...] | None = None
 
     @property
+    def steered(self) -> bool:
+        """OFFBOARD or POSCTL: a ground station's setpoints or sticks move the reference
+        (offboard_ref); sub_mode is LOITER meanwhile, so nothing of an AUTO mode acts."""
+        return self.main_mode == MAIN_OFFBOARD or (
+            self.main_mode == MAIN_POSCTL and self.sub_mode == SUB_LOITER)  # fmt: skip
+
+    @property
     def custom_mode(self) -> int:
         """PX4's custom_mode of the current mode."""
-        if self.main_mode == MAIN_OFFBOARD:
-            return MAIN_OFFBOARD << 16
+        if self.steered:
+            return self.main_mode << 16
         return self.main_mode << 16 | self.sub_mode << 24
 
     @property
     def mode_name(self) -> str:
         """The mode's name, for STATUSTEXT."""
-        if self.main_mode == MAIN_OFFBOARD:
-            return "offboard"
+        if self.steered:
+            return MODE_NAMES[(self.main_mode, 0)]
         return MODE_NAMES.get((self.main_mode, self.sub_mode), str(self.sub_mode))
 
 
 def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
     """What the laws track now: the mode's trajectory, or holding where the vehicle is."""
-    if v.main_mode == MAIN_OFFBOARD and v.offboard_ref is not None:
+    if v.steered and v.offboard_ref is not None:
         p, vel, acc, psi, jerk, _ = v.offboard_ref
         return Ref(*((p[i], vel[i], acc[i], jerk[i], 0.0) for i in range(3)),
                    tuple(psi))  # type: ignore[call-arg]  # fmt: skip
@@ -189,6 +196,42 @@ class AttitudeSetpoint(NamedTuple):
     angles: tuple[float, float, float] | None
     rates: tuple[float, float, float]
     thrust: float | None
+
+
+def position_control(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
+    """Enter POSCTL, PX4's position mode, from what the laws track at t: the sticks
+    (manual_setpoint) then move the reference as offboard setpoints do (follow)."""
+    entered, why = offboard(v, s, t)
+    if why is not None:
+        return v, why.replace("offboard", "position mode")
+    return entered._replace(main_mode=MAIN_POSCTL), None
+
+
+# Position mode's sticks (PX4's MPC_HOLD_DZ deadzone; MPC_MAN_Y_MAX yaw rate, here capped by
+# YAW_RATE_MAX as offboard's heading is).
+STICK_DEADZONE, MAN_YAW_MAX = 0.1, 2.618  # -, rad/s (150 deg/s)
+
+
+def _stick(v: float) -> float:
+    """A stick in [-1, 1] with the deadzone taken out, still reaching +-1."""
+    v = max(-1.0, min(1.0, v))
+    if abs(v) <= STICK_DEADZONE:
+        return 0.0
+    return (abs(v) - STICK_DEADZONE) / (1.0 - STICK_DEADZONE) * (1.0 if v > 0 else -1.0)
+
+
+def manual_setpoint(x: float, y: float, z: float, r: float, psi: float, vc: VehicleConfig = VC
+                    ) -> Setpoint:  # fmt: skip
+    """MANUAL_CONTROL's sticks as PX4's position mode reads them: x forward and y right
+    [-1000, 1000] to a horizontal velocity up to MPC_VEL_MANUAL in the heading frame (psi, the
+    paper's), z [0, 1000] (500 centred) to a climb up to MPC_Z_VEL_MAX_UP or a descent up to
+    _DN, r right to a yaw rate up to MPC_MAN_Y_MAX. Centred sticks: hold where it stops."""
+    fwd, right = _stick(x / 1000.0) * vc.manual_speed, _stick(y / 1000.0) * vc.manual_speed
+    up = _stick((z - 500.0) / 500.0)
+    vz = up * (vc.vel_max_up if up > 0.0 else vc.vel_max_down)
+    c, sn = cos(psi), sin(psi)
+    v_xy = (c * fwd + sn * right, sn * fwd - c * right)  # forward (c, s), right (s, -c)
+    return Setpoint(None, (*v_xy, vz), None, None, -_stick(r / 1000.0) * MAN_YAW_MAX)
 
 
 def track_state(v: Vehicle, s: tuple[float, ...]) -> Vehicle:

@@ -115,6 +115,8 @@ class VehicleConfig:
     )
     vel_max_up: float = param(3.0, "m/s", lo=0.0, lo_open=True, doc="MPC_Z_VEL_MAX_UP")
     vel_max_down: float = param(1.5, "m/s", lo=0.0, lo_open=True, doc="MPC_Z_VEL_MAX_DN")
+    manual_speed: float = param(10.0, "m/s", lo=0.0, lo_open=True,
+                                doc="MPC_VEL_MANUAL: position mode's full stick")  # fmt: skip
     takeoff_speed: float = param(1.0, "m/s", lo=0.0, lo_open=True,
                                  doc="MPC_TKO_SPEED: take-off climb")  # fmt: skip
     land_speed: float = param(0.7, "m/s", lo=0.0, lo_open=True,

@@ -55,6 +55,7 @@ PX4_PARAMS = (
     Px4Param("MPC_XY_VEL_MAX", REAL32, "vehicle", "vel_max_xy"),
     Px4Param("MPC_Z_VEL_MAX_UP", REAL32, "vehicle", "vel_max_up"),
     Px4Param("MPC_Z_VEL_MAX_DN", REAL32, "vehicle", "vel_max_down"),
+    Px4Param("MPC_VEL_MANUAL", REAL32, "vehicle", "manual_speed"),
     Px4Param("MPC_TKO_SPEED", REAL32, "vehicle", "takeoff_speed"),
     Px4Param("MPC_LAND_SPEED", REAL32, "vehicle", "land_speed"),
     Px4Param("NAV_ACC_RAD", REAL32, "vehicle", "acceptance_radius_m"),

@@ -74,6 +74,7 @@ from quadlink.controller.references import Ref, Trajectory
 log = logging.getLogger("quadlink.vehicle")
 
 SETPOINT_TIMEOUT_S = 0.5  # offboard without a fresh setpoint for this long holds
+MANUAL_TIMEOUT_S = 0.5  # position mode without MANUAL_CONTROL this long holds (PX4's COM_RC_LOSS_T)
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 # The PX4 interface emulated (AUTOPILOT_VERSION.flight_sw_version: major, minor, patch, type).
 # DEV type: QGroundControl warns about an OFFICIAL release older than the latest stable.
@@ -200,6 +201,8 @@ class VehicleProcess:
         self.ref: Ref | None = None  # the last step's reference
         self.setpoint: modes.Setpoint | modes.AttitudeSetpoint | None = None
         self.setpoint_wall = -math.inf
+        self.manual: tuple[float, float, float, float] | None = None  # the sticks: x, y, z, r
+        self.manual_wall = -math.inf
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
         self.failsafe = cfg.failsafe
         self.battery_cfg = cfg.battery
@@ -256,7 +259,15 @@ class VehicleProcess:
         self.check_battery(s)
         self.check_gcs_link(s)
         self.check_fence(s)
-        if self.v.main_mode == modes.MAIN_OFFBOARD:
+        if self.v.steered and self.v.main_mode == modes.MAIN_POSCTL:
+            if time.monotonic() - self.manual_wall > MANUAL_TIMEOUT_S or self.manual is None:
+                self.v = modes.hold(self.v, s, self.t)
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, "manual control lost: holding")
+            else:
+                sp = modes.manual_setpoint(*self.manual, s[5], self.vehicle_cfg)
+                self.v = modes.follow(self.v, sp, self.dt_us * 1e-6, self.vehicle_cfg)
+                self.clamp_offboard_ref()
+        elif self.v.main_mode == modes.MAIN_OFFBOARD:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
                 self.v = modes.hold(self.v, s, self.t)
                 self.statustext(
@@ -267,18 +278,23 @@ class VehicleProcess:
                 return
             else:
                 self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6, self.vehicle_cfg)
-                if self.v.offboard_ref is not None:  # setpoints are clamped into the fence
-                    p, vel, acc, psi, jerk, slewed = self.v.offboard_ref
-                    fs = self.failsafe
-                    clamped = modes.clamp_to_fence(p, fs.fence_radius_m, fs.fence_alt_m)
-                    if clamped != tuple(p):
-                        vel = acc = (0.0, 0.0, 0.0)
-                    self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi, jerk, slewed))
+                self.clamp_offboard_ref()
         ref = self.ref = modes.reference(self.v, s, self.t)
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
         self.command_rotors(t_us, s, ref, out)
+
+    def clamp_offboard_ref(self) -> None:
+        """Setpoints and sticks move the reference only within the geofence."""
+        if self.v.offboard_ref is None:
+            return
+        p, vel, acc, psi, jerk, slewed = self.v.offboard_ref
+        fs = self.failsafe
+        clamped = modes.clamp_to_fence(p, fs.fence_radius_m, fs.fence_alt_m)
+        if clamped != tuple(p):
+            vel = acc = (0.0, 0.0, 0.0)
+        self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi, jerk, slewed))
 
     def fly_attitude(self, t_us: int, s: tuple[float, ...], sp: modes.AttitudeSetpoint) -> None:
         """OFFBOARD with an attitude setpoint, shaped (modes.follow_attitude): the law's
@@ -413,6 +429,11 @@ class VehicleProcess:
         elif name == "SET_ATTITUDE_TARGET":
             if m.target_system in (0, self.vlink.mav.srcSystem):
                 self.on_attitude_target(m)
+        elif name == "MANUAL_CONTROL":
+            # QGroundControl's virtual joystick, MAVSDK's ManualControl: position mode's sticks.
+            if m.target == self.vlink.mav.srcSystem and _finite(m.x, m.y, m.z, m.r):
+                self.manual = (float(m.x), float(m.y), float(m.z), float(m.r))
+                self.manual_wall = time.monotonic()
         elif name.startswith("MISSION_"):
             self.mission.on_message(m)
         elif name == "FILE_TRANSFER_PROTOCOL":
@@ -700,7 +721,8 @@ class VehicleProcess:
         return self._report(why, f"takeoff to {alt:.1f} m" + ("" if armed else " once armed"))
 
     def set_mode(self, base: float, main: float, sub: float) -> int:
-        """DO_SET_MODE in PX4's encoding: AUTO with TAKEOFF, LOITER, MISSION or LAND."""
+        """DO_SET_MODE and SET_MODE in PX4's encoding: AUTO with TAKEOFF, LOITER, MISSION, RTL or
+        LAND; OFFBOARD while setpoints arrive; POSCTL while MANUAL_CONTROL does."""
         custom = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if not _finite(base, main, sub) or not int(base) & custom:
             return mavlink2.MAV_RESULT_DENIED
@@ -710,6 +732,13 @@ class VehicleProcess:
                 return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.offboard(self.v, self.s, self.t)
             return self._report(why, "mode: offboard")
+        if int(main) == modes.MAIN_POSCTL and int(sub) == 0 and self.s is not None:
+            if time.monotonic() - self.manual_wall > MANUAL_TIMEOUT_S:
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING,
+                                "position mode refused: no MANUAL_CONTROL")  # fmt: skip
+                return mavlink2.MAV_RESULT_DENIED
+            self.v, why = modes.position_control(self.v, self.s, self.t)
+            return self._report(why, "mode: position")
         if int(main) != modes.MAIN_AUTO or int(sub) not in codec.MODES:
             self.statustext(
                 mavlink2.MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered"

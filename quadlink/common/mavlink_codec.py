@@ -65,11 +65,13 @@ SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
 MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
          SUB_LAND: "land"}  # fmt: skip
 # Every mode by name as PX4's (main, sub) mode pair (what DO_SET_MODE and custom_mode carry).
-MODE_PAIRS = {name: (MAIN_AUTO, sub) for sub, name in MODES.items()} | {
-    "offboard": (MAIN_OFFBOARD, 0)
-}
-# An orbit (DO_ORBIT) is reported as PX4 reports it: POSCTL.ORBIT (px4_custom_mode.h).
+# POSCTL (3, 0) is position mode, flown from MANUAL_CONTROL's sticks; an orbit (DO_ORBIT) is
+# reported as PX4 reports it, POSCTL.ORBIT (px4_custom_mode.h).
 MAIN_POSCTL, SUB_ORBIT = 3, 1
+MODE_PAIRS = {name: (MAIN_AUTO, sub) for sub, name in MODES.items()} | {
+    "offboard": (MAIN_OFFBOARD, 0),
+    "position": (MAIN_POSCTL, 0),
+}
 # Every mode a HEARTBEAT can report, by its (main, sub) pair.
 MODE_NAMES = {pair: name for name, pair in MODE_PAIRS.items()} | {(MAIN_POSCTL, SUB_ORBIT): "orbit"}
 

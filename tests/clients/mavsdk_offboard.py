@@ -93,7 +93,11 @@ def main(port: int) -> None:
     say("attitude", roll=e.roll_deg, pitch=e.pitch_deg, yaw=e.yaw_deg, north=v.north_m_s,
         east=v.east_m_s)  # fmt: skip
 
-    # Body rates: level, turning left at 30 deg/s.
+    # Body rates: from level, turning left at 30 deg/s (rates, not angles: PX4 would hold a
+    # roll it started with, as the vehicle does).
+    roll = 0.0
+    offboard.set_attitude(Attitude(0.0, 0.0, 90.0, HOVER_THRUST))
+    wait("level", lambda: attitude_error() < 0.5, 10.0)
     offboard.set_attitude_rate(AttitudeRate(0.0, 0.0, -30.0, HOVER_THRUST))
     wait("turning", lambda: tel.attitude_angular_velocity_body().yaw_rad_s < -0.4, 10.0)
     rates, start = [], tel.heading().heading_deg

@@ -230,3 +230,30 @@ def test_offboard_speeds_are_capped_at_the_vehicles_mpc_limits():
         _, vel, *_ = v.offboard_ref
         vmax_xy, vmax_up = max(vmax_xy, math.hypot(vel[0], vel[1])), max(vmax_up, vel[2])
     assert vmax_xy == pytest.approx(3.0, abs=0.01) and vmax_up == pytest.approx(1.0, abs=0.01)
+
+
+def test_position_mode_sticks_are_velocities_in_the_heading_frame():
+    """PX4's position mode: forward stick along the nose, right stick to its right, both up to
+    MPC_VEL_MANUAL past a 10 % deadzone; throttle about 500 climbs up to MPC_Z_VEL_MAX_UP or
+    descends up to _DN; yaw stick right turns clockwise seen from above (psi falls)."""
+    psi = math.radians(30.0)  # the nose 30 deg left of east (the paper's psi)
+    sp = modes.manual_setpoint(550.0, 0.0, 500.0, 0.0, psi)
+    assert sp.v == pytest.approx((5.0 * math.cos(psi), 5.0 * math.sin(psi), 0.0))
+    sp = modes.manual_setpoint(0.0, 1000.0, 1000.0, 1000.0, psi)
+    right = (math.sin(psi), -math.cos(psi))
+    assert sp.v == pytest.approx((10.0 * right[0], 10.0 * right[1], modes.VC.vel_max_up))
+    assert sp.psi_rate < 0.0 and sp.p is None and sp.psi is None
+    assert modes.manual_setpoint(0.0, 0.0, 0.0, 0.0, psi).v[2] == -modes.VC.vel_max_down
+    centred = modes.manual_setpoint(90.0, -90.0, 545.0, 60.0, psi)  # within the deadzone
+    assert centred.v == (0.0, 0.0, 0.0) and centred.psi_rate == 0.0
+
+
+def test_position_mode_is_steered_and_reported_as_px4s_posctl():
+    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, why = modes.position_control(v._replace(landed=False), S, 1.0)
+    assert why is None and v.steered and v.custom_mode == 3 << 16
+    assert v.mode_name == "position"
+    v = modes.follow(v, modes.manual_setpoint(1000.0, 0.0, 500.0, 0.0, S[5]), 0.004)
+    assert v.offboard_ref[1][0] > 0.0  # the reference starts moving along the nose (east)
+    v = modes.hold(v, S, 2.0)
+    assert not v.steered and v.offboard_ref is None
