@@ -81,6 +81,9 @@ class Failsafe:
     # fence_action.
     fence_radius_m: float = param(0.0, "m", lo=0.0, doc="GF_MAX_HOR_DIST")
     fence_alt_m: float = param(0.0, "m", lo=0.0, doc="GF_MAX_VER_DIST")
+    failure_injection: bool = param(
+        False, doc="SYS_FAILURE_EN: MAV_CMD_INJECT_FAILURE is obeyed (motors off, GPS off)"
+    )
     fence_action: str = param(
         "return", choices=("none", "warning", "hold", "return", "terminate", "land"),
         doc="GF_ACTION on a breach: none, warning (STATUSTEXT only), hold, return, terminate "

@@ -66,6 +66,7 @@ PX4_PARAMS = (
     Px4Param("GF_ACTION", INT32, "failsafe", "fence_action", GF_ACTION),
     Px4Param("GF_MAX_HOR_DIST", REAL32, "failsafe", "fence_radius_m"),
     Px4Param("GF_MAX_VER_DIST", REAL32, "failsafe", "fence_alt_m"),
+    Px4Param("SYS_FAILURE_EN", INT32, "failsafe", "failure_injection"),
     Px4Param("BAT1_N_CELLS", INT32, "battery", "cells"),
     Px4Param("BAT1_CAPACITY", REAL32, "battery", "capacity_mah"),
     Px4Param("BAT1_V_CHARGED", REAL32, "battery", "v_charged"),
@@ -167,7 +168,11 @@ def apply_px4(name: str, value: float, table: Any) -> Any:
         new: Any = p.codes[int(value)]
     else:
         new = value
-    if isinstance(getattr(table, p.field), int) and not p.codes:
+    if isinstance(getattr(table, p.field), bool):
+        if value not in (0.0, 1.0):
+            raise ConfigError(f"{name} = {value:g}: must be 0 or 1")
+        new = value == 1.0
+    elif isinstance(getattr(table, p.field), int) and not p.codes:
         new = int(value)
     changed = replace(table, **{p.field: new})
     try:

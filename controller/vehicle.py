@@ -79,7 +79,7 @@ FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 # The PX4 interface emulated (AUTOPILOT_VERSION.flight_sw_version: major, minor, patch, type).
 # DEV type: QGroundControl warns about an OFFICIAL release older than the latest stable.
 PX4_VERSION = (1, 15, 0, mavlink2.FIRMWARE_VERSION_TYPE_DEV)
-INT32_MAX = 2**31 - 1
+INT32_MAX, UINT16_MAX = 2**31 - 1, 65535
 OFFSET_FRAMES = (mavlink2.MAV_FRAME_LOCAL_OFFSET_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED,
                  mavlink2.MAV_FRAME_BODY_FRD)  # fmt: skip
 BODY_FRAMES = (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED,
@@ -214,6 +214,8 @@ class VehicleProcess:
         self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
         self.gcs_lost = False
         self.fence_breached = False  # outside the geofence, its action taken
+        self.motors_off: set[int] = set()  # injected failures: motors 1-4 off, the GPS off
+        self.gps_off = self.gps_lost_acted = False
         self.mission = MissionProtocol(vlink.mav.srcSystem, vlink.send, self.statustext,
                                        self.check_mission, self.mission_busy,
                                        self.set_mission_current)  # fmt: skip
@@ -257,6 +259,7 @@ class VehicleProcess:
                                         self.dt_us * 1e-6, self.battery_cfg, False)  # fmt: skip
             return
         self.check_battery(s)
+        self.check_gps(s)
         self.check_gcs_link(s)
         self.check_fence(s)
         if self.v.steered and self.v.main_mode == modes.MAIN_POSCTL:
@@ -314,10 +317,11 @@ class VehicleProcess:
         self.ref = ref
         self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w, *s[:6],
                           ref.x[0], ref.y[0], ref.z[0], ref.psi[0])  # fmt: skip
-        self.last_u = tuple(w / self.laws.rotors.omega_max for w in out.w)
+        w = tuple(0.0 if i + 1 in self.motors_off else wi for i, wi in enumerate(out.w))
+        self.last_u = tuple(wi / self.laws.rotors.omega_max for wi in w)
         self.answer(t_us, self.last_u, True)
         # The autopilot's model of its rotors (the nominal kb), as PX4's SITL battery.
-        self.battery = battery.step(self.battery, out.w, self.laws.p.kb, self.dt_us * 1e-6,
+        self.battery = battery.step(self.battery, w, self.laws.p.kb, self.dt_us * 1e-6,
                                     self.battery_cfg, True)  # fmt: skip
 
     def check_battery(self, s: tuple[float, ...]) -> None:
@@ -353,6 +357,15 @@ class VehicleProcess:
         self.fence_breached = True
         self.failsafe_action(fs.fence_action, s)
         self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"geofence breach: {fs.fence_action}")
+
+    def check_gps(self, s: tuple[float, ...]) -> None:
+        """No GPS (an injected failure) while flying: land where it is, once, as PX4 does
+        without a global position."""
+        if not self.gps_off or self.gps_lost_acted or self.v.landed:
+            return
+        self.gps_lost_acted = True
+        self.failsafe_action("land", s)
+        self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, "GPS lost: land")
 
     def check_gcs_link(self, s: tuple[float, ...]) -> None:
         """Ground station silent for COM_DL_LOSS_T while armed: NAV_DLL_ACT."""
@@ -641,7 +654,9 @@ class VehicleProcess:
         if c == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             if not _finite(p1):
                 return mavlink2.MAV_RESULT_DENIED
-            if p1 == 1.0:
+            if p1 == 1.0 and self.gps_off:
+                why = "pre-arm: no GPS fix"
+            elif p1 == 1.0:
                 self.v, why = modes.arm(self.v, sim_alive, self.s, self.t, self.vehicle_cfg)
             else:
                 self.v, why = modes.disarm(self.v, _finite(p2) and int(p2) == 21196)
@@ -666,6 +681,8 @@ class VehicleProcess:
                 return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.return_to_launch(self.v, self.s, self.t, self.vehicle_cfg)
             return self._report(why, "mode: return")
+        if c == mavlink2.MAV_CMD_INJECT_FAILURE:
+            return self.inject_failure(p1, p2, p3)
         if c == mavlink2.MAV_CMD_MISSION_START:
             return self.start_mission(int(p1) if _finite(p1) and p1 >= 0 else 0)
         if c == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
@@ -709,6 +726,34 @@ class VehicleProcess:
             self.next_due[mid] = 0.0
             return mavlink2.MAV_RESULT_ACCEPTED
         return mavlink2.MAV_RESULT_UNSUPPORTED
+
+    def inject_failure(self, unit: float, kind: float, instance: float) -> int:
+        """MAV_CMD_INJECT_FAILURE as PX4's SITL obeys it, when SYS_FAILURE_EN is 1: a motor
+        (instance 1-4, 0 all) or the GPS off, or back (FAILURE_TYPE_OK). A motor off gets no
+        command (the simulated rotor spins down and the vehicle falls, as with PX4); without
+        GPS the vehicle reports no fix, refuses to arm and, flying, lands where it is, as PX4
+        does without a position (the laws still see the simulator's state)."""
+        if not self.failsafe.failure_injection:
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING,
+                            "failure injection disabled: set SYS_FAILURE_EN 1")  # fmt: skip
+            return mavlink2.MAV_RESULT_DENIED
+        if not _finite(unit, kind, instance) or int(kind) not in (
+                mavlink2.FAILURE_TYPE_OK, mavlink2.FAILURE_TYPE_OFF):  # fmt: skip
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        off = int(kind) == mavlink2.FAILURE_TYPE_OFF
+        if int(unit) == mavlink2.FAILURE_UNIT_SYSTEM_MOTOR and 0 <= int(instance) <= 4:
+            motors = {int(instance)} if int(instance) else {1, 2, 3, 4}
+            self.motors_off = self.motors_off | motors if off else self.motors_off - motors
+            what = f"motor {int(instance) or 'all'}"
+        elif int(unit) == mavlink2.FAILURE_UNIT_SENSOR_GPS and int(instance) in (0, 1):
+            self.gps_off, self.gps_lost_acted = off, False
+            what = "GPS"
+        else:
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        state = "injected" if off else "cleared"
+        self.statustext(mavlink2.MAV_SEVERITY_WARNING,
+                        f"failure {state}: {what} {'off' if off else 'ok'}")  # fmt: skip
+        return mavlink2.MAV_RESULT_ACCEPTED
 
     def takeoff(self, alt: float) -> int:
         """AUTO.TAKEOFF to alt [m above home], capped by the geofence; disarmed, the climb
@@ -944,6 +989,8 @@ class VehicleProcess:
                 if self.battery_level >= battery.CHARGE_CRITICAL
                 else 0
             )
+            if self.gps_off:
+                healthy &= ~mavlink2.MAV_SYS_STATUS_SENSOR_GPS
             self.vlink.send(mavlink2.MAVLink_sys_status_message(
                 sensors | prearm, sensors | prearm, healthy | (prearm if armable else 0), 0,
                 round(self.battery.voltage * 1000.0), bat["current_battery"],
@@ -965,7 +1012,11 @@ class VehicleProcess:
         if mid in relays:
             source, encode, message = relays[mid]
             if source is not None:
-                self.vlink.send(message(**encode(_fields(source))))
+                fields = encode(_fields(source))
+                if mid == mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT and self.gps_off:
+                    fields.update(fix_type=mavlink2.GPS_FIX_TYPE_NO_FIX, satellites_visible=0,
+                                  eph=UINT16_MAX, epv=UINT16_MAX)  # fmt: skip
+                self.vlink.send(message(**fields))
             return
         if mid == mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT:
             n = len(self.mission.items)

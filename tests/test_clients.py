@@ -25,7 +25,12 @@ def run_client(tmp_path: Path, script: str, *vehicle_args: str) -> dict[str, dic
     """Run tests/clients/<script> (a client process printing a JSON line per step) against a
     fresh vehicle; its steps by name, once it exited 0."""
     port = free_udp_port()
-    with vehicle_stack(tmp_path, *vehicle_args, gcs_port=port):
+    # The stack runs in lockstep, up to ten times faster than real time, and the clients pace
+    # themselves by the wall clock: PX4's 10 s of simulated time between arming and take-off
+    # (COM_DISARM_PRFLT) can pass while MAVSDK polls once. CI's loaded host once lost an arm
+    # that way; a minute leaves the scripts their own pace.
+    config = "[vehicle]\ndisarm_preflight_s = 60.0\n"
+    with vehicle_stack(tmp_path, *vehicle_args, config=config, gcs_port=port):
         run = subprocess.run([sys.executable, str(CLIENTS / script), str(port)],
                              capture_output=True, text=True, timeout=240)  # fmt: skip
     steps = {}
@@ -119,6 +124,19 @@ def test_mavsdk_manual_control_flies_position_mode_from_its_sticks(tmp_path):
     assert steps["turned"]["yaw_rate_deg_s"] == pytest.approx(45.0, abs=5.0)
     assert steps["climb"]["up"] == pytest.approx(3.0, abs=0.2)
     assert steps["sticks lost"]["mode"] == "HOLD" and "landed" in steps
+
+
+def test_mavsdk_failure_injection_turns_the_gps_and_a_motor_off(tmp_path):
+    """MAVSDK's Failure plugin (MAV_CMD_INJECT_FAILURE), SYS_FAILURE_EN set to 1 first: the GPS
+    off in flight: no fix, the global position unhealthy, the vehicle lands where
+    it was and refuses to arm; the GPS back; then motor 1 off in flight: the vehicle falls."""
+    steps = run_client(tmp_path, "mavsdk_failure.py", "--controller", "hybrid-bl")
+    gps = steps["gps off"]
+    assert gps["satellites"] == 0 and gps["off_home_m"] < 0.3 and abs(gps["rel_alt"]) < 0.1
+    assert gps["arm"] == "COMMAND_DENIED"
+    motor = steps["motor off"]  # three rotors cannot hold it: it tumbles and falls
+    assert motor["fell_from"] > 2.3 and motor["rel_alt"] < 0.2 and motor["tilt_deg"] > 30.0
+    assert "done" in steps
 
 
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):

@@ -261,3 +261,21 @@ def test_qgc_reads_px4_parameters_byte_wise_and_its_setup_checks_pass(stack):
     time.sleep(2.0)
     assert gcs.next("HEARTBEAT").custom_mode == custom(AUTO, LOITER)
     assert rel_alt(gcs) == pytest.approx(5.0, abs=0.3)
+
+
+def test_failure_injection_is_refused_until_sys_failure_en_is_set(stack):
+    """PX4's rule: MAV_CMD_INJECT_FAILURE is DENIED while SYS_FAILURE_EN is 0, with a
+    STATUSTEXT saying which parameter; set to 1, a motor off is ACCEPTED and cleared again."""
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    assert gcs.command(420, 101.0, 1.0, 1.0).result == mavlink2.MAV_RESULT_DENIED
+    texts = [m.text for m in gcs.seen if m.get_type() == "STATUSTEXT"]  # it came before the ACK
+    assert any("SYS_FAILURE_EN" in t for t in texts), texts
+    import struct
+
+    one = struct.unpack("<f", struct.pack("<i", 1))[0]
+    gcs.send(mavlink2.MAVLink_param_set_message(1, 1, b"SYS_FAILURE_EN", one, 6))
+    assert int32(gcs.next("PARAM_VALUE", 5.0, lambda m: m.param_id == "SYS_FAILURE_EN")) == 1
+    assert gcs.command(420, 101.0, 1.0, 1.0).result == mavlink2.MAV_RESULT_ACCEPTED
+    assert gcs.command(420, 101.0, 0.0, 1.0).result == mavlink2.MAV_RESULT_ACCEPTED
+    assert gcs.command(420, 8.0, 1.0, 0.0).result == mavlink2.MAV_RESULT_UNSUPPORTED  # airspeed

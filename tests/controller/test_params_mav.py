@@ -81,6 +81,10 @@ def test_px4_parameters_have_px4_types_and_enum_values():
         apply_px4("SYS_AUTOSTART", 4002.0, VehicleConfig())
     with pytest.raises(ConfigError, match=r"vehicle\.rtl_descend_alt_m"):
         apply_px4("RTL_DESCEND_ALT", 1.0, VehicleConfig())  # PX4's minimum is 2 m
+    assert v["SYS_FAILURE_EN"] == 0.0
+    assert apply_px4("SYS_FAILURE_EN", 1.0, Failsafe()).failure_injection is True
+    with pytest.raises(ConfigError, match="0 or 1"):
+        apply_px4("SYS_FAILURE_EN", 2.0, Failsafe())
     from quadlink.controller.params import BatteryConfig
 
     assert (v["COM_LOW_BAT_ACT"], v["BAT1_N_CELLS"], v["BAT_CRIT_THR"]) == (0.0, 4.0, 0.07)
