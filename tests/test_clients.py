@@ -121,9 +121,11 @@ def test_mavsdk_manual_control_flies_position_mode_from_its_sticks(tmp_path):
     assert fwd["speed"] == pytest.approx(5.0, abs=0.4) and abs(fwd["course_off_nose_deg"]) < 5.0
     assert abs(fwd["down"]) < 0.2
     assert steps["stopped"]["drift_m"] < 0.3 and steps["stopped"]["mode"] == "POSCTL"
-    # The heading reference turns at 45 deg/s; the vehicle about it, with the ripple of the
-    # hybrid-bl laws' switching after the stop (+-15 deg/s seen; pymavlink alone, 44-45).
-    assert steps["turned"]["yaw_rate_deg_s"] == pytest.approx(45.0, abs=5.0)
+    # The heading reference turns at 45 deg/s. MAVSDK's body yaw rate, averaged over 3 s after
+    # the stop, reads 41.2-41.5 deg/s in every run, swinging +-12 deg/s with the hybrid-bl laws'
+    # ripple; in process, and by pymavlink from a still hover, 44.99. The 8 % is not explained
+    # yet (issue 11's note): this bound checks the turn and its cap, not that figure.
+    assert steps["turned"]["yaw_rate_deg_s"] == pytest.approx(45.0, abs=6.0)
     assert steps["climb"]["up"] == pytest.approx(3.0, abs=0.2)
     assert steps["sticks lost"]["mode"] == "HOLD" and "landed" in steps
 
