@@ -282,7 +282,7 @@ class VehicleProcess:
             else:
                 self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6, self.vehicle_cfg)
                 self.clamp_offboard_ref()
-        ref = self.ref = modes.reference(self.v, s, self.t)
+        ref = modes.reference(self.v, s, self.t)
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
@@ -616,8 +616,7 @@ class VehicleProcess:
             angles = euler_from_frd_ned(*euler_from_quaternion(q))  # type: ignore[arg-type]
         body = [0.0 if mask & bit or not _finite(r) else r for bit, r in
                 ((1, m.body_roll_rate), (2, m.body_pitch_rate), (4, m.body_yaw_rate))]  # fmt: skip
-        p, q_, r = body[0], -body[1], -body[2]  # FRD to FLU
-        rates = euler_rates(s[3], s[4], p, q_, r)
+        rates = euler_rates(s[3], s[4], *flu_to_frd(tuple(body)))  # the flip is its own inverse
         thrust = m.thrust if not mask & 64 and _finite(m.thrust) else None
         self.setpoint = modes.AttitudeSetpoint(angles, rates, thrust)
         self.setpoint_wall = time.monotonic()
