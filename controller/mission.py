@@ -151,11 +151,13 @@ def altitude(it: Item, home: Home) -> float:
 
 
 def check_mission(
-    items: Sequence[Item], home: Home, fence_radius: float, fence_alt: float,
+    items: Sequence[Item], home: Home,
+    inside_fence: Callable[[tuple[float, float, float]], bool] | None,
     scenario: Callable[[int], tuple[Trajectory, float]],
 ) -> Refusal | None:  # fmt: skip
-    """A whole mission the vehicle will not fly: an item it cannot, or a point outside the
-    geofence (radius [m] and altitude [m] around home; 0 = no limit) or beyond MAX_RANGE_M."""
+    """A whole mission the vehicle will not fly: an item it cannot, a point beyond MAX_RANGE_M,
+    or a point the geofence test `inside_fence` (None: no fence) refuses, as PX4 refuses a
+    mission with a waypoint outside its geofence (navigator's MissionFeasibilityChecker)."""
     if len(items) > MAX_ITEMS:
         return Refusal(NO_SPACE, f"mission of {len(items)} items: at most {MAX_ITEMS}")
     for seq, it in enumerate(items):
@@ -177,8 +179,7 @@ def check_mission(
                 return Refusal(DENIED, f"item {seq}: {hypot(x, y):.0f} m from home")
             if it.command != NAV_LAND and z < -0.01:
                 return Refusal(INVALID_PARAM7, f"item {seq}: {z:.1f} m below home")
-            if (fence_radius > 0.0 and hypot(x, y) > fence_radius) or (
-                    fence_alt > 0.0 and z > fence_alt):  # fmt: skip
+            if inside_fence is not None and not inside_fence((x, y, max(z, 0.0))):
                 return Refusal(DENIED, f"item {seq} outside the geofence")
     return None
 

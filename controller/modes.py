@@ -259,26 +259,6 @@ def offboard(v: Vehicle, s: tuple[float, ...], t: float | None = None
                       offboard_ref=ref, target=None, attitude_ref=None), None  # fmt: skip
 
 
-def clamp_to_fence(p: tuple[float, float, float], radius: float, alt: float
-                   ) -> tuple[float, float, float]:  # fmt: skip
-    """p moved into the geofence (radius [m] around home horizontally, alt [m] above it; 0 =
-    no limit), along the horizontal direction from home."""
-    x, y, z = p
-    if radius > 0.0:
-        r = hypot(x, y)
-        if r > radius:
-            x, y = x * radius / r, y * radius / r
-    if alt > 0.0:
-        z = min(z, alt)
-    return (x, y, z)
-
-
-def outside_fence(s: tuple[float, ...], radius: float, alt: float, margin: float = 0.5) -> bool:
-    """The vehicle is beyond the geofence by more than margin [m]."""
-    return (radius > 0.0 and hypot(s[0], s[1]) > radius + margin) or (
-        alt > 0.0 and s[2] > alt + margin)  # fmt: skip
-
-
 def reposition(v: Vehicle, s: tuple[float, ...], t: float,
                target: tuple[float, float, float, float], speed: float
                ) -> tuple[Vehicle, str | None]:  # fmt: skip
@@ -443,18 +423,20 @@ def land(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConfig = VC
     return _auto(v, SUB_LAND, trajectory=traj, t_start=t, target=down(here)), None
 
 
-def rtl_path(p: Point, vc: VehicleConfig = VC) -> Trajectory:
+def rtl_path(p: Point, vc: VehicleConfig = VC, dest: tuple[float, float] = (0.0, 0.0)
+             ) -> Trajectory:  # fmt: skip
     """PX4's return from p: climb to RTL_RETURN_ALT if below it (at MPC_Z_VEL_MAX_UP), fly above
-    home (the origin) at MPC_XY_CRUISE, come down to RTL_DESCEND_ALT at MPC_Z_VEL_MAX_DN if
-    above it, then land at MPC_LAND_SPEED."""
+    dest (home, the origin, or a rally point) at MPC_XY_CRUISE, come down to RTL_DESCEND_ALT at
+    MPC_Z_VEL_MAX_DN if above it, then land at MPC_LAND_SPEED."""
     x, y, z, psi = p
     z_ret = max(z, vc.rtl_return_alt_m)
     z_slow = min(z_ret, vc.rtl_descend_alt_m)
+    dx, dy = dest
     legs = [
         ((x, y, z_ret, psi), vc.vel_max_up),
-        ((0.0, 0.0, z_ret, psi), vc.cruise_speed),
-        ((0.0, 0.0, z_slow, psi), vc.vel_max_down),
-        ((0.0, 0.0, -0.5, psi), vc.land_speed),
+        ((dx, dy, z_ret, psi), vc.cruise_speed),
+        ((dx, dy, z_slow, psi), vc.vel_max_down),
+        ((dx, dy, -0.5, psi), vc.land_speed),
     ]
     pts, speeds = [p], []
     for q, speed in legs:  # no zero-length legs (each would hover a second)
@@ -464,18 +446,20 @@ def rtl_path(p: Point, vc: VehicleConfig = VC) -> Trajectory:
     return waypoints(pts, speeds)
 
 
-def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConfig = VC
+def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConfig = VC,
+                     dest: tuple[float, float] = (0.0, 0.0)
                      ) -> tuple[Vehicle, str | None]:  # fmt: skip
-    """Return home along rtl_path, from where what the laws track comes to rest; the vehicle
-    disarms COM_DISARM_LAND after touchdown, as after LAND."""
+    """Return to dest (home, or the rally point the vehicle picked) along rtl_path, from where
+    what the laws track comes to rest; the vehicle disarms COM_DISARM_LAND after touchdown, as
+    after LAND."""
     if not v.armed:
         return v, "return refused: disarmed"
 
-    def home(p: Point) -> Trajectory:
-        return rtl_path(p, vc)
+    def back(p: Point) -> Trajectory:
+        return rtl_path(p, vc, dest)
 
-    traj, here = _after_stop(v, s, t, home)
-    return _auto(v, SUB_RTL, trajectory=traj, t_start=t, target=(0.0, 0.0, -0.5, here[3])), None
+    traj, here = _after_stop(v, s, t, back)
+    return _auto(v, SUB_RTL, trajectory=traj, t_start=t, target=(*dest, -0.5, here[3])), None
 
 
 def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ...], t: float,

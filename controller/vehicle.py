@@ -57,7 +57,7 @@ from quadlink.common.frames import (
 from quadlink.common.schema import ConfigError
 from quadlink.common.version import VERSION
 from quadlink.common.wire import pack
-from quadlink.controller import battery, modes, params_mav
+from quadlink.controller import battery, geofence, modes, params_mav
 from quadlink.controller import mission as ms
 from quadlink.controller.config import ControllerSettings
 from quadlink.controller.flight import Laws, attitude_step, control_init, control_step, make_laws
@@ -68,7 +68,12 @@ from quadlink.controller.hil import (
     SensorEstimate,
     state_requests,
 )
-from quadlink.controller.mission_link import MissionProtocol
+from quadlink.controller.mission_link import (
+    MISSION_TYPE_FENCE,
+    MISSION_TYPE_MISSION,
+    MISSION_TYPE_RALLY,
+    MissionProtocol,
+)
 from quadlink.controller.references import Ref, Trajectory
 
 log = logging.getLogger("quadlink.vehicle")
@@ -91,11 +96,14 @@ ORBIT_RADIUS_M = 5.0  # DO_ORBIT with a NaN radius
 # Where each table PX4's parameters live in is held ([failsafe], [vehicle], [battery]).
 TABLE_ATTRS = {"failsafe": "failsafe", "vehicle": "vehicle_cfg", "battery": "battery_cfg"}
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
-# Only what is served is claimed (no fence or rally lists: the geofence is parameters).
+# Only what is served is claimed (QGroundControl shows its Plan view's fence and rally tabs
+# by the MISSION_FENCE and MISSION_RALLY bits).
 CAPABILITIES = (
     mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
     | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
@@ -214,11 +222,16 @@ class VehicleProcess:
         self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
         self.gcs_lost = False
         self.fence_breached = False  # outside the geofence, its action taken
+        self.zones: tuple[geofence.Zone, ...] = ()  # the uploaded fence, in the paper's frame
+        self.rally: tuple[tuple[float, float], ...] = ()
         self.motors_off: set[int] = set()  # injected failures: motors 1-4 off, the GPS off
         self.gps_off = self.gps_lost_acted = False
-        self.mission = MissionProtocol(vlink.mav.srcSystem, vlink.send, self.statustext,
-                                       self.check_mission, self.mission_busy,
-                                       self.set_mission_current)  # fmt: skip
+        checks = {MISSION_TYPE_MISSION: self.check_mission,
+                  MISSION_TYPE_FENCE: geofence.check_fence,
+                  MISSION_TYPE_RALLY: geofence.check_rally}  # fmt: skip
+        self.mission = MissionProtocol(vlink.mav.srcSystem, vlink.send, self.statustext, checks,
+                                       self.mission_busy, self.set_mission_current,
+                                       self.on_list_changed)  # fmt: skip
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
@@ -293,8 +306,7 @@ class VehicleProcess:
         if self.v.offboard_ref is None:
             return
         p, vel, acc, psi, jerk, slewed = self.v.offboard_ref
-        fs = self.failsafe
-        clamped = modes.clamp_to_fence(p, fs.fence_radius_m, fs.fence_alt_m)
+        clamped = geofence.clamp(self.fence, p)
         if clamped != tuple(p):
             vel = acc = (0.0, 0.0, 0.0)
         self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi, jerk, slewed))
@@ -344,11 +356,30 @@ class VehicleProcess:
         name = "critical" if level == battery.CHARGE_CRITICAL else "emergency"
         self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"battery {name}: {left}, {action}")
 
+    @property
+    def fence(self) -> geofence.Fence:
+        """The uploaded zones and the GF_MAX_* limits."""
+        fs = self.failsafe
+        return geofence.Fence(self.zones, fs.fence_radius_m, fs.fence_alt_m)
+
+    def on_list_changed(self, mission_type: int) -> None:
+        """A fence or rally list replaced: the zones and rally points it holds, in the frame
+        of home."""
+        items = self.mission.lists[mission_type]
+        if mission_type == MISSION_TYPE_FENCE:
+            self.zones = geofence.zones(items, self.home)
+        elif mission_type == MISSION_TYPE_RALLY:
+            self.rally = geofence.rally_points(items, self.home)
+
+    def safe_point(self, s: tuple[float, ...]) -> tuple[float, float]:
+        """Where a return from s lands: the closest of home and the rally points."""
+        return geofence.nearest_safe_point(s, self.rally)
+
     def check_fence(self, s: tuple[float, ...]) -> None:
         """A geofence breach (armed, not already going home or down): GF_ACTION, once per
         breach (a hold or warning acts again only after the vehicle is back inside)."""
         fs = self.failsafe
-        if not modes.outside_fence(s, fs.fence_radius_m, fs.fence_alt_m):
+        if not geofence.breached(self.fence, s):
             self.fence_breached = False
             return
         if (not self.v.armed or self.fence_breached
@@ -385,7 +416,7 @@ class VehicleProcess:
         if action == "hold":
             self.v = modes.hold(self.v, s, self.t)
         elif action == "return":
-            self.v, _ = modes.return_to_launch(self.v, s, self.t, self.vehicle_cfg)
+            self.v, _ = self.return_to_launch(s)
         elif action == "land":
             self.v, _ = modes.land(self.v, s, self.t, self.vehicle_cfg)
         elif action in ("terminate", "disarm"):
@@ -653,8 +684,8 @@ class VehicleProcess:
         if c == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             if not _finite(p1):
                 return mavlink2.MAV_RESULT_DENIED
-            if p1 == 1.0 and self.gps_off:
-                why = "pre-arm: no GPS fix"
+            if p1 == 1.0 and (self.gps_off or self.outside_fence()):
+                why = "pre-arm: no GPS fix" if self.gps_off else "pre-arm: outside the geofence"
             elif p1 == 1.0:
                 self.v, why = modes.arm(self.v, sim_alive, self.s, self.t, self.vehicle_cfg)
             else:
@@ -678,7 +709,7 @@ class VehicleProcess:
         if c == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             if self.s is None:
                 return mavlink2.MAV_RESULT_DENIED
-            self.v, why = modes.return_to_launch(self.v, self.s, self.t, self.vehicle_cfg)
+            self.v, why = self.return_to_launch(self.s)
             return self._report(why, "mode: return")
         if c == mavlink2.MAV_CMD_INJECT_FAILURE:
             return self.inject_failure(p1, p2, p3)
@@ -798,7 +829,7 @@ class VehicleProcess:
         elif sub_mode == modes.SUB_MISSION:
             return self.start_mission(None)
         elif sub_mode == modes.SUB_RTL:
-            self.v, why = modes.return_to_launch(self.v, self.s, self.t, self.vehicle_cfg)
+            self.v, why = self.return_to_launch(self.s)
         else:
             self.v, why = modes.hold(self.v, self.s, self.t), None
         return self._report(why, f"mode: {self.v.mode_name}")
@@ -838,8 +869,9 @@ class VehicleProcess:
         if not _finite(z):
             alt = s[2]
         yaw = s[5] if not _finite(m.param4) else math.pi / 2 - m.param4  # NED yaw [rad] to psi
-        fs = self.failsafe
-        p = modes.clamp_to_fence((x, y, alt), fs.fence_radius_m, fs.fence_alt_m)
+        p = geofence.clamp(self.fence, (x, y, alt))
+        if not geofence.allows(self.fence, p):  # PX4: "Reposition is outside geofence"
+            return self._report("reposition refused: outside the geofence", "")
         self.v, why = modes.reposition(self.v, s, self.t, (*p, yaw), speed)
         return self._report(why, f"reposition: {p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f} m")
 
@@ -896,9 +928,18 @@ class VehicleProcess:
         return result
 
     def check_mission(self, items) -> ms.Refusal | None:
-        fs = self.failsafe
-        return ms.check_mission(items, self.home, fs.fence_radius_m, fs.fence_alt_m,
+        fence = self.fence
+        return ms.check_mission(items, self.home, lambda p: geofence.allows(fence, p),
                                 self.scenario_of)  # fmt: skip
+
+    def return_to_launch(self, s: tuple[float, ...]) -> tuple[modes.Vehicle, str | None]:
+        """RTL (a command, a mode, a failsafe) to the closest of home and the rally points."""
+        return modes.return_to_launch(self.v, s, self.t, self.vehicle_cfg, self.safe_point(s))
+
+    def outside_fence(self) -> bool:
+        """A pre-arm check, as PX4's: outside the geofence with a GF_ACTION other than none."""
+        return (self.s is not None and self.failsafe.fence_action != "none"
+                and not geofence.allows(self.fence, self.s))  # fmt: skip
 
     def mission_busy(self) -> str | None:
         """Why the mission may not change now (None: it may)."""
@@ -981,7 +1022,8 @@ class VehicleProcess:
             sensors |= mavlink2.MAV_SYS_STATUS_SENSOR_BATTERY
             prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK  # MAVSDK's is_armable reads it
             sim_alive = time.monotonic() - self.last_sensor_wall < SIM_ALIVE_S
-            armable = modes.arm(modes.Vehicle(), sim_alive, s)[1] is None
+            armable = (modes.arm(modes.Vehicle(), sim_alive, s)[1] is None and not self.gps_off
+                       and not self.outside_fence())  # fmt: skip
             bat = battery.battery_status(self.battery, self.battery_cfg, self.battery_level)
             healthy = sensors & ~(
                 mavlink2.MAV_SYS_STATUS_SENSOR_BATTERY

@@ -143,6 +143,26 @@ def test_mavsdk_failure_injection_turns_the_gps_and_a_motor_off(tmp_path):
     assert "done" in steps
 
 
+def test_mavsdk_geofence_and_rally_points_refuse_a_mission_and_a_breach_lands_at_the_rally(
+    tmp_path,
+):
+    """MAVSDK's Geofence (an inclusion square 30 m across, an exclusion circle) and MissionRaw's
+    rally points, each downloaded back unchanged; Mission's upload through the exclusion is
+    refused; flown east in offboard, the vehicle breaches the square's side (15 m), GF_ACTION
+    returns it, to the rally point (12 m east, 6 m north) rather than home, and it lands there."""
+    steps = run_client(tmp_path, "mavsdk_geofence.py", "--controller", "hybrid-bl")
+    g = steps["geofence"]
+    assert (g["polygons"], g["vertices"], g["circles"], g["radius"], g["same"]) == (
+        1, 4, 1, 2.0, True)  # fmt: skip
+    assert steps["rally points"] == {"step": "rally points", "count": 1, "same": True}
+    assert steps["mission through the exclusion"]["refused"]
+    land = steps["landed"]
+    assert "RETURN_TO_LAUNCH" in " ".join(land["modes"])
+    # Past the side by the 0.5 m breach margin, then braked from 2 m/s (about 1.5 m).
+    assert 15.5 < land["furthest_east"] < 18.0
+    assert land["off_rally_m"] < 0.3 and abs(land["rel_alt"]) < 0.1
+
+
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):
     """MAVSDK's Offboard: set_velocity_body with a yaw rate (MAV_FRAME_BODY_NED, which the
     vehicle refused before), set_position_ned with a heading, set_velocity_ned, set_attitude,

@@ -11,6 +11,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.common.frames import Home, enu_to_ned, ned_to_geodetic
+from quadlink.controller import geofence as gf
 from quadlink.controller import mission as ms
 from tests.vehicle_stack import item_message, vehicle_stack
 
@@ -82,7 +83,7 @@ def test_an_invalid_item_is_refused_with_its_code_and_the_old_mission_stays(vehi
     assert gcs.download() == good
 
 
-def test_the_geofence_refuses_a_mission_that_leaves_it_and_fence_lists_are_unsupported(vehicle):
+def test_the_geofence_refuses_a_mission_that_leaves_it(vehicle):
     gcs = vehicle
     gcs.send(mavlink2.MAVLink_param_set_message(1, 1, b"GF_MAX_HOR_DIST", 4.5, 9))
     gcs.next("PARAM_VALUE", 3.0, lambda m: m.param_id == "GF_MAX_HOR_DIST" and m.param_value > 4)
@@ -92,7 +93,36 @@ def test_the_geofence_refuses_a_mission_that_leaves_it_and_fence_lists_are_unsup
     spiral = ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=2)  # a = 5 m: outside
     assert gcs.upload([spiral]).type == ms.DENIED
     assert len(gcs.download()) == 2
-    assert gcs.upload([TAKEOFF], mission_type=1).type == ms.UNSUPPORTED  # FENCE
+
+
+FENCE, RALLY = 1, 2  # MAV_MISSION_TYPE
+
+
+def test_fence_and_rally_lists_are_their_own_lists_over_the_mission_protocol(vehicle):
+    """Each list uploads and downloads by its mission_type without touching the others; an
+    uploaded exclusion zone refuses a mission through it (and the fence can be fixed after);
+    a fence that cannot be enforced is refused and the old one stays; MISSION_CLEAR_ALL of type
+    ALL clears all three."""
+    gcs = vehicle
+    square = [at(x, y, 0, gf.POLYGON_INCLUSION, param1=4)
+              for x, y in ((-20, -20), (20, -20), (20, 20), (-20, 20))]  # fmt: skip
+    hole = at(8, 0, 0, gf.CIRCLE_EXCLUSION, param1=2.0)
+    rally = [at(10, 10, 5, gf.RALLY_POINT), at(-10, 0, 5, gf.RALLY_POINT)]
+    assert gcs.upload([TAKEOFF, at(8, 0, 3)]).type == ms.ACCEPTED
+    assert gcs.upload([*square, hole], mission_type=FENCE).type == ms.ACCEPTED
+    assert gcs.upload(rally, mission_type=RALLY).type == ms.ACCEPTED
+    assert gcs.download(FENCE) == [*square, hole]
+    assert gcs.download(RALLY) == rally
+    assert gcs.download() == [TAKEOFF, at(8, 0, 3)]  # checked before the fence came
+    assert gcs.upload([TAKEOFF, at(8, 0, 3)]).type == ms.DENIED  # now it is in the hole
+    assert gcs.upload([TAKEOFF, at(8, 4, 3)]).type == ms.ACCEPTED
+    # A polygon cut short: refused with its code, the fence as it was.
+    ack = gcs.upload(square[:3], mission_type=FENCE)
+    assert (ack.type, ack.mission_type) == (ms.INVALID_PARAM1, FENCE)
+    assert gcs.download(FENCE) == [*square, hole]
+    gcs.send(mavlink2.MAVLink_mission_clear_all_message(1, 1, 255))  # MAV_MISSION_TYPE_ALL
+    assert gcs.next("MISSION_ACK", 2.0).type == ms.ACCEPTED
+    assert gcs.download() == gcs.download(FENCE) == gcs.download(RALLY) == []
 
 
 def test_a_lost_item_is_asked_again_and_an_abandoned_upload_dropped(vehicle):

@@ -279,3 +279,56 @@ def test_failure_injection_is_refused_until_sys_failure_en_is_set(stack):
     assert gcs.command(420, 101.0, 1.0, 1.0).result == mavlink2.MAV_RESULT_ACCEPTED
     assert gcs.command(420, 101.0, 0.0, 1.0).result == mavlink2.MAV_RESULT_ACCEPTED
     assert gcs.command(420, 8.0, 1.0, 0.0).result == mavlink2.MAV_RESULT_UNSUPPORTED  # airspeed
+
+
+def plan_item(command: int, east: float, north: float, frame: int = 0, z: float = 0.0,
+              param1: float = 0.0):  # fmt: skip
+    """A Plan-view item at (east, north) [m] from home, as QGroundControl sends it."""
+    from quadlink.common.frames import Home, enu_to_ned, ned_to_geodetic
+    from quadlink.controller.mission import Item
+
+    lat, lon, _ = ned_to_geodetic(enu_to_ned((east, north, 0.0)), Home())
+    return Item(frame, command, 0, param1, x=round(lat * 1e7), y=round(lon * 1e7), z=z)
+
+
+def test_qgc_fence_and_rally_a_go_to_outside_is_refused_and_a_breach_lands_at_the_rally_point(
+    stack,
+):
+    """QGroundControl's Plan view (GeoFenceManager, RallyPointManager): polygon vertices and
+    circles in MAV_FRAME_GLOBAL with the vertex count or the radius in param1, rally points in
+    GLOBAL_RELATIVE_ALT, over the mission protocol's FENCE and RALLY types, which it offers when
+    AUTOPILOT_VERSION claims them. A go-to beyond the fence is refused and not flown; a fence
+    uploaded in flight that leaves the vehicle outside (an exclusion circle around it) is a
+    breach, and GF_ACTION's default, return, lands at the closest safe point: the rally point,
+    not home."""
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    assert gcs.command(512, 148.0).result == 0
+    caps = gcs.next("AUTOPILOT_VERSION").capabilities
+    assert caps & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    assert caps & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    square = [plan_item(5001, e, n, param1=4) for e, n in ((-25, -25), (25, -25), (25, 25),
+                                                            (-25, 25))]  # fmt: skip
+    assert gcs.upload(square, mission_type=1).type == 0
+    assert gcs.upload([plan_item(5100, 12.0, 0.0, frame=3, z=10.0)], mission_type=2).type == 0
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0  # MIS_TAKEOFF_ALT
+    gcs.next("HEARTBEAT", 30.0, lambda m: m.custom_mode == custom(AUTO, LOITER))
+    nan = math.nan
+    far = plan_item(16, 40.0, 0.0)  # 15 m past the square's east side
+    assert gcs.command(192, -1.0, 1.0, 0.0, nan, far.x * 1e-7, far.y * 1e-7,
+                       HOME_ALT_M + 2.5).result == mavlink2.MAV_RESULT_DENIED  # fmt: skip
+    texts = [m.text for m in gcs.seen if m.get_type() == "STATUSTEXT"]
+    assert any("outside the geofence" in t for t in texts), texts
+    near = plan_item(16, 8.0, 0.0)
+    assert gcs.command(192, -1.0, 1.0, 0.0, nan, near.x * 1e-7, near.y * 1e-7,
+                       HOME_ALT_M + 2.5).result == 0  # fmt: skip
+    gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: math.hypot(m.x, m.y - 8.0) < 0.3)
+    # The fence again, with a 3 m exclusion circle where the vehicle holds.
+    assert gcs.upload([*square, plan_item(5004, 8.0, 0.0, param1=3.0)], mission_type=1).type == 0
+    assert gcs.next("STATUSTEXT", 5.0, lambda m: "geofence" in m.text).text == (
+        "geofence breach: return")  # fmt: skip
+    gcs.next("HEARTBEAT", 2.0, lambda m: m.custom_mode == custom(AUTO, RTL))
+    gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed and disarmed
+    pos = gcs.next("LOCAL_POSITION_NED")
+    assert math.hypot(pos.x, pos.y - 12.0) < 0.3 and abs(pos.z) < 0.1  # the rally point

@@ -68,21 +68,24 @@ class Gcs:
             if m.get_type() == "MISSION_ACK":
                 return m
             assert (m.target_system, m.target_component) == (self.mav.srcSystem, 190)
-            self.send(item_message(m.seq, items[m.seq]))
+            assert m.mission_type == mission_type
+            self.send(item_message(m.seq, items[m.seq], mission_type))
 
-    def download(self, timeout_s: float = 5.0) -> list:
-        """The vehicle's mission, as controller.mission.Item's."""
+    def download(self, mission_type: int = 0, timeout_s: float = 5.0) -> list:
+        """The vehicle's list of `mission_type` (0 mission, 1 fence, 2 rally), as
+        controller.mission.Item's."""
         from quadlink.controller.mission import Item
 
-        self.send(mavlink2.MAVLink_mission_request_list_message(1, 1, 0))
-        n = self.next("MISSION_COUNT", timeout_s).count
+        self.send(mavlink2.MAVLink_mission_request_list_message(1, 1, mission_type))
+        n = self.next("MISSION_COUNT", timeout_s, lambda m: m.mission_type == mission_type).count
         out = []
         for seq in range(n):
-            self.send(mavlink2.MAVLink_mission_request_int_message(1, 1, seq, 0))
+            self.send(mavlink2.MAVLink_mission_request_int_message(1, 1, seq, mission_type))
             m = self.next("MISSION_ITEM_INT", timeout_s, lambda m, seq=seq: m.seq == seq)
+            assert m.mission_type == mission_type
             out.append(Item(m.frame, m.command, m.autocontinue, m.param1, m.param2, m.param3,
                             m.param4, m.x, m.y, m.z))  # fmt: skip
-        self.send(mavlink2.MAVLink_mission_ack_message(1, 1, 0, 0))
+        self.send(mavlink2.MAVLink_mission_ack_message(1, 1, 0, mission_type))
         return out
 
     def param_set(self, name: str, value: float):
@@ -94,11 +97,11 @@ class Gcs:
         self.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # MAV_TYPE_GCS
 
 
-def item_message(seq: int, it) -> mavlink2.MAVLink_mission_item_int_message:
+def item_message(seq: int, it, mission_type: int = 0) -> mavlink2.MAVLink_mission_item_int_message:
     """MISSION_ITEM_INT for item `seq` of a controller.mission.Item."""
     return mavlink2.MAVLink_mission_item_int_message(
         1, 1, seq, it.frame, it.command, int(seq == 0), it.autocontinue, it.param1, it.param2,
-        it.param3, it.param4, it.x, it.y, it.z, 0)  # fmt: skip
+        it.param3, it.param4, it.x, it.y, it.z, mission_type)  # fmt: skip
 
 
 def free_udp_port() -> int:

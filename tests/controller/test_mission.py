@@ -14,6 +14,7 @@ from quadlink.config import Config
 from quadlink.controller import mission as ms
 from quadlink.controller import modes
 from quadlink.controller.flight import control_init, control_step, make_laws
+from quadlink.controller.geofence import Fence, Zone, allows
 from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
 from quadlink.sitl.plant import plant_advance
@@ -60,19 +61,29 @@ def test_an_item_the_vehicle_cannot_fly_is_refused_with_the_code_of_its_fault(it
     assert why is not None and why.result == result and why.reason.startswith("item 4")
 
 
+def fence(radius: float, alt: float, *zones: Zone):
+    """The geofence test check_mission takes: zones and the GF_MAX_* limits (0 = off)."""
+    f = Fence(zones, radius, alt)
+    return lambda p: allows(f, p)
+
+
 def test_a_mission_outside_the_geofence_underground_or_too_long_is_refused():
     inside = [takeoff(3.0), at(5, 0, 3), at(0, 5, 3, ms.NAV_LAND)]
-    assert ms.check_mission(inside, HOME, 10.0, 5.0, scenario) is None
-    assert ms.check_mission(inside, HOME, 4.0, 5.0, scenario).result == ms.DENIED
-    assert ms.check_mission([takeoff(6.0)], HOME, 0.0, 5.0, scenario).result == ms.DENIED
-    assert ms.check_mission([at(1, 1, -3)], HOME, 0.0, 0.0, scenario).result == ms.INVALID_PARAM7
+    assert ms.check_mission(inside, HOME, fence(10.0, 5.0), scenario) is None
+    assert ms.check_mission(inside, HOME, fence(4.0, 5.0), scenario).result == ms.DENIED
+    assert ms.check_mission([takeoff(6.0)], HOME, fence(0.0, 5.0), scenario).result == ms.DENIED
+    assert ms.check_mission([at(1, 1, -3)], HOME, None, scenario).result == ms.INVALID_PARAM7
     far = [at(20_000, 0, 3)]
-    assert ms.check_mission(far, HOME, 0.0, 0.0, scenario).result == ms.DENIED
+    assert ms.check_mission(far, HOME, None, scenario).result == ms.DENIED
     spiral = [ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=2)]  # a = 5 m, b = 3 m
-    assert ms.check_mission(spiral, HOME, 6.0, 0.0, scenario) is None
-    assert ms.check_mission(spiral, HOME, 4.0, 0.0, scenario).result == ms.DENIED
+    assert ms.check_mission(spiral, HOME, fence(6.0, 0.0), scenario) is None
+    assert ms.check_mission(spiral, HOME, fence(4.0, 0.0), scenario).result == ms.DENIED
     many = [at(1, 1, 2)] * (ms.MAX_ITEMS + 1)
-    assert ms.check_mission(many, HOME, 0.0, 0.0, scenario).result == ms.NO_SPACE
+    assert ms.check_mission(many, HOME, None, scenario).result == ms.NO_SPACE
+    # An uploaded zone: the landing at (0, 5) lies in a 2 m exclusion circle there.
+    no_go = fence(0.0, 0.0, Zone(False, centre=(0.0, 5.0), radius=2.0))
+    why = ms.check_mission(inside, HOME, no_go, scenario)
+    assert why.result == ms.DENIED and why.reason == "item 2 outside the geofence"
 
 
 def fly(items, t_end: float, pause: tuple[float, float] | None = None):

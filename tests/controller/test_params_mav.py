@@ -92,12 +92,3 @@ def test_px4_parameters_have_px4_types_and_enum_values():
     assert apply_px4("BAT1_N_CELLS", 6.0, BatteryConfig()).cells == 6
     with pytest.raises(ConfigError, match=r"BAT_CRIT_THR.*crit_thr <= low_thr"):
         apply_px4("BAT_CRIT_THR", 0.2, BatteryConfig())  # above BAT_LOW_THR
-
-
-def test_setpoints_are_clamped_into_the_geofence():
-    from quadlink.controller.modes import clamp_to_fence, outside_fence
-
-    assert clamp_to_fence((6.0, 8.0, 12.0), 5.0, 10.0) == pytest.approx((3.0, 4.0, 10.0))
-    assert clamp_to_fence((6.0, 8.0, 12.0), 0.0, 0.0) == (6.0, 8.0, 12.0)  # 0: no fence
-    assert outside_fence((3.0, 5.0, 1.0), 5.0, 0.0)  # 5.83 m: beyond 5 m + 0.5 m margin
-    assert not outside_fence((3.0, 4.2, 1.0), 5.0, 0.0)  # 5.16 m: within the margin
