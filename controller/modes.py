@@ -68,6 +68,11 @@ class Vehicle(NamedTuple):
     # OFFBOARD with an attitude setpoint: the shaped attitude reference, (angle, rate,
     # acceleration) for phi, theta, psi; None otherwise.
     attitude_ref: tuple[tuple[float, float, float], ...] | None = None
+    # DO_SET_ROI_LOCATION's point (x, y) [m]: the nose faces it in AUTO.MISSION and LOITER.
+    roi: tuple[float, float] | None = None
+    # The shaped heading (psi, rate, acceleration) that replaces the mode's own while it faces
+    # the region of interest, or turns back from it; None: the mode's own heading.
+    heading_ref: tuple[float, float, float] | None = None
 
     @property
     def steered(self) -> bool:
@@ -92,7 +97,15 @@ class Vehicle(NamedTuple):
 
 
 def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
-    """What the laws track now: the mode's trajectory, or holding where the vehicle is."""
+    """What the laws track now: the mode's trajectory, or holding where the vehicle is; facing
+    the region of interest (face_roi) where one is set."""
+    r = _mode_reference(v, s, t)
+    if v.heading_ref is not None and not v.steered:
+        return r._replace(psi=v.heading_ref)
+    return r
+
+
+def _mode_reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
     if v.steered and v.offboard_ref is not None:
         p, vel, acc, psi, jerk, _ = v.offboard_ref
         return Ref(*((p[i], vel[i], acc[i], jerk[i], 0.0) for i in range(3)),
@@ -336,6 +349,32 @@ def _yaw_step(yaw: tuple[float, float, float], goal: float | None, rate: float |
     r_dot = (r_cmd - r) / TAU_YAW
     r += r_dot * dt
     return (psi + r * dt, r, r_dot)
+
+
+ROI_MODES = (SUB_MISSION, SUB_LOITER)  # PX4's navigator points the nose at an ROI in these
+ROI_MIN_M = 1.0  # closer than this horizontally, the bearing to the ROI is not followed
+
+
+def face_roi(v: Vehicle, s: tuple[float, ...], t: float, dt: float) -> Vehicle:
+    """One control period dt [s] of the heading while a region of interest is set: in
+    AUTO.MISSION and LOITER the nose turns to the bearing from the reference's position to the
+    ROI (held while within ROI_MIN_M of it), shaped as offboard yaw is (_yaw_step: at most 45
+    deg/s); in any other AUTO mode, or once the ROI is cleared, it turns back to the mode's own
+    heading the same way, then the mode's heading takes over. OFFBOARD and position mode fly
+    their own heading: the ROI waits."""
+    if v.steered or (v.roi is None and v.heading_ref is None):
+        return v._replace(heading_ref=None)
+    base = _mode_reference(v, s, t)
+    here = v.heading_ref or tuple(base.psi)
+    if v.roi is not None and v.main_mode == MAIN_AUTO and v.sub_mode in ROI_MODES:
+        dx, dy = v.roi[0] - base.x[0], v.roi[1] - base.y[0]
+        goal = atan2(dy, dx) if hypot(dx, dy) > ROI_MIN_M else None
+        return v._replace(heading_ref=_yaw_step(here, goal, None, dt))  # type: ignore[arg-type]
+    yaw = _yaw_step(here, base.psi[0], None, dt)  # type: ignore[arg-type]
+    off = atan2(sin(yaw[0] - base.psi[0]), cos(yaw[0] - base.psi[0]))
+    if abs(off) < 1e-3 and abs(yaw[1] - base.psi[1]) < 1e-3:
+        return v._replace(heading_ref=None)  # back on the mode's heading (modulo a turn)
+    return v._replace(heading_ref=yaw)
 
 
 def follow_attitude(v: Vehicle, sp: AttitudeSetpoint, s: tuple[float, ...], dt: float,

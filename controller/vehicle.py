@@ -29,6 +29,7 @@ controller.mission (flying).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import itertools
 import logging
 import math
@@ -74,6 +75,7 @@ from quadlink.controller.mission_link import (
     MISSION_TYPE_RALLY,
     MissionProtocol,
 )
+from quadlink.controller.params import VehicleConfig
 from quadlink.controller.references import Ref, Trajectory
 
 log = logging.getLogger("quadlink.vehicle")
@@ -125,6 +127,18 @@ STREAMS = {  # message id: (name, default interval [s])
 
 def _finite(*vals: float) -> bool:
     return all(math.isfinite(v) for v in vals)
+
+
+def _command_position(m) -> tuple[int, tuple[int, int] | None, float]:
+    """A command's position as (frame, (lat, lon) degE7 or None where unset, z): COMMAND_INT's
+    x, y (0 or INT32_MAX: unset) and z in its frame; COMMAND_LONG's param5, param6 degrees (NaN
+    or both 0: unset) and param7 AMSL, as PX4 reads them."""
+    if m.get_type() == "COMMAND_INT":
+        latlon = None if {m.x, m.y} <= {0, INT32_MAX} else (m.x, m.y)
+        return m.frame, latlon, float(m.z)
+    ok = _finite(m.param5, m.param6) and (m.param5, m.param6) != (0.0, 0.0)
+    latlon = (round(m.param5 * 1e7), round(m.param6 * 1e7)) if ok else None
+    return ms.FRAME_GLOBAL, latlon, m.param7
 
 
 def _fields(m) -> dict:
@@ -217,6 +231,8 @@ class VehicleProcess:
         self.battery = battery.Battery()
         self.battery_level = battery.CHARGE_OK  # the worst level reached and acted on
         self.vehicle_cfg = cfg.vehicle  # MIS_TAKEOFF_ALT and COM_DISARM_PRFLT change it
+        # DO_CHANGE_SPEED's speeds until disarmed (ephemeral, as PX4's): cruise, climb, descent
+        self.speed_override: dict[str, float] = {}
         self.autopilot = (mavlink2.MAV_AUTOPILOT_PX4 if cfg.vehicle.autopilot == "px4"
                           else mavlink2.MAV_AUTOPILOT_GENERIC)  # fmt: skip
         self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
@@ -261,11 +277,12 @@ class VehicleProcess:
             return
         t_us, self.sensor_t = self.sensor_t, None
         self.s, self.t = s, t_us * 1e-6
-        self.v, text, events = modes.update(self.v, s, self.t, self.vehicle_cfg)
+        self.v, text, events = modes.update(self.v, s, self.t, self.flight_cfg)
         self.on_mission_events(events)
         if text:
             self.statustext(mavlink2.MAV_SEVERITY_INFO, text)
         if not self.v.armed:
+            self.speed_override.clear()
             self.c, self.last_u = None, (0.0,) * 4
             self.answer(t_us, self.last_u, False)
             self.battery = battery.step(self.battery, (0.0,) * 4, self.laws.p.kb,
@@ -280,8 +297,8 @@ class VehicleProcess:
                 self.v = modes.hold(self.v, s, self.t)
                 self.statustext(mavlink2.MAV_SEVERITY_WARNING, "manual control lost: holding")
             else:
-                sp = modes.manual_setpoint(*self.manual, s[5], self.vehicle_cfg)
-                self.v = modes.follow(self.v, sp, self.dt_us * 1e-6, self.vehicle_cfg)
+                sp = modes.manual_setpoint(*self.manual, s[5], self.flight_cfg)
+                self.v = modes.follow(self.v, sp, self.dt_us * 1e-6, self.flight_cfg)
                 self.clamp_offboard_ref()
         elif self.v.main_mode == modes.MAIN_OFFBOARD:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
@@ -293,8 +310,9 @@ class VehicleProcess:
                 self.fly_attitude(t_us, s, self.setpoint)
                 return
             else:
-                self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6, self.vehicle_cfg)
+                self.v = modes.follow(self.v, self.setpoint, self.dt_us * 1e-6, self.flight_cfg)
                 self.clamp_offboard_ref()
+        self.v = modes.face_roi(self.v, s, self.t, self.dt_us * 1e-6)
         ref = modes.reference(self.v, s, self.t)
         if self.c is None:
             self.c = control_init(self.laws, s, ref)
@@ -355,6 +373,13 @@ class VehicleProcess:
         self.failsafe_action(action, s)
         name = "critical" if level == battery.CHARGE_CRITICAL else "emergency"
         self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"battery {name}: {left}, {action}")
+
+    @property
+    def flight_cfg(self) -> VehicleConfig:
+        """[vehicle] as flown: its speeds replaced by DO_CHANGE_SPEED's while armed."""
+        if not self.speed_override:
+            return self.vehicle_cfg
+        return dataclasses.replace(self.vehicle_cfg, **self.speed_override)
 
     @property
     def fence(self) -> geofence.Fence:
@@ -418,7 +443,7 @@ class VehicleProcess:
         elif action == "return":
             self.v, _ = self.return_to_launch(s)
         elif action == "land":
-            self.v, _ = modes.land(self.v, s, self.t, self.vehicle_cfg)
+            self.v, _ = modes.land(self.v, s, self.t, self.flight_cfg)
         elif action in ("terminate", "disarm"):
             self.v, _ = modes.disarm(self.v, force=True)
 
@@ -687,7 +712,7 @@ class VehicleProcess:
             if p1 == 1.0 and (self.gps_off or self.outside_fence()):
                 why = "pre-arm: no GPS fix" if self.gps_off else "pre-arm: outside the geofence"
             elif p1 == 1.0:
-                self.v, why = modes.arm(self.v, sim_alive, self.s, self.t, self.vehicle_cfg)
+                self.v, why = modes.arm(self.v, sim_alive, self.s, self.t, self.flight_cfg)
             else:
                 self.v, why = modes.disarm(self.v, _finite(p2) and int(p2) == 21196)
             return self._report(why, "armed" if self.v.armed else "disarmed")
@@ -704,7 +729,7 @@ class VehicleProcess:
         if c == mavlink2.MAV_CMD_NAV_LAND:
             if self.s is None:
                 return mavlink2.MAV_RESULT_DENIED
-            self.v, why = modes.land(self.v, self.s, self.t, self.vehicle_cfg)
+            self.v, why = modes.land(self.v, self.s, self.t, self.flight_cfg)
             return self._report(why, "landing")
         if c == mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             if self.s is None:
@@ -724,6 +749,11 @@ class VehicleProcess:
             return self.reposition(m)
         if c == mavlink2.MAV_CMD_DO_ORBIT:
             return self.orbit(m)
+        if c == mavlink2.MAV_CMD_DO_CHANGE_SPEED:
+            return self.change_speed(p1, p2)
+        if c in (mavlink2.MAV_CMD_DO_SET_ROI_LOCATION, mavlink2.MAV_CMD_DO_SET_ROI_NONE,
+                 mavlink2.MAV_CMD_DO_SET_ROI):  # fmt: skip
+            return self.set_roi(m)
         if c == mavlink2.MAV_CMD_DO_SET_MODE:
             return self.set_mode(p1, p2, p3)
         if c == mavlink2.MAV_CMD_REQUEST_MESSAGE:
@@ -792,7 +822,7 @@ class VehicleProcess:
         if self.failsafe.fence_alt_m > 0.0:
             alt = min(alt, self.failsafe.fence_alt_m)
         armed = self.v.armed
-        self.v, why = modes.takeoff(self.v, self.s, self.t, alt, self.vehicle_cfg)
+        self.v, why = modes.takeoff(self.v, self.s, self.t, alt, self.flight_cfg)
         return self._report(why, f"takeoff to {alt:.1f} m" + ("" if armed else " once armed"))
 
     def set_mode(self, base: float, main: float, sub: float) -> int:
@@ -825,7 +855,7 @@ class VehicleProcess:
         if sub_mode == modes.SUB_TAKEOFF:
             return self.takeoff(self.s[2] + self.vehicle_cfg.takeoff_alt_m)
         elif sub_mode == modes.SUB_LAND:
-            self.v, why = modes.land(self.v, self.s, self.t, self.vehicle_cfg)
+            self.v, why = modes.land(self.v, self.s, self.t, self.flight_cfg)
         elif sub_mode == modes.SUB_MISSION:
             return self.start_mission(None)
         elif sub_mode == modes.SUB_RTL:
@@ -843,16 +873,10 @@ class VehicleProcess:
         if self.s is None:
             return mavlink2.MAV_RESULT_DENIED
         s = self.s
-        vc = self.vehicle_cfg
+        vc = self.flight_cfg
         speed = min(m.param1 if _finite(m.param1) and m.param1 > 0.0 else vc.cruise_speed,
                     vc.vel_max_xy)  # fmt: skip
-        if m.get_type() == "COMMAND_INT":  # 0 or INT32_MAX: not set
-            frame, z = m.frame, float(m.z)
-            latlon = None if {m.x, m.y} <= {0, INT32_MAX} else (m.x, m.y)
-        else:  # COMMAND_LONG: degrees, altitude AMSL (as PX4 reads it)
-            frame, z = ms.FRAME_GLOBAL, m.param7
-            latlon = ((round(m.param5 * 1e7), round(m.param6 * 1e7)) if _finite(m.param5, m.param6)
-                      and (m.param5, m.param6) != (0.0, 0.0) else None)  # fmt: skip
+        frame, latlon, z = _command_position(m)
         if frame not in ms.GLOBAL_FRAMES:
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"reposition frame {frame} refused")
             return mavlink2.MAV_RESULT_DENIED
@@ -875,6 +899,47 @@ class VehicleProcess:
         self.v, why = modes.reposition(self.v, s, self.t, (*p, yaw), speed)
         return self._report(why, f"reposition: {p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f} m")
 
+    def change_speed(self, kind: float, speed: float) -> int:
+        """DO_CHANGE_SPEED as a command (MAVSDK's set_current_speed): param1 the speed type (0
+        air, 1 ground: the cruise speed; 2 climb, 3 descent), param2 the speed [m/s] (-1: no
+        change), at most MPC_XY_VEL_MAX. It holds until disarmed, as PX4's, for go-tos, returns
+        and the mission's legs; a leg under way keeps its timing (legs are planned rest to rest
+        and a new speed would step the reference), the next one flies the new speed."""
+        if not (_finite(kind) and int(kind) == kind and 0 <= kind <= 3 and _finite(speed)):
+            return self._report(f"change speed refused: type {kind}, speed {speed}", "")
+        if speed == -1.0:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        vc = self.vehicle_cfg
+        if not 0.1 <= speed <= vc.vel_max_xy:
+            return self._report(f"change speed refused: {speed:g} m/s (0.1 to "
+                                f"{vc.vel_max_xy:g})", "")  # fmt: skip
+        field = ("cruise_speed", "cruise_speed", "takeoff_speed", "land_speed")[int(kind)]
+        self.speed_override[field] = speed
+        run = self.v.run
+        if run is not None:  # the mission's next legs
+            i = ("cruise_speed", "takeoff_speed", "land_speed").index(field)
+            self.v = self.v._replace(run=run._replace(speeds=tuple(
+                speed if k == i else x for k, x in enumerate(run.speeds))))  # fmt: skip
+        return self._report(None, f"speed: {speed:g} m/s")
+
+    def set_roi(self, m) -> int:
+        """DO_SET_ROI_LOCATION (QGroundControl's ROI: COMMAND_INT, the altitude AMSL), and the
+        deprecated DO_SET_ROI with param1 MAV_ROI_LOCATION (3): the nose faces that point in
+        AUTO.MISSION and LOITER (modes.face_roi); DO_SET_ROI_NONE, and DO_SET_ROI with
+        MAV_ROI_NONE (0), clear it: the nose turns back to the mode's heading."""
+        legacy = m.command == mavlink2.MAV_CMD_DO_SET_ROI
+        if m.command == mavlink2.MAV_CMD_DO_SET_ROI_NONE or (legacy and m.param1 == 0.0):
+            self.v = self.v._replace(roi=None)
+            return self._report(None, "ROI cleared")
+        if legacy and m.param1 != mavlink2.MAV_ROI_LOCATION:
+            return self._report(f"ROI mode {m.param1} not supported", "")
+        frame, latlon, z = _command_position(m)
+        if latlon is None or frame not in ms.GLOBAL_FRAMES:
+            return self._report("ROI refused: no latitude and longitude", "")
+        x, y, _ = ms.global_to_local(ms.FRAME_GLOBAL, *latlon, self.home.alt_m, self.home)
+        self.v = self.v._replace(roi=(x, y))
+        return self._report(None, f"ROI: {x:.1f}, {y:.1f} m")
+
     def orbit(self, m) -> int:
         """DO_ORBIT as PX4 reads it: param1 radius [m] (> 0 clockwise seen from above, < 0
         counter-clockwise; NaN: ORBIT_RADIUS_M), param2 tangential speed [m/s] (NaN: 1 m/s),
@@ -889,13 +954,7 @@ class VehicleProcess:
         speed = abs(m.param2) if _finite(m.param2) and m.param2 != 0.0 else 1.0
         yaw = {0: "centre", 3: "tangent"}.get(int(m.param3), "hold") if _finite(m.param3) \
             else "centre"  # fmt: skip
-        if m.get_type() == "COMMAND_INT":  # 0 or INT32_MAX: not set
-            z = float(m.z)
-            latlon = None if {m.x, m.y} <= {0, INT32_MAX} else (m.x, m.y)
-        else:
-            z = m.param7
-            latlon = ((round(m.param5 * 1e7), round(m.param6 * 1e7)) if _finite(m.param5, m.param6)
-                      else None)  # fmt: skip
+        _, latlon, z = _command_position(m)
         cx, cy = s[0], s[1]
         if latlon is not None:
             cx, cy, _ = ms.global_to_local(ms.FRAME_GLOBAL, *latlon, self.home.alt_m, self.home)
@@ -921,7 +980,7 @@ class VehicleProcess:
         code = params_mav.SCENARIO_CODES.index(self.scenario_name)
         self.v, events, why = modes.mission(self.v, self.mission.items, self.home, self.s,
                                             self.t, self.scenario_of, code, first,
-                                            self.vehicle_cfg)  # fmt: skip
+                                            self.flight_cfg)  # fmt: skip
         what = f"{len(self.mission.items)} items" if self.mission.items else self.scenario_name
         result = self._report(why, f"mode: mission ({what})")
         self.on_mission_events(events)
@@ -934,7 +993,7 @@ class VehicleProcess:
 
     def return_to_launch(self, s: tuple[float, ...]) -> tuple[modes.Vehicle, str | None]:
         """RTL (a command, a mode, a failsafe) to the closest of home and the rally points."""
-        return modes.return_to_launch(self.v, s, self.t, self.vehicle_cfg, self.safe_point(s))
+        return modes.return_to_launch(self.v, s, self.t, self.flight_cfg, self.safe_point(s))
 
     def outside_fence(self) -> bool:
         """A pre-arm check, as PX4's: outside the geofence with a GF_ACTION other than none."""

@@ -73,8 +73,9 @@ def test_mavsdk_actions_arm_take_off_go_to_orbit_and_land_as_its_examples_do(tmp
 
 def test_mavsdk_param_sets_px4_parameters_and_the_vehicle_flies_them(tmp_path):
     """MAVSDK's Param plugin: PX4's INT32 parameters read as ints (byte-wise), REAL32 as
-    floats; a read-only one refused; MPC_XY_CRUISE sets a go-to's speed, RTL_RETURN_ALT makes
-    the return climb before it turns home, COM_DISARM_LAND disarms it on the ground."""
+    floats; a read-only one refused; MPC_XY_CRUISE sets a go-to's speed, and Action's
+    set_current_speed the next one's; RTL_RETURN_ALT makes the return climb before it turns
+    home, COM_DISARM_LAND disarms it on the ground."""
     steps = run_client(tmp_path, "mavsdk_params.py", "--controller", "hybrid-bl")
     ints, floats = steps["all"]["ints"], steps["all"]["float_names"]
     assert ints["SYS_AUTOSTART"] == 4001 and ints["COM_RC_IN_MODE"] == 1
@@ -85,6 +86,8 @@ def test_mavsdk_param_sets_px4_parameters_and_the_vehicle_flies_them(tmp_path):
     assert steps["set"]["sys_autostart"] == 4001
     # A go-to's legs peak at the cruise speed (2 m/s by default): the laws track it closely.
     assert steps["went"]["peak_speed"] == pytest.approx(4.0, abs=0.4)
+    slower = steps["went slower"]  # set_current_speed(1.5): DO_CHANGE_SPEED
+    assert slower["peak_speed"] == pytest.approx(1.5, abs=0.3) and slower["cruise"] == 4.0
     ret = steps["returned"]
     assert ret["top"] == pytest.approx(6.0, abs=0.3) and ret["alt_leaving"] > 5.5
     assert ret["off_home_m"] < 0.3 and abs(ret["rel_alt"]) < 0.1 and not ret["armed"]

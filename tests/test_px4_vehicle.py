@@ -332,3 +332,29 @@ def test_qgc_fence_and_rally_a_go_to_outside_is_refused_and_a_breach_lands_at_th
     gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed and disarmed
     pos = gcs.next("LOCAL_POSITION_NED")
     assert math.hypot(pos.x, pos.y - 12.0) < 0.3 and abs(pos.z) < 0.1  # the rally point
+
+
+def test_qgc_roi_turns_the_nose_to_the_point_and_roi_none_turns_it_back(stack):
+    """QGroundControl's ROI (Vehicle::guidedModeROI: DO_SET_ROI_LOCATION as COMMAND_INT, frame
+    GLOBAL, params 1-4 NaN, the point and its AMSL altitude) and its cancel (DO_SET_ROI_NONE):
+    holding, the nose turns to a point 10 m north and back to its heading when cleared."""
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    gcs.next("HEARTBEAT", 30.0, lambda m: m.custom_mode == custom(AUTO, LOITER))
+    yaw0 = gcs.next("ATTITUDE").yaw  # NED, east: psi 0 on the ground
+    north = plan_item(16, 0.0, 10.0)
+    nan = math.nan
+    gcs.send(mavlink2.MAVLink_command_int_message(
+        1, 1, mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_CMD_DO_SET_ROI_LOCATION, 0, 0, nan, nan,
+        nan, nan, north.x, north.y, HOME_ALT_M))  # fmt: skip
+    assert gcs.next("COMMAND_ACK", 2.0, lambda m: m.command == 195).result == 0
+    gcs.next("ATTITUDE", 20.0, lambda m: abs(m.yaw) < math.radians(2.0))  # facing north
+    assert gcs.next("HEARTBEAT").custom_mode == custom(AUTO, LOITER)  # still holding
+    assert gcs.command(mavlink2.MAV_CMD_DO_SET_ROI_NONE).result == 0
+    gcs.next("ATTITUDE", 20.0, lambda m: abs(math.remainder(m.yaw - yaw0, 2 * math.pi)) < 0.03)
+    pos = gcs.next("LOCAL_POSITION_NED")
+    assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z + 2.5) < 0.2  # it only turned
+    # DO_CHANGE_SPEED outside what the vehicle flies: refused, and says why.
+    assert gcs.command(178, 1.0, 50.0, -1.0).result == mavlink2.MAV_RESULT_DENIED

@@ -43,19 +43,29 @@ def main(port: int) -> None:
     wait("hold after take-off", lambda: tel.flight_mode() == FlightMode.HOLD
          and tel.position().relative_altitude_m > 2.9, 40.0)  # fmt: skip
 
-    north = 20.0  # a go-to without a speed flies at MPC_XY_CRUISE
-    lat = home.latitude_deg + math.degrees(north / R_EARTH)
-    action.goto_location(lat, home.longitude_deg, home.absolute_altitude_m + 3.0, float("nan"))
-    peak = 0.0
-    deadline = time.monotonic() + 60.0
-    while time.monotonic() < deadline:
-        v = tel.velocity_ned()
-        peak = max(peak, math.hypot(v.north_m_s, v.east_m_s))
-        p = tel.position()
-        if abs(math.radians(p.latitude_deg - lat) * R_EARTH) < 0.3 and peak > 1.0:
-            break
-        time.sleep(0.02)
-    say("went", peak_speed=peak)
+    def go_north(north: float) -> float:
+        """A go-to without a speed, `north` m north of home; its peak ground speed [m/s]."""
+        lat = home.latitude_deg + math.degrees(north / R_EARTH)
+        action.goto_location(lat, home.longitude_deg, home.absolute_altitude_m + 3.0,
+                             float("nan"))  # fmt: skip
+        peak = 0.0
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline:
+            v = tel.velocity_ned()
+            peak = max(peak, math.hypot(v.north_m_s, v.east_m_s))
+            p = tel.position()
+            if abs(math.radians(p.latitude_deg - lat) * R_EARTH) < 0.3 and peak > 0.5:
+                break
+            time.sleep(0.02)
+        return peak
+
+    say("went", peak_speed=go_north(20.0))  # at MPC_XY_CRUISE
+    # Action.set_current_speed (DO_CHANGE_SPEED): the next go-to, and the return, fly slower;
+    # the parameter stays (the change is ephemeral, as PX4's).
+    action.set_current_speed(1.5)
+    north = 10.0
+    say("went slower", peak_speed=go_north(north),
+        cruise=param.get_param_float("MPC_XY_CRUISE"))  # fmt: skip
 
     param.set_param_float("RTL_RETURN_ALT", 6.0)
     param.set_param_float("COM_DISARM_LAND", 1.0)

@@ -257,3 +257,42 @@ def test_position_mode_is_steered_and_reported_as_px4s_posctl():
     assert v.offboard_ref[1][0] > 0.0  # the reference starts moving along the nose (east)
     v = modes.hold(v, S, 2.0)
     assert not v.steered and v.offboard_ref is None
+
+
+def test_the_nose_faces_a_region_of_interest_while_holding_and_moving_then_turns_back():
+    """DO_SET_ROI_LOCATION in the pure core, flown by the hybrid-bl laws on the Eq. 1 plant:
+    holding east-facing, an ROI 10 m north turns the nose to it at no more than 45 deg/s (within
+    2 deg after 3 s); flying a 6 m go-to east past it, the nose keeps to the bearing; cleared,
+    the nose turns back to the go-to's own heading, and the mode's heading takes over again."""
+    p, rotors = CFG.plant, CFG.rotor
+    laws = make_laws("hybrid-bl", CFG.nominal, CFG.gains, CFG.pid, rotors)
+    d = make_disturbance(CFG.disturbance, p, "none")
+    dt_us, h_us, n = CFG.sim.control_dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps
+    dt = dt_us * 1e-6
+    s, w = HOVER, ((p.m * p.g / (4 * p.kt)) ** 0.5,) * 4
+    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v = modes.hold(v._replace(landed=False), s, 0.0)._replace(roi=(HOVER[0], HOVER[1] + 10.0))
+    rows, c = [], None
+    for k in range(round(22.0 / dt)):
+        t = k * dt
+        if k == round(6.0 / dt):  # a go-to 6 m east at 1 m/s, heading east; the ROI stays
+            v, _ = modes.reposition(v, s, t, (s[0] + 6.0, s[1], s[2], 0.0), 1.0)
+        if k == round(15.0 / dt):
+            v = v._replace(roi=None)
+        v = modes.face_roi(v, s, t, dt)
+        ref = modes.reference(v, s, t)
+        c = control_init(laws, s, ref) if c is None else c
+        out, c = control_step(laws, s, ref, c, dt)
+        rows.append((t, s[0], s[1], s[5], ref.psi[0], v.heading_ref is None))
+        s, w = plant_advance(s, w, out.w, k * dt_us, h_us, n, p, rotors, d)
+    t, x, y, psi, psi_ref, own = np.array(rows).T
+    assert np.all(np.abs(np.diff(psi_ref) / dt) <= modes.YAW_RATE_MAX + 1e-9)
+    facing = (t >= 3.0) & (t < 6.0)
+    assert np.all(np.abs(psi[facing] - math.pi / 2) < math.radians(2.0))
+    # Moving east past the ROI: the nose follows the bearing (lagging a little as it turns).
+    bearing = np.arctan2(HOVER[1] + 10.0 - y, HOVER[0] - x)
+    moving = (t >= 7.0) & (t < 15.0)
+    assert np.all(np.abs(psi[moving] - bearing[moving]) < math.radians(5.0))
+    assert x[moving].max() > HOVER[0] + 5.0
+    # Cleared: back to the go-to's own heading (east, psi 0), which takes over.
+    assert abs(psi[-1]) < math.radians(2.0) and own[-1] and not own[t < 15.0].any()
