@@ -22,6 +22,7 @@ from quadlink.common.mavlink_codec import (
     MAIN_OFFBOARD,
     MAIN_POSCTL,
     MODE_NAMES,
+    SUB_FOLLOW_TARGET,
     SUB_LAND,
     SUB_LOITER,
     SUB_MISSION,
@@ -47,6 +48,9 @@ MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR = 1, 2
 MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4
 
 ARRIVED_M = 0.1  # a segment is done when the vehicle is this close to its end and slow
+
+
+STEERED = ((MAIN_POSCTL, SUB_LOITER), (MAIN_AUTO, SUB_FOLLOW_TARGET))  # and OFFBOARD
 
 
 class Vehicle(NamedTuple):
@@ -76,24 +80,28 @@ class Vehicle(NamedTuple):
 
     @property
     def steered(self) -> bool:
-        """OFFBOARD or POSCTL: a ground station's setpoints or sticks move the reference
-        (offboard_ref); sub_mode is LOITER meanwhile, so nothing of an AUTO mode acts."""
-        return self.main_mode == MAIN_OFFBOARD or (
-            self.main_mode == MAIN_POSCTL and self.sub_mode == SUB_LOITER)  # fmt: skip
+        """OFFBOARD, POSCTL or AUTO.FOLLOW_TARGET: a ground station's setpoints, sticks or
+        target move the reference (offboard_ref); in the first two sub_mode is LOITER, so
+        nothing of an AUTO mode acts."""
+        return (self.main_mode, self.sub_mode) in STEERED or self.main_mode == MAIN_OFFBOARD
+
+    @property
+    def _pair(self) -> tuple[int, int]:
+        """(main, sub) as PX4 reports the mode: OFFBOARD and POSCTL without a sub-mode."""
+        if self.steered and self.main_mode != MAIN_AUTO:
+            return (self.main_mode, 0)
+        return (self.main_mode, self.sub_mode)
 
     @property
     def custom_mode(self) -> int:
         """PX4's custom_mode of the current mode."""
-        if self.steered:
-            return self.main_mode << 16
-        return self.main_mode << 16 | self.sub_mode << 24
+        main, sub = self._pair
+        return main << 16 | sub << 24
 
     @property
     def mode_name(self) -> str:
         """The mode's name, for STATUSTEXT."""
-        if self.steered:
-            return MODE_NAMES[(self.main_mode, 0)]
-        return MODE_NAMES.get((self.main_mode, self.sub_mode), str(self.sub_mode))
+        return MODE_NAMES.get(self._pair, str(self.sub_mode))
 
 
 def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
@@ -218,6 +226,15 @@ def position_control(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicl
     if why is not None:
         return v, why.replace("offboard", "position mode")
     return entered._replace(main_mode=MAIN_POSCTL), None
+
+
+def follow_target(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
+    """Enter AUTO.FOLLOW_TARGET from what the laws track at t: controller.follow's setpoints
+    then move the reference as offboard setpoints do (follow)."""
+    entered, why = offboard(v, s, t)
+    if why is not None:
+        return v, why.replace("offboard", "follow-me")
+    return entered._replace(main_mode=MAIN_AUTO, sub_mode=SUB_FOLLOW_TARGET), None
 
 
 # Position mode's sticks (PX4's MPC_HOLD_DZ deadzone; MPC_MAN_Y_MAX yaw rate, here capped by

@@ -136,6 +136,24 @@ class VehicleConfig:
         30.0, "m", lo=2.0, doc="RTL_DESCEND_ALT: above home a return comes down at "
         "vel_max_down to this height, then at land_speed"
     )  # fmt: skip
+    # Follow-me (AUTO.FOLLOW_TARGET, controller.follow), PX4's FLW_TGT_* and their defaults.
+    follow_height_m: float = param(8.0, "m", lo=1.0, doc="FLW_TGT_HT: above home (or above the "
+                                   "target, follow_altitude target)")  # fmt: skip
+    follow_distance_m: float = param(8.0, "m", lo=1.0, doc="FLW_TGT_DST: from the target")
+    follow_angle_deg: float = param(180.0, "deg", lo=-180.0, hi=180.0, doc="FLW_TGT_FA: where "
+                                    "round the target, clockwise from its course: 0 in front, "
+                                    "90 right, 180 behind")  # fmt: skip
+    follow_altitude: str = param(
+        "constant", choices=("constant", "terrain", "target"),
+        doc="FLW_TGT_ALT_M: constant (follow_height_m above home), terrain (the same here: the "
+        "ground is flat), target (follow_height_m above the target's altitude)",
+    )  # fmt: skip
+    follow_max_vel: float = param(5.0, "m/s", lo=0.0, lo_open=True, hi=20.0,
+                                  doc="FLW_TGT_MAX_VEL: how fast the vehicle circles the target "
+                                  "to a new angle")  # fmt: skip
+    follow_responsiveness: float = param(0.1, lo=0.0, hi=1.0, doc="FLW_TGT_RS: how much of its "
+                                         "old velocity estimate the target keeps at each "
+                                         "message (0: the newest only)")  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,6 +47,7 @@ class Px4Param(NamedTuple):
 NAV_DLL_ACT = ("continue", "hold", "return", "land", "", "terminate", "disarm")
 GF_ACTION = ("none", "warning", "hold", "return", "terminate", "land")
 COM_LOW_BAT_ACT = ("warning", "", "land", "return")
+FLW_TGT_ALT_M = ("constant", "terrain", "target")
 PX4_PARAMS = (
     Px4Param("MIS_TAKEOFF_ALT", REAL32, "vehicle", "takeoff_alt_m"),
     Px4Param("COM_DISARM_PRFLT", REAL32, "vehicle", "disarm_preflight_s"),
@@ -61,6 +62,12 @@ PX4_PARAMS = (
     Px4Param("NAV_ACC_RAD", REAL32, "vehicle", "acceptance_radius_m"),
     Px4Param("RTL_RETURN_ALT", REAL32, "vehicle", "rtl_return_alt_m"),
     Px4Param("RTL_DESCEND_ALT", REAL32, "vehicle", "rtl_descend_alt_m"),
+    Px4Param("FLW_TGT_HT", REAL32, "vehicle", "follow_height_m"),
+    Px4Param("FLW_TGT_DST", REAL32, "vehicle", "follow_distance_m"),
+    Px4Param("FLW_TGT_FA", REAL32, "vehicle", "follow_angle_deg"),
+    Px4Param("FLW_TGT_ALT_M", INT32, "vehicle", "follow_altitude", FLW_TGT_ALT_M),
+    Px4Param("FLW_TGT_MAX_VEL", REAL32, "vehicle", "follow_max_vel"),
+    Px4Param("FLW_TGT_RS", REAL32, "vehicle", "follow_responsiveness"),
     Px4Param("NAV_DLL_ACT", INT32, "failsafe", "gcs_loss_action", NAV_DLL_ACT),
     Px4Param("COM_DL_LOSS_T", INT32, "failsafe", "gcs_loss_timeout_s"),
     Px4Param("GF_ACTION", INT32, "failsafe", "fence_action", GF_ACTION),

@@ -58,7 +58,7 @@ from quadlink.common.frames import (
 from quadlink.common.schema import ConfigError
 from quadlink.common.version import VERSION
 from quadlink.common.wire import pack
-from quadlink.controller import battery, geofence, modes, params_mav
+from quadlink.controller import battery, follow, geofence, modes, params_mav
 from quadlink.controller import mission as ms
 from quadlink.controller.config import ControllerSettings
 from quadlink.controller.flight import Laws, attitude_step, control_init, control_step, make_laws
@@ -225,6 +225,10 @@ class VehicleProcess:
         self.setpoint_wall = -math.inf
         self.manual: tuple[float, float, float, float] | None = None  # the sticks: x, y, z, r
         self.manual_wall = -math.inf
+        self.target: follow.Target | None = None  # FOLLOW_TARGET's, for AUTO.FOLLOW_TARGET
+        self.target_wall = -math.inf
+        self.follow_bearing: float | None = None
+        self.target_lost = False
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
         self.failsafe = cfg.failsafe
         self.battery_cfg = cfg.battery
@@ -300,6 +304,8 @@ class VehicleProcess:
                 sp = modes.manual_setpoint(*self.manual, s[5], self.flight_cfg)
                 self.v = modes.follow(self.v, sp, self.dt_us * 1e-6, self.flight_cfg)
                 self.clamp_offboard_ref()
+        elif self.v.steered and self.v.main_mode == modes.MAIN_AUTO:
+            self.follow_step(s)
         elif self.v.main_mode == modes.MAIN_OFFBOARD:
             if time.monotonic() - self.setpoint_wall > SETPOINT_TIMEOUT_S or self.setpoint is None:
                 self.v = modes.hold(self.v, s, self.t)
@@ -318,6 +324,37 @@ class VehicleProcess:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
         self.command_rotors(t_us, s, ref, out)
+
+    def on_follow_target(self, m) -> None:
+        """FOLLOW_TARGET (MAVSDK's FollowMe): the target's position (altitude AMSL) and, where
+        est_capabilities has VEL (bit 1), its velocity (NED), in the frame of home."""
+        if not _finite(m.alt) or {m.lat, m.lon} <= {0}:
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, "FOLLOW_TARGET without a position")
+            return
+        p = ms.global_to_local(ms.FRAME_GLOBAL, m.lat, m.lon, m.alt, self.home)
+        v = (m.vel[1], m.vel[0], -m.vel[2]) if m.est_capabilities & 2 else None  # NED to ENU
+        self.target = follow.observe(self.target, self.t, p, v,
+                                     self.vehicle_cfg.follow_responsiveness)  # fmt: skip
+        self.target_wall = time.monotonic()
+
+    def follow_step(self, s: tuple[float, ...]) -> None:
+        """AUTO.FOLLOW_TARGET for one period: towards the place controller.follow gives, or,
+        with no target heard for follow.LOST_S of wall time (the ground station's clock), to a
+        stop where the vehicle is, until one comes."""
+        dt = self.dt_us * 1e-6
+        if self.target is None or time.monotonic() - self.target_wall > follow.LOST_S:
+            if not self.target_lost:
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, "follow-me: no target, holding")
+            self.target_lost = True
+            sp = modes.Setpoint(None, (0.0, 0.0, 0.0), None, None, 0.0)
+        else:
+            if self.target_lost:
+                self.statustext(mavlink2.MAV_SEVERITY_INFO, "follow-me: target seen")
+            self.target_lost = False
+            self.follow_bearing, sp = follow.step(self.target, self.follow_bearing, s, self.t,
+                                                  dt, self.vehicle_cfg)  # fmt: skip
+        self.v = modes.follow(self.v, sp, dt, self.flight_cfg)
+        self.clamp_offboard_ref()
 
     def clamp_offboard_ref(self) -> None:
         """Setpoints and sticks move the reference only within the geofence."""
@@ -498,6 +535,8 @@ class VehicleProcess:
         elif name == "SET_ATTITUDE_TARGET":
             if m.target_system in (0, self.vlink.mav.srcSystem):
                 self.on_attitude_target(m)
+        elif name == "FOLLOW_TARGET":
+            self.on_follow_target(m)
         elif name == "MANUAL_CONTROL":
             # QGroundControl's virtual joystick, MAVSDK's ManualControl: position mode's sticks.
             if m.target == self.vlink.mav.srcSystem and _finite(m.x, m.y, m.z, m.r):
@@ -844,6 +883,10 @@ class VehicleProcess:
                 return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.position_control(self.v, self.s, self.t)
             return self._report(why, "mode: position")
+        if int(main) == modes.MAIN_AUTO and int(sub) == modes.SUB_FOLLOW_TARGET and self.s:
+            self.v, why = modes.follow_target(self.v, self.s, self.t)
+            self.follow_bearing, self.target_lost = None, False
+            return self._report(why, "mode: follow-me")
         if int(main) != modes.MAIN_AUTO or int(sub) not in codec.MODES:
             self.statustext(
                 mavlink2.MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered"

@@ -38,6 +38,7 @@ PURE = {
     "quadlink.controller.references", "quadlink.controller.pid", "quadlink.controller.metrics",
     "quadlink.controller.flight", "quadlink.controller.estimator", "quadlink.controller.modes",
     "quadlink.controller.params_mav", "quadlink.controller.mission", "quadlink.controller.config",
+    "quadlink.controller.battery", "quadlink.controller.geofence", "quadlink.controller.follow",
     "quadlink.bridge.routing", "quadlink.bridge.params",
     "quadlink.simulate",
 }  # fmt: skip

@@ -166,6 +166,22 @@ def test_mavsdk_geofence_and_rally_points_refuse_a_mission_and_a_breach_lands_at
     assert land["off_rally_m"] < 0.3 and abs(land["rel_alt"]) < 0.1
 
 
+def test_mavsdk_follow_me_trails_a_walking_target_behind_it_and_up(tmp_path):
+    """MAVSDK's FollowMe: set_config writes PX4's FLW_TGT_* (6 m behind, 8 m up), start() puts
+    the vehicle in AUTO.FOLLOW_TARGET, set_target_location feeds FOLLOW_TARGET from a target
+    walking north; once caught up the vehicle is 6 m south of it, 8 m up, nose north."""
+    steps = run_client(tmp_path, "mavsdk_follow.py", "--controller", "hybrid-bl")
+    cfg = steps["config"]
+    assert (cfg["distance"], cfg["height"], cfg["angle"], cfg["altitude_mode"]) == (
+        6.0, 8.0, 180.0, 0)  # fmt: skip
+    assert steps["following"]["mode"] == "FOLLOW_ME"
+    f = steps["followed"]  # the target moves between samples: allow its own step (0.5 m)
+    assert f["dist_min"] > 5.3 and f["dist_max"] < 6.7
+    assert f["bearing_min"] > -100.0 and f["bearing_max"] < -80.0  # behind: south of it
+    assert f["alt_min"] > 7.7 and f["alt_max"] < 8.3 and f["heading_off_max"] < 5.0
+    assert abs(steps["landed"]["rel_alt"]) < 0.1
+
+
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):
     """MAVSDK's Offboard: set_velocity_body with a yaw rate (MAV_FRAME_BODY_NED, which the
     vehicle refused before), set_position_ned with a heading, set_velocity_ned, set_attitude,

@@ -358,3 +358,35 @@ def test_qgc_roi_turns_the_nose_to_the_point_and_roi_none_turns_it_back(stack):
     assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z + 2.5) < 0.2  # it only turned
     # DO_CHANGE_SPEED outside what the vehicle flies: refused, and says why.
     assert gcs.command(178, 1.0, 50.0, -1.0).result == mavlink2.MAV_RESULT_DENIED
+
+
+def test_follow_me_without_a_target_holds_and_a_bad_target_is_reported(stack):
+    """AUTO.FOLLOW_TARGET by SET_MODE (4, 8), as PX4 accepts it before any target: the vehicle
+    says so and holds; a FOLLOW_TARGET without a position is reported and changes nothing; the
+    first real one is followed (8 m behind its course-less bearing, 8 m up)."""
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(22).result == 0
+    gcs.next("HEARTBEAT", 30.0, lambda m: m.custom_mode == custom(AUTO, LOITER))
+    set_mode(gcs, AUTO, 8)
+    assert gcs.next("STATUSTEXT", 5.0, lambda m: "no target" in m.text).text == (
+        "follow-me: no target, holding")  # fmt: skip
+    gcs.next("HEARTBEAT", 1.3, lambda m: m.custom_mode == custom(AUTO, 8))
+    nan3 = [math.nan] * 3
+
+    def target(lat: int, lon: int):
+        gcs.send(mavlink2.MAVLink_follow_target_message(
+            0, 1, lat, lon, HOME_ALT_M, [0.0] * 3, nan3, [1.0, *nan3], nan3, nan3, 0))  # fmt: skip
+
+    target(0, 0)
+    gcs.next("STATUSTEXT", 3.0, lambda m: "FOLLOW_TARGET without a position" in m.text)
+    pos = gcs.next("LOCAL_POSITION_NED")
+    assert math.hypot(pos.x, pos.y) < 0.3 and abs(pos.z + 2.5) < 0.2  # held
+    east = plan_item(16, 12.0, 0.0)  # 12 m east: the vehicle keeps its bearing from it (west)
+    for _ in range(8):
+        target(east.x, east.y)
+        time.sleep(0.25)
+    gcs.next("STATUSTEXT", 3.0, lambda m: "target seen" in m.text)
+    pos = gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: abs(m.y - 4.0) < 0.3 and m.z < -7.7)
+    assert abs(pos.x) < 0.3  # on the line from the target, 8 m short of it

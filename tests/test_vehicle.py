@@ -63,7 +63,8 @@ def test_autopilot_version_and_home_are_served_and_unknown_requests_refused(stac
 # PX4's INT32 parameters among the vehicle's (PX4-Autopilot's parameter definitions)
 PX4_INT32 = {"NAV_DLL_ACT", "COM_DL_LOSS_T", "GF_ACTION", "SYS_AUTOSTART", "SYS_HITL",
              "SYS_HAS_MAG", "CAL_ACC0_ID", "CAL_GYRO0_ID", "CAL_MAG0_ID",
-             "COM_RC_IN_MODE", "BAT1_N_CELLS", "COM_LOW_BAT_ACT", "SYS_FAILURE_EN"}  # fmt: skip
+             "COM_RC_IN_MODE", "BAT1_N_CELLS", "COM_LOW_BAT_ACT", "SYS_FAILURE_EN",
+             "FLW_TGT_ALT_M"}  # fmt: skip
 
 
 def test_parameters_list_set_and_refuse(stack):

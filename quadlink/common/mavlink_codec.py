@@ -62,8 +62,9 @@ DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U
 # CUSTOM_MODE_ENABLED in base_mode; DO_SET_MODE carries (main, sub) in param2 and param3.
 MAIN_AUTO, MAIN_OFFBOARD = 4, 6
 SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
+SUB_FOLLOW_TARGET = 8
 MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
-         SUB_LAND: "land"}  # fmt: skip
+         SUB_LAND: "land", SUB_FOLLOW_TARGET: "follow"}  # fmt: skip
 # Every mode by name as PX4's (main, sub) mode pair (what DO_SET_MODE and custom_mode carry).
 # POSCTL (3, 0) is position mode, flown from MANUAL_CONTROL's sticks; an orbit (DO_ORBIT) is
 # reported as PX4 reports it, POSCTL.ORBIT (px4_custom_mode.h).
