@@ -54,11 +54,12 @@ from quadlink.common.frames import (
     ned_to_enu,
     ned_to_geodetic,
     quaternion_from_euler,
+    rotate_to_body,
 )
 from quadlink.common.schema import ConfigError
 from quadlink.common.version import VERSION
 from quadlink.common.wire import pack
-from quadlink.controller import battery, follow, geofence, modes, params_mav
+from quadlink.controller import battery, calibration, follow, geofence, modes, params_mav
 from quadlink.controller import mission as ms
 from quadlink.controller.config import ControllerSettings
 from quadlink.controller.flight import Laws, attitude_step, control_init, control_step, make_laws
@@ -213,6 +214,8 @@ class VehicleProcess:
         # relay them (what PX4's sensors would report), read only when those are sent.
         self.imu = None
         self.gps = None
+        self.offsets = calibration.Offsets()  # what PREFLIGHT_CALIBRATION found; applied to
+        self.cal: calibration.Run | None = None  # HIL_SENSOR as it comes; a calibration under way
         self.last_sensor_wall = -math.inf
         self.intervals = {mid: iv for mid, (_, iv) in STREAMS.items()}
         self.next_due = {mid: 0.0 for mid in STREAMS}
@@ -258,6 +261,8 @@ class VehicleProcess:
         """Message by message, not read by read: a controller behind the simulator (real time
         on a busy machine) gets several steps in one read, and each is controlled in turn."""
         for m in msgs:
+            if m.get_type() == "HIL_SENSOR":  # corrected before anything reads it
+                self.calibrate(m)
             self.source.on_message(m)
             if m.get_type() == "HIL_GPS":
                 self.gps = m
@@ -324,6 +329,71 @@ class VehicleProcess:
             self.c = control_init(self.laws, s, ref)
         out, self.c = control_step(self.laws, s, ref, self.c, self.dt_us * 1e-6)
         self.command_rotors(t_us, s, ref, out)
+
+    def calibrate(self, m) -> None:
+        """A HIL_SENSOR: its raw readings to the calibration under way, then corrected in place
+        by the offsets found (the estimator and HIGHRES_IMU read it so, as PX4's do)."""
+        gyro, accel = (m.xgyro, m.ygyro, m.zgyro), (m.xacc, m.yacc, m.zacc)
+        mag = (m.xmag, m.ymag, m.zmag)
+        if self.cal is not None:
+            self.calibration_step(gyro, accel, mag)
+        if self.offsets != calibration.Offsets():
+            (m.xgyro, m.ygyro, m.zgyro), (m.xacc, m.yacc, m.zacc), (m.xmag, m.ymag, m.zmag) = (
+                calibration.correct(self.offsets, gyro, accel, mag))  # fmt: skip
+
+    def calibration_step(self, gyro, accel, mag) -> None:
+        run, s = self.cal, self.s
+        assert run is not None
+        if s is None or self.v.armed or not calibration.at_rest(s):
+            self.cal = None
+            self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, calibration.failed("vehicle moved"))
+            return
+        field = rotate_to_body(self.cfg.sitl.mag_field_ned_gauss, *euler_to_frd_ned(*s[3:6]))
+        run = calibration.add(run, gyro, accel, mag, field)
+        pct = calibration.progress(run)
+        if pct >= run.reported + 10 and pct < 100:
+            self.statustext(mavlink2.MAV_SEVERITY_INFO, calibration.progress_text(pct))
+            run = run._replace(reported=pct)
+        self.cal = run
+        if run.n < calibration.SAMPLES:
+            return
+        self.offsets = calibration.result(run, self.offsets, self.laws.p.g)
+        self.cal = None
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, calibration.progress_text(100))
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, calibration.done(run.kind))
+        o = self.offsets
+        found = {"gyro": o.gyro, "accel": o.accel, "mag": o.mag,
+                 "level": tuple(math.degrees(a) for a in o.level)}[run.kind]  # fmt: skip
+        unit = {"gyro": "rad/s", "accel": "m/s^2", "mag": "gauss", "level": "deg"}[run.kind]
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"{run.kind} offsets " + " ".join(
+            f"{c:.4f}" for c in found) + f" {unit}")  # fmt: skip
+
+    def preflight_calibration(self, m) -> int:
+        """MAV_CMD_PREFLIGHT_CALIBRATION as PX4 reads it: param1 1 gyro, param2 1 mag, param5 1
+        accel or 2 level (board level); every parameter 0 cancels the one under way. Refused
+        while armed or moving; one at a time. ACCEPTED at once; the progress, the end and any
+        failure follow as PX4's "[cal]" STATUSTEXTs."""
+        p = [m.param1, m.param2, m.param3, m.param4, *(
+            (m.param5, m.param6, m.param7) if m.get_type() == "COMMAND_LONG"
+            else (float(m.x), float(m.y), m.z))]  # fmt: skip
+        p = [x if _finite(x) else 0.0 for x in p]  # NaN: unset (MAVSDK leaves 6 and 7 so)
+        if not any(p):
+            if self.cal is not None:
+                self.cal = None
+                self.statustext(mavlink2.MAV_SEVERITY_INFO, calibration.CANCELLED)
+            return mavlink2.MAV_RESULT_ACCEPTED
+        kind = ("gyro" if p[0] == 1 else "mag" if p[1] == 1 else "accel" if p[4] == 1
+                else "level" if p[4] == 2 else None)  # fmt: skip
+        if kind is None:
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, "calibration: not supported")
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        if self.cal is not None:
+            return self._report("calibration refused: one under way", "")
+        if self.v.armed or self.s is None or not calibration.at_rest(self.s):
+            return self._report("calibration refused: armed or moving", "")
+        self.cal = calibration.Run(kind)
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, calibration.started(kind))
+        return mavlink2.MAV_RESULT_ACCEPTED
 
     def on_follow_target(self, m) -> None:
         """FOLLOW_TARGET (MAVSDK's FollowMe): the target's position (altitude AMSL) and, where
@@ -788,6 +858,8 @@ class VehicleProcess:
             return self.reposition(m)
         if c == mavlink2.MAV_CMD_DO_ORBIT:
             return self.orbit(m)
+        if c == mavlink2.MAV_CMD_PREFLIGHT_CALIBRATION:
+            return self.preflight_calibration(m)
         if c == mavlink2.MAV_CMD_DO_CHANGE_SPEED:
             return self.change_speed(p1, p2)
         if c in (mavlink2.MAV_CMD_DO_SET_ROI_LOCATION, mavlink2.MAV_CMD_DO_SET_ROI_NONE,

@@ -56,6 +56,7 @@ class SensorNoise:
     gps_vel_std: float = param(0.0, "m/s", lo=0.0)
     accel_bias: tuple[float, float, float] = param((0.0, 0.0, 0.0), "m/s^2")
     gyro_bias: tuple[float, float, float] = param((0.0, 0.0, 0.0), "rad/s")
+    mag_bias: tuple[float, float, float] = param((0.0, 0.0, 0.0), "gauss")  # hard iron, FRD
     seed: int = param(0, lo=0)
 
     @property
@@ -63,7 +64,7 @@ class SensorNoise:
         """No noise and no bias: the sensors read the truth."""
         return not any((self.accel_std, self.gyro_std, self.mag_std, self.baro_std,
                         self.gps_pos_std, self.gps_vel_std, *self.accel_bias,
-                        *self.gyro_bias))  # fmt: skip
+                        *self.gyro_bias, *self.mag_bias))  # fmt: skip
 
 
 def noisy(v: Vec3, std: float, bias: Vec3, rng: np.random.Generator | None) -> Vec3:
@@ -82,7 +83,7 @@ def imu_readings(w: WireState, field_ned_gauss: Vec3, home_alt_m: float, n: Sens
     alt = home_alt_m - w.p_ned[2]
     f = noisy(w.specific_force_frd, n.accel_std, n.accel_bias, rng)
     o = noisy(w.omega_frd, n.gyro_std, n.gyro_bias, rng)
-    mag = noisy(magnetometer(field_ned_gauss, *w.euler_frd_ned), n.mag_std, (0.0, 0.0, 0.0), rng)
+    mag = noisy(magnetometer(field_ned_gauss, *w.euler_frd_ned), n.mag_std, n.mag_bias, rng)
     baro = isa_pressure_hpa(alt)
     if rng is not None and n.baro_std > 0.0:
         baro += float(rng.standard_normal()) * n.baro_std

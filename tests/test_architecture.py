@@ -39,6 +39,7 @@ PURE = {
     "quadlink.controller.flight", "quadlink.controller.estimator", "quadlink.controller.modes",
     "quadlink.controller.params_mav", "quadlink.controller.mission", "quadlink.controller.config",
     "quadlink.controller.battery", "quadlink.controller.geofence", "quadlink.controller.follow",
+    "quadlink.controller.calibration",
     "quadlink.bridge.routing", "quadlink.bridge.params",
     "quadlink.simulate",
 }  # fmt: skip

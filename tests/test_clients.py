@@ -21,15 +21,17 @@ from tests.vehicle_stack import free_udp_port, vehicle_stack
 CLIENTS = Path(__file__).parent / "clients"
 
 
-def run_client(tmp_path: Path, script: str, *vehicle_args: str) -> dict[str, dict]:
+def run_client(tmp_path: Path, script: str, *vehicle_args: str, config: str = ""
+               ) -> dict[str, dict]:  # fmt: skip
     """Run tests/clients/<script> (a client process printing a JSON line per step) against a
-    fresh vehicle; its steps by name, once it exited 0."""
+    fresh vehicle (`config`: more of its configuration file); its steps by name, once it
+    exited 0."""
     port = free_udp_port()
     # The stack runs in lockstep, up to ten times faster than real time, and the clients pace
     # themselves by the wall clock: PX4's 10 s of simulated time between arming and take-off
     # (COM_DISARM_PRFLT) can pass while MAVSDK polls once. CI's loaded host once lost an arm
     # that way; a minute leaves the scripts their own pace.
-    config = "[vehicle]\ndisarm_preflight_s = 60.0\n"
+    config = "[vehicle]\ndisarm_preflight_s = 60.0\n" + config
     with vehicle_stack(tmp_path, *vehicle_args, config=config, gcs_port=port):
         run = subprocess.run([sys.executable, str(CLIENTS / script), str(port)],
                              capture_output=True, text=True, timeout=240)  # fmt: skip
@@ -180,6 +182,29 @@ def test_mavsdk_follow_me_trails_a_walking_target_behind_it_and_up(tmp_path):
     assert f["bearing_min"] > -100.0 and f["bearing_max"] < -80.0  # behind: south of it
     assert f["alt_min"] > 7.7 and f["alt_max"] < 8.3 and f["heading_off_max"] < 5.0
     assert abs(steps["landed"]["rel_alt"]) < 0.1
+
+
+BIASES = {"gyro": [0.01, -0.02, 0.005], "accel": [0.2, -0.1, 0.15], "mag": [0.02, -0.01, 0.03]}
+
+
+def test_mavsdk_calibration_finds_the_simulators_seeded_biases_and_the_imu_reads_true(tmp_path):
+    """MAVSDK's Calibration (gyro, accelerometer, level horizon, magnetometer) against a
+    simulator whose sensors carry constant biases ([sensor_noise]): each runs to SUCCESS through
+    PX4's "[cal]" texts with its progress, and HIGHRES_IMU, which read truth plus bias at rest,
+    reads the truth afterwards."""
+    config = "[sensor_noise]\n" + "".join(f"{k}_bias = {v}\n" for k, v in BIASES.items())
+    steps = run_client(tmp_path, "mavsdk_calibration.py", config=config)
+    for kind in ("gyro", "accel", "level", "mag"):
+        assert steps[kind]["result"] == "SUCCESS" and steps[kind]["progress_max"] == 1.0, kind
+    before, after = steps["before"], steps["after"]
+    assert before["gyro"] == pytest.approx(BIASES["gyro"], abs=1e-6)
+    assert after["gyro"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-6)
+    g = -after["accel"][2]  # at rest, level: the specific force is straight up, g
+    assert after["accel"][:2] == pytest.approx([0.0, 0.0], abs=1e-5) and g == pytest.approx(9.8)
+    assert [b - a for b, a in zip(before["accel"], after["accel"], strict=True)] == pytest.approx(
+        BIASES["accel"], abs=1e-5)  # fmt: skip
+    assert [b - a for b, a in zip(before["mag"], after["mag"], strict=True)] == pytest.approx(
+        BIASES["mag"], abs=1e-5)  # fmt: skip
 
 
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):

@@ -390,3 +390,20 @@ def test_follow_me_without_a_target_holds_and_a_bad_target_is_reported(stack):
     gcs.next("STATUSTEXT", 3.0, lambda m: "target seen" in m.text)
     pos = gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: abs(m.y - 4.0) < 0.3 and m.z < -7.7)
     assert abs(pos.x) < 0.3  # on the line from the target, 8 m short of it
+
+
+def test_a_calibration_is_refused_while_armed_and_can_be_cancelled(stack):
+    """PREFLIGHT_CALIBRATION as QGroundControl sends it (COMMAND_LONG, the unused parameters
+    0): refused armed; disarmed, started with PX4's text, and cancelled by all zeros."""
+    gcs = stack
+    gcs.next("LOCAL_POSITION_NED")
+    assert gcs.command(400, 1.0).result == 0
+    assert gcs.command(241, 1.0, 0, 0, 0, 0, 0, 0).result == mavlink2.MAV_RESULT_DENIED
+    assert gcs.command(400, 0.0).result == 0
+    assert gcs.command(241, 1.0, 0, 0, 0, 0, 0, 0).result == 0
+    assert gcs.command(241, 0, 0, 0, 0, 0, 0, 0).result == 0
+    texts = [m.text for m in gcs.seen if m.get_type() == "STATUSTEXT"]  # each before its ACK
+    started = texts.index("[cal] calibration started: 2 gyro")
+    assert "[cal] calibration cancelled" in texts[started:]
+    assert not any(t.startswith("[cal] calibration done") for t in texts)
+    assert gcs.command(241, 0, 0, 1.0, 0, 0, 0, 0).result == mavlink2.MAV_RESULT_UNSUPPORTED
