@@ -100,3 +100,17 @@ def attitude_step(laws: Laws, s: tuple[float, ...], phi_d: Jet, theta_d: Jet, ps
     a = allocate(U1, U2, U3, U4, p, laws.rotors)
     return ControlOutput(a.w, a, (U1, U2, U3, U4), (phi_d[0], theta_d[0], psi_d[0]),
                          (0.0, 0.0, 0.0, 0.0, 0.0))  # fmt: skip
+
+
+# PX4's MPC_Z_VEL_P_ACC: altitude mode's climb-rate error to a vertical acceleration.
+K_VZ = 4.0  # 1/s
+
+
+def climb_thrust(laws: Laws, s: tuple[float, ...], vz_cmd: float) -> float:
+    """The collective thrust over its maximum (as attitude_step takes it) for the climb rate
+    vz_cmd [m/s, up] at the present tilt: m (g + K_VZ (vz_cmd - z')) / (cos phi cos theta), the
+    vertical row of Eq. 1 solved for U1, its drag left to the loop (altitude mode's thrust)."""
+    p = laws.p
+    a_z = p.g + K_VZ * (vz_cmd - s[8])
+    U1 = p.m * a_z / max(0.1, cos(s[3]) * cos(s[4]))
+    return U1 / (4.0 * p.kt * laws.rotors.omega_max**2)

@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 from quadlink.common.frames import Home
 from quadlink.common.mavlink_codec import (
+    MAIN_ALTCTL,
     MAIN_AUTO,
     MAIN_OFFBOARD,
     MAIN_POSCTL,
@@ -50,7 +51,8 @@ MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4
 ARRIVED_M = 0.1  # a segment is done when the vehicle is this close to its end and slow
 
 
-STEERED = ((MAIN_POSCTL, SUB_LOITER), (MAIN_AUTO, SUB_FOLLOW_TARGET))  # and OFFBOARD
+# and OFFBOARD; in ALTCTL the reference follows the vehicle (track_state)
+STEERED = ((MAIN_POSCTL, SUB_LOITER), (MAIN_ALTCTL, SUB_LOITER), (MAIN_AUTO, SUB_FOLLOW_TARGET))
 
 
 class Vehicle(NamedTuple):
@@ -210,11 +212,12 @@ class Setpoint(NamedTuple):
 
 
 class AttitudeSetpoint(NamedTuple):
-    """An offboard attitude setpoint (SET_ATTITUDE_TARGET) in the paper's frame: Euler angles
-    (None: rate control, the angles as they are) and Euler-angle rates [rad, rad/s] (0 where
-    ignored), and the collective thrust over its maximum (None: hold the weight)."""
+    """An attitude setpoint (offboard SET_ATTITUDE_TARGET, altitude mode's sticks) in the
+    paper's frame: Euler angles (None: rate control, the angles as they are; a None yaw: the
+    yaw rate given) and Euler-angle rates [rad, rad/s] (0 where ignored), and the collective
+    thrust over its maximum (None: hold the weight)."""
 
-    angles: tuple[float, float, float] | None
+    angles: tuple[float, float, float | None] | None
     rates: tuple[float, float, float]
     thrust: float | None
 
@@ -226,6 +229,32 @@ def position_control(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicl
     if why is not None:
         return v, why.replace("offboard", "position mode")
     return entered._replace(main_mode=MAIN_POSCTL), None
+
+
+def altitude_control(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
+    """Enter ALTCTL, PX4's altitude mode: the sticks tilt the vehicle and set its climb rate
+    (altitude_sticks), the attitude loop flies that; nothing holds the horizontal position."""
+    entered, why = offboard(v, s, t)
+    if why is not None:
+        return v, why.replace("offboard", "altitude mode")
+    return entered._replace(main_mode=MAIN_ALTCTL), None
+
+
+# PX4's MPC_MAN_TILT_MAX: altitude mode's full stick tilts this far.
+MAN_TILT_MAX = 0.610865  # rad (35 deg)
+
+
+def altitude_sticks(x: float, y: float, z: float, r: float, vc: VehicleConfig = VC
+                    ) -> tuple[AttitudeSetpoint, float]:  # fmt: skip
+    """MANUAL_CONTROL's sticks as PX4's altitude mode reads them: x forward to a pitch that
+    accelerates along the nose and y right to a roll to the right, at most MPC_MAN_TILT_MAX (the
+    paper's theta and phi: positive theta tilts the thrust forward, positive phi to the right,
+    controller.laws.attitude_from_acceleration); r to a yaw rate as in position mode; z as in
+    position mode to a climb rate [m/s], returned beside the attitude for the thrust to hold."""
+    sp = manual_setpoint(x, y, z, r, 0.0, vc)
+    assert sp.v is not None and sp.psi_rate is not None
+    angles = (_stick(y / 1000.0) * MAN_TILT_MAX, _stick(x / 1000.0) * MAN_TILT_MAX, None)
+    return AttitudeSetpoint(angles, (0.0, 0.0, sp.psi_rate), None), sp.v[2]
 
 
 def follow_target(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
@@ -406,8 +435,8 @@ def follow_attitude(v: Vehicle, sp: AttitudeSetpoint, s: tuple[float, ...], dt: 
     small). The offboard reference follows the vehicle meanwhile (track_state)."""
     ref = v.attitude_ref or tuple((s[3 + i], s[9 + i], 0.0) for i in range(3))
     if sp.angles is not None:
-        shaped = [filter_step(ref[i], sp.angles[i], wn, dt) for i in range(2)]
-        yaw = _yaw_step(ref[2], sp.angles[2], None, dt)
+        shaped = [filter_step(ref[i], sp.angles[i], wn, dt) for i in range(2)]  # type: ignore[arg-type]
+        yaw = _yaw_step(ref[2], sp.angles[2], sp.rates[2], dt)
     else:
         k = 1.0 - exp(-wn * dt)
         rates = [ref[i][1] + (sp.rates[i] - ref[i][1]) * k for i in range(2)]

@@ -40,6 +40,7 @@ from collections.abc import Callable
 from functools import partial
 
 from pymavlink.dialects.v20 import common as mavlink2
+from pymavlink.dialects.v20 import development as mavlink_dev  # the standard-modes protocol
 
 from quadlink.common import mavlink_codec as codec
 from quadlink.common.frames import (
@@ -62,7 +63,14 @@ from quadlink.common.wire import pack
 from quadlink.controller import battery, calibration, follow, geofence, modes, params_mav
 from quadlink.controller import mission as ms
 from quadlink.controller.config import ControllerSettings
-from quadlink.controller.flight import Laws, attitude_step, control_init, control_step, make_laws
+from quadlink.controller.flight import (
+    Laws,
+    attitude_step,
+    climb_thrust,
+    control_init,
+    control_step,
+    make_laws,
+)
 from quadlink.controller.hil import (
     STATE_WAIT_S,
     GroundTruth,
@@ -113,17 +121,50 @@ CAPABILITIES = (
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
+# The modes offered, as AVAILABLE_MODES lists them (MAVLink's standard-modes protocol, in
+# development.xml; QGroundControl's StandardModes walks the list by index and, for PX4, lets it
+# replace its own table): (name, PX4's (main, sub), standard mode, properties). Each standard
+# mode is the one PX4's mode_util gives that PX4 mode; QGroundControl names the standard ones
+# itself and offers Orbit as its own button.
+_STD = mavlink_dev
+OFFERED_MODES = (
+    ("Position", (codec.MAIN_POSCTL, 0), _STD.MAV_STANDARD_MODE_POSITION_HOLD, 0),
+    ("Altitude", (codec.MAIN_ALTCTL, 0), _STD.MAV_STANDARD_MODE_ALTITUDE_HOLD, 0),
+    ("Hold", (codec.MAIN_AUTO, codec.SUB_LOITER), _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
+    ("Mission", (codec.MAIN_AUTO, codec.SUB_MISSION), _STD.MAV_STANDARD_MODE_MISSION, 0),
+    ("Return", (codec.MAIN_AUTO, codec.SUB_RTL), _STD.MAV_STANDARD_MODE_SAFE_RECOVERY, 0),
+    ("Land", (codec.MAIN_AUTO, codec.SUB_LAND), _STD.MAV_STANDARD_MODE_LAND, 0),
+    ("Takeoff", (codec.MAIN_AUTO, codec.SUB_TAKEOFF), _STD.MAV_STANDARD_MODE_TAKEOFF, 0),
+    ("Follow Me", (codec.MAIN_AUTO, codec.SUB_FOLLOW_TARGET),
+     _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
+    ("Offboard", (codec.MAIN_OFFBOARD, 0), _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
+    ("Orbit", (codec.MAIN_POSCTL, codec.SUB_ORBIT), _STD.MAV_STANDARD_MODE_ORBIT,
+     _STD.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE),
+)  # fmt: skip
 STREAMS = {  # message id: (name, default interval [s])
     getattr(mavlink2, f"MAVLINK_MSG_ID_{name}"): (name, interval_s)
     for name, interval_s in (
-        ("HEARTBEAT", 1.0), ("SYS_STATUS", 1.0), ("ATTITUDE", 0.05),
-        ("ATTITUDE_QUATERNION", 0.05), ("VFR_HUD", 0.25), ("POSITION_TARGET_LOCAL_NED", 0.1),
-        ("LOCAL_POSITION_NED", 0.1), ("GLOBAL_POSITION_INT", 0.1), ("EXTENDED_SYS_STATE", 1.0),
-        ("HOME_POSITION", 2.0), ("MISSION_CURRENT", 1.0), ("DEBUG_FLOAT_ARRAY", 0.1),
-        ("GPS_RAW_INT", 1.0), ("BATTERY_STATUS", 1.0),
-        ("HIGHRES_IMU", -1.0), ("SCALED_IMU", -1.0),  # -1: on request
+        ("HEARTBEAT", 1.0),
+        ("SYS_STATUS", 1.0),
+        ("ATTITUDE", 0.05),
+        ("ATTITUDE_QUATERNION", 0.05),
+        ("VFR_HUD", 0.25),
+        ("POSITION_TARGET_LOCAL_NED", 0.1),
+        ("LOCAL_POSITION_NED", 0.1),
+        ("GLOBAL_POSITION_INT", 0.1),
+        ("EXTENDED_SYS_STATE", 1.0),
+        ("HOME_POSITION", 2.0),
+        ("MISSION_CURRENT", 1.0),
+        ("DEBUG_FLOAT_ARRAY", 0.1),
+        ("GPS_RAW_INT", 1.0),
+        ("BATTERY_STATUS", 1.0),
+        ("HIGHRES_IMU", -1.0),
+        ("SCALED_IMU", -1.0),  # -1: on request
     )
-}  # fmt: skip
+} | {  # development.xml's: the standard-modes protocol
+    mavlink_dev.MAVLINK_MSG_ID_CURRENT_MODE: ("CURRENT_MODE", 1.0),
+    mavlink_dev.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR: ("AVAILABLE_MODES_MONITOR", 5.0),
+}
 
 
 def _finite(*vals: float) -> bool:
@@ -301,10 +342,15 @@ class VehicleProcess:
         self.check_gps(s)
         self.check_gcs_link(s)
         self.check_fence(s)
-        if self.v.steered and self.v.main_mode == modes.MAIN_POSCTL:
+        sticks = (modes.MAIN_POSCTL, modes.MAIN_ALTCTL)
+        if self.v.steered and self.v.main_mode in sticks:
             if time.monotonic() - self.manual_wall > MANUAL_TIMEOUT_S or self.manual is None:
                 self.v = modes.hold(self.v, s, self.t)
                 self.statustext(mavlink2.MAV_SEVERITY_WARNING, "manual control lost: holding")
+            elif self.v.main_mode == modes.MAIN_ALTCTL:
+                sp, vz = modes.altitude_sticks(*self.manual, self.vehicle_cfg)
+                self.fly_attitude(t_us, s, sp._replace(thrust=climb_thrust(self.laws, s, vz)))
+                return
             else:
                 sp = modes.manual_setpoint(*self.manual, s[5], self.flight_cfg)
                 self.v = modes.follow(self.v, sp, self.dt_us * 1e-6, self.flight_cfg)
@@ -871,10 +917,15 @@ class VehicleProcess:
             if _finite(p1) and int(p1) == mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
                 self.after_ack.append(self.send_autopilot_version)
                 return mavlink2.MAV_RESULT_ACCEPTED
-            if _finite(p1) and int(p1) == mavlink2.MAVLINK_MSG_ID_HOME_POSITION:
-                self.after_ack.append(
-                    lambda: self.send_stream(mavlink2.MAVLINK_MSG_ID_HOME_POSITION)
-                )
+            if _finite(p1) and int(p1) in (mavlink2.MAVLINK_MSG_ID_HOME_POSITION,
+                                           mavlink_dev.MAVLINK_MSG_ID_CURRENT_MODE):  # fmt: skip
+                self.after_ack.append(partial(self.send_stream, int(p1)))
+                return mavlink2.MAV_RESULT_ACCEPTED
+            if _finite(p1) and int(p1) == mavlink_dev.MAVLINK_MSG_ID_AVAILABLE_MODES:
+                index = int(p2) if _finite(p2) else 0
+                if not 0 <= index <= len(OFFERED_MODES):
+                    return mavlink2.MAV_RESULT_DENIED
+                self.after_ack.append(partial(self.send_available_modes, index))
                 return mavlink2.MAV_RESULT_ACCEPTED
             return mavlink2.MAV_RESULT_UNSUPPORTED
         if c == mavlink2.MAV_CMD_GET_HOME_POSITION:
@@ -948,13 +999,16 @@ class VehicleProcess:
                 return mavlink2.MAV_RESULT_DENIED
             self.v, why = modes.offboard(self.v, self.s, self.t)
             return self._report(why, "mode: offboard")
-        if int(main) == modes.MAIN_POSCTL and int(sub) == 0 and self.s is not None:
+        manual = {modes.MAIN_POSCTL: ("position", modes.position_control),
+                  modes.MAIN_ALTCTL: ("altitude", modes.altitude_control)}  # fmt: skip
+        if int(main) in manual and int(sub) == 0 and self.s is not None:
+            name, enter = manual[int(main)]
             if time.monotonic() - self.manual_wall > MANUAL_TIMEOUT_S:
                 self.statustext(mavlink2.MAV_SEVERITY_WARNING,
-                                "position mode refused: no MANUAL_CONTROL")  # fmt: skip
+                                f"{name} mode refused: no MANUAL_CONTROL")  # fmt: skip
                 return mavlink2.MAV_RESULT_DENIED
-            self.v, why = modes.position_control(self.v, self.s, self.t)
-            return self._report(why, "mode: position")
+            self.v, why = enter(self.v, self.s, self.t)
+            return self._report(why, f"mode: {name}")
         if int(main) == modes.MAIN_AUTO and int(sub) == modes.SUB_FOLLOW_TARGET and self.s:
             self.v, why = modes.follow_target(self.v, self.s, self.t)
             self.follow_bearing, self.target_lost = None, False
@@ -1174,6 +1228,14 @@ class VehicleProcess:
         self.vlink.send(mavlink2.MAVLink_autopilot_version_message(
             CAPABILITIES, sw, sw, 0, 0, custom, [0] * 8, [0] * 8, 0, 0, uid, [0] * 18))  # fmt: skip
 
+    def send_available_modes(self, index: int) -> None:
+        """AVAILABLE_MODES for mode `index` (1-based), or for every mode (0)."""
+        n = len(OFFERED_MODES)
+        for i in range(1, n + 1) if index == 0 else (index,):
+            name, (main, sub), standard, props = OFFERED_MODES[i - 1]
+            self.vlink.send(mavlink_dev.MAVLink_available_modes_message(
+                n, i, standard, main << 16 | sub << 24, props, name.encode()))  # fmt: skip
+
     def send_stream(self, mid: int) -> None:
         v, s, home = self.v, self.s, self.home
         ms_boot = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
@@ -1210,6 +1272,15 @@ class VehicleProcess:
                 sensors | prearm, sensors | prearm, healthy | (prearm if armable else 0), 0,
                 round(self.battery.voltage * 1000.0), bat["current_battery"],
                 bat["battery_remaining"], 0, 0, 0, 0, 0, 0))  # fmt: skip
+            return
+        if mid == mavlink_dev.MAVLINK_MSG_ID_CURRENT_MODE:
+            pair = (v.custom_mode >> 16 & 0xFF, v.custom_mode >> 24 & 0xFF)
+            standard = next((m[2] for m in OFFERED_MODES if m[1] == pair), 0)
+            self.vlink.send(mavlink_dev.MAVLink_current_mode_message(
+                standard, v.custom_mode, v.custom_mode))  # fmt: skip
+            return
+        if mid == mavlink_dev.MAVLINK_MSG_ID_AVAILABLE_MODES_MONITOR:
+            self.vlink.send(mavlink_dev.MAVLink_available_modes_monitor_message(0))  # fixed set
             return
         if mid == mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS:
             if self.battery.voltage > 0.0:  # after the first step

@@ -117,7 +117,8 @@ def test_mavsdk_manual_control_flies_position_mode_from_its_sticks(tmp_path):
     """MAVSDK's ManualControl (MANUAL_CONTROL at 20 Hz, start_position_control: POSCTL) as its
     example flies it: centred sticks hold, the forward stick flies along the nose at its share
     of MPC_VEL_MANUAL, released it stops and holds, the yaw stick turns (at most 45 deg/s),
-    full throttle climbs at MPC_Z_VEL_MAX_UP; when the sticks stop the vehicle holds."""
+    full throttle climbs at MPC_Z_VEL_MAX_UP; start_altitude_control (ALTCTL): the stick tilts
+    it at its height, centred it levels and coasts; when the sticks stop the vehicle holds."""
     steps = run_client(tmp_path, "mavsdk_manual.py", "--controller", "hybrid-bl")
     # Holding: within the hybrid-bl laws' ripple about a fixed point (+-0.26 m/s at ~2.5 s,
     # so +-0.1 m; 0.17 m of wander seen over a second after a stop from 5 m/s).
@@ -132,6 +133,14 @@ def test_mavsdk_manual_control_flies_position_mode_from_its_sticks(tmp_path):
     # yet (issue 11's note): this bound checks the turn and its cap, not that figure.
     assert steps["turned"]["yaw_rate_deg_s"] == pytest.approx(45.0, abs=6.0)
     assert steps["climb"]["up"] == pytest.approx(3.0, abs=0.2)
+    # Altitude mode (ALTCTL): half the stick tilts it half of MPC_MAN_TILT_MAX (35 deg) nose
+    # down at its height; centred, it levels and coasts on (no position is held).
+    tilt = steps["tilted"]
+    assert tilt["pitch"] == pytest.approx(-17.5, abs=1.5) and abs(tilt["roll"]) < 1.5
+    assert abs(tilt["height_change"]) < 0.3
+    coast = steps["coasting"]
+    assert coast["speed"] > 1.0 and abs(coast["height_change"]) < 0.3
+    assert coast["mode"] == "ALTCTL"
     assert steps["sticks lost"]["mode"] == "HOLD" and "landed" in steps
 
 

@@ -47,8 +47,37 @@ def test_the_vehicle_says_it_is_a_px4_of_a_stated_version_and_quadlink(stack):
     vendor = ".".join(str(b) for b in reversed(v.flight_custom_version[:3]))
     assert VERSION.startswith(vendor)  # quadlink's own version, where PX4 puts its vendor's
     # What QGC asks of every vehicle and does without: refused at once, not left to time out.
-    for msg_id in (397, 435, 436):  # COMPONENT_METADATA, AVAILABLE_MODES, CURRENT_MODE
-        assert gcs.command(512, float(msg_id)).result == mavlink2.MAV_RESULT_UNSUPPORTED
+    assert gcs.command(512, 397.0).result == mavlink2.MAV_RESULT_UNSUPPORTED  # COMPONENT_METADATA
+
+
+def test_qgc_walks_the_available_modes_and_current_mode_follows_the_heartbeat(stack):
+    """The standard-modes protocol as QGroundControl's StandardModes uses it: REQUEST_MESSAGE
+    AVAILABLE_MODES for index 1, 2, ... until mode_index reaches number_modes; for PX4 the list
+    replaces QGC's own table, so it must hold every mode the vehicle flies and no other, with
+    PX4's custom_mode values. CURRENT_MODE says the HEARTBEAT's mode."""
+    from quadlink.common.mavlink_codec import MODE_NAMES
+
+    gcs = stack
+    gcs.next("HEARTBEAT")
+    modes, index = {}, 1
+    while True:
+        assert gcs.command(512, 435.0, float(index)).result == 0
+        m = gcs.next("AVAILABLE_MODES", 2.0, lambda m, i=index: m.mode_index == i)
+        modes[(m.custom_mode >> 16 & 0xFF, m.custom_mode >> 24 & 0xFF)] = (
+            m.mode_name, m.standard_mode, m.properties)  # fmt: skip
+        if m.mode_index >= m.number_modes:
+            break
+        index += 1
+    assert set(modes) == set(MODE_NAMES)  # every mode the vehicle flies, and only those
+    assert modes[(3, 0)][1] == 1 and modes[(4, 5)][1] == 5 and modes[(4, 4)][1] == 6  # standard
+    assert modes[(3, 1)][2] == 2  # Orbit: not user selectable (QGC has its own button)
+    assert all(props == 0 for pair, (_, _, props) in modes.items() if pair != (3, 1))
+    assert gcs.command(512, 435.0, 99.0).result == mavlink2.MAV_RESULT_DENIED
+    assert gcs.command(512, 436.0).result == 0
+    current = gcs.next("CURRENT_MODE", 2.0)
+    assert current.custom_mode == gcs.next("HEARTBEAT").custom_mode == custom(AUTO, LOITER)
+    assert current.standard_mode == 0  # Hold has no standard mode
+    gcs.next("AVAILABLE_MODES_MONITOR", 10.0)
 
 
 def test_qgc_takes_off_before_arming_changes_altitude_pauses_and_lands_by_set_mode(stack):
@@ -325,9 +354,9 @@ def test_qgc_fence_and_rally_a_go_to_outside_is_refused_and_a_breach_lands_at_th
                        HOME_ALT_M + 2.5).result == 0  # fmt: skip
     gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: math.hypot(m.x, m.y - 8.0) < 0.3)
     # The fence again, with a 3 m exclusion circle where the vehicle holds.
+    mark = len(gcs.seen)
     assert gcs.upload([*square, plan_item(5004, 8.0, 0.0, param1=3.0)], mission_type=1).type == 0
-    assert gcs.next("STATUSTEXT", 5.0, lambda m: "geofence" in m.text).text == (
-        "geofence breach: return")  # fmt: skip
+    assert gcs.text(lambda t: "geofence" in t, mark) == "geofence breach: return"
     gcs.next("HEARTBEAT", 2.0, lambda m: m.custom_mode == custom(AUTO, RTL))
     gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed and disarmed
     pos = gcs.next("LOCAL_POSITION_NED")

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
+from pymavlink.dialects.v20 import development
 
 from quadlink.common.wire import pack
 from quadlink.up import stop
@@ -29,7 +30,9 @@ class Gcs:
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.5)
         self.port = self.sock.getsockname()[1]
-        self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=190)
+        # development.xml, a superset of common.xml, as QGroundControl's "all" dialect: it
+        # parses the standard-modes protocol's messages too.
+        self.mav = development.MAVLink(None, srcSystem=sysid, srcComponent=190)
         self.mav.robust_parsing = True
         self.vehicle: tuple[str, int] | None = None
         self.raw_first: bytes | None = None
@@ -51,6 +54,14 @@ class Gcs:
                 if m.get_type() in names and where(m):
                     return m
         raise TimeoutError(f"no {name} within {timeout_s} s")
+
+    def text(self, where, since: int, timeout_s: float = 5.0) -> str:
+        """The first STATUSTEXT from index `since` of `seen` on (one may have come in the
+        datagram of a message waited for before) whose text where() accepts."""
+        for m in self.seen[since:]:
+            if m.get_type() == "STATUSTEXT" and where(m.text):
+                return m.text
+        return self.next("STATUSTEXT", timeout_s, lambda m: where(m.text)).text
 
     def send(self, msg) -> None:
         self.sock.sendto(pack(msg, self.mav), self.vehicle)

@@ -66,12 +66,14 @@ SUB_FOLLOW_TARGET = 8
 MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
          SUB_LAND: "land", SUB_FOLLOW_TARGET: "follow"}  # fmt: skip
 # Every mode by name as PX4's (main, sub) mode pair (what DO_SET_MODE and custom_mode carry).
-# POSCTL (3, 0) is position mode, flown from MANUAL_CONTROL's sticks; an orbit (DO_ORBIT) is
+# POSCTL (3, 0) is position mode and ALTCTL (2, 0) altitude mode, flown from MANUAL_CONTROL's
+# sticks; an orbit (DO_ORBIT) is
 # reported as PX4 reports it, POSCTL.ORBIT (px4_custom_mode.h).
-MAIN_POSCTL, SUB_ORBIT = 3, 1
+MAIN_ALTCTL, MAIN_POSCTL, SUB_ORBIT = 2, 3, 1
 MODE_PAIRS = {name: (MAIN_AUTO, sub) for sub, name in MODES.items()} | {
     "offboard": (MAIN_OFFBOARD, 0),
     "position": (MAIN_POSCTL, 0),
+    "altitude": (MAIN_ALTCTL, 0),
 }
 # Every mode a HEARTBEAT can report, by its (main, sub) pair.
 MODE_NAMES = {pair: name for name, pair in MODE_PAIRS.items()} | {(MAIN_POSCTL, SUB_ORBIT): "orbit"}

@@ -1,7 +1,8 @@
 """A MAVSDK-Python 4 script that flies position mode with MAVSDK's ManualControl, as its
 manual_control example does, run as its own process by tests/test_clients.py: sticks sent at
 20 Hz from the start, take off, start_position_control, then centred sticks (hold), forward
-stick (fly forward), centred again (stop), yaw stick (turn), throttle up (climb); the sticks
+stick (fly forward), centred again (stop), yaw stick (turn), throttle up (climb); then
+start_altitude_control: forward stick (it tilts), centred (it levels and coasts); the sticks
 stop (the vehicle holds). Prints one JSON line per step with what MAVSDK's telemetry saw;
 exits 0 when every step passed, 1 otherwise."""
 
@@ -83,6 +84,23 @@ def main(port: int) -> None:
     say("climb", up=-ned()[1].down_m_s)
     sticks[2] = 0.5
     wait("level", lambda: abs(ned()[1].down_m_s) < 0.05, 20.0)
+
+    # Altitude mode: the stick tilts the vehicle, the throttle holds the height.
+    manual.start_altitude_control()
+    wait("altitude mode", lambda: tel.flight_mode() == FlightMode.ALTCTL, 5.0)
+    down0 = ned()[0].down_m
+    sticks[0] = 0.55  # half past the deadzone: half of MPC_MAN_TILT_MAX, nose down
+    wait("pitched", lambda: tel.attitude_euler().pitch_deg < -15.0, 10.0)
+    time.sleep(0.2)
+    e, (p, v) = tel.attitude_euler(), ned()
+    say("tilted", pitch=e.pitch_deg, roll=e.roll_deg, height_change=down0 - p.down_m,
+        forward=math.hypot(v.north_m_s, v.east_m_s))  # fmt: skip
+    sticks[0] = 0.0
+    wait("levelled", lambda: abs(tel.attitude_euler().pitch_deg) < 1.0, 10.0)
+    time.sleep(0.2)
+    p, v = ned()
+    say("coasting", speed=math.hypot(v.north_m_s, v.east_m_s), height_change=down0 - p.down_m,
+        mode=tel.flight_mode().name)  # fmt: skip
 
     sending.clear()  # the sticks stop: the vehicle holds (AUTO.LOITER)
     wait("hold without sticks", lambda: tel.flight_mode() == FlightMode.HOLD, 5.0)

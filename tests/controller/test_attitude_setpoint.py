@@ -92,3 +92,56 @@ def test_an_attitude_asked_mid_swing_is_reached_without_flipping(kind):
     assert max(abs(r[3] - target[0]) for r in rows[-250:]) < math.radians(0.5)
     assert abs(rows[-1][5]) < math.radians(0.5)
     assert min(r[2] for r in rows) > 4.5
+
+
+def fly_altitude_mode(kind: str, sticks_at, t_end: float):
+    """ALTCTL on the Eq. 1 plant from a level hover at 5 m: the sticks (x, y, z, r) at each t
+    read as PX4's altitude mode reads them (modes.altitude_sticks), the thrust from the climb
+    rate asked (flight.climb_thrust), flown by attitude_step. Rows of (t, the 12 states)."""
+    from quadlink.controller.flight import climb_thrust
+
+    laws = make_laws(kind, CFG.nominal, CFG.gains, CFG.pid, CFG.rotor)
+    d = make_disturbance(CFG.disturbance, P, "none")
+    dt_us = CFG.sim.control_dt_us
+    s, w = HOVER_AT_5, (0.0,) * 4
+    w_prev = (math.sqrt(P.m * P.g / (4.0 * P.kt)),) * 4
+    v, why = modes.altitude_control(modes.Vehicle(armed=True, landed=False), s, 0.0)
+    assert why is None and v.custom_mode == 2 << 16 and v.mode_name == "altitude"
+    rows = []
+    for k in range(round(t_end * 1e6 / dt_us)):
+        t = k * dt_us * 1e-6
+        sp, vz = modes.altitude_sticks(*sticks_at(t))
+        v = modes.follow_attitude(v, sp, s, dt_us * 1e-6, CFG.gains.attitude_filter_wn)
+        out = attitude_step(laws, s, *v.attitude_ref, climb_thrust(laws, s, vz), w_prev)
+        w_prev = out.w
+        s, w = plant_advance(s, w, out.w, k * dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps,
+                             P, CFG.rotor, d)  # fmt: skip
+        rows.append((t, *s))
+    return rows
+
+
+@pytest.mark.parametrize("kind", ["hybrid", "pid"])
+def test_altitude_mode_tilts_by_the_stick_holds_the_height_and_coasts_level(kind):
+    """Forward stick 0.55 (half past the deadzone): pitched half of MPC_MAN_TILT_MAX (17.5 deg)
+    the vehicle speeds up along the nose at its height; released, it levels and coasts, Eq. 1's
+    drag alone slowing it (altitude mode holds no position); full throttle climbs at
+    MPC_Z_VEL_MAX_UP."""
+
+    def sticks(t: float):
+        if t < 4.0:
+            return (550.0, 0.0, 500.0, 0.0)
+        if t < 8.0:
+            return (0.0, 0.0, 500.0, 0.0)
+        return (0.0, 0.0, 1000.0, 0.0)
+
+    rows = fly_altitude_mode(kind, sticks, 11.0)
+    at = {round(r[0], 3): r for r in rows}
+    tilted, coasting, climbing = at[3.9], at[7.9], at[10.9]
+    assert tilted[5] == pytest.approx(math.radians(17.5), abs=math.radians(1.0))  # theta
+    assert tilted[7] > 2.0 and abs(tilted[3] - 5.0) < 0.2  # east, along the nose, at 5 m
+    assert max(abs(r[3] - 5.0) for r in rows if r[0] < 8.0) < 0.3
+    assert abs(coasting[5]) < math.radians(1.0) and abs(coasting[4]) < math.radians(1.0)
+    # Level, nothing but Eq. 1's drag slows it: x'' = -k1 x' / m, so x' decays as exp(-k1 t / m).
+    level = at[5.0]
+    assert coasting[7] / level[7] == pytest.approx(math.exp(-P.k1 / P.m * 2.9), rel=0.03)
+    assert climbing[9] == pytest.approx(3.0, abs=0.2)
