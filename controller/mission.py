@@ -10,7 +10,9 @@ Supported (anything else is refused at upload with MAV_MISSION_UNSUPPORTED):
 - NAV_DELAY (93): p1 delay [s] (not the time of day); hovering where the previous item ended
   (MAVSDK's loiter_time_s).
 - NAV_LAND (21): p4 yaw, x/y (0: here); across at altitude, then straight down; disarms.
-- NAV_RETURN_TO_LAUNCH (20): home at altitude, then straight down; disarms.
+- NAV_RETURN_TO_LAUNCH (20): the vehicle's return (the `rtl` path the vehicle gives: PX4's
+  RTL_RETURN_ALT climb, to the closest of home and the rally points, RTL_DESCEND_ALT, land), as
+  PX4 switches to its RTL there; without one, home at altitude, then straight down; disarms.
 - DO_CHANGE_SPEED (178): p1 type (0/1 ground, 2 climb, 3 descent), p2 speed [m/s] (-1: no
   change); the legs after it.
 - QL_SCENARIO = MAV_CMD_USER_1 (31010): p1 scenario (0 fixed point, 1 take-off, 2 spiral); the
@@ -201,6 +203,7 @@ class Run(NamedTuple):
     acceptance_m: float = ACCEPTANCE_M  # a waypoint without its own radius is reached this close
     scenario: Callable[[int], tuple[Trajectory, float]] | None = None
     reports: bool = True  # False: a paper scenario flown without an uploaded mission
+    rtl: Callable[[Point], Trajectory] | None = None  # the return from a point, to the ground
 
 
 class Event(NamedTuple):
@@ -225,9 +228,10 @@ def start(items: Sequence[Item], home: Home, here: Point, t: float, seq: int = 0
           scenario: Callable[[int], tuple[Trajectory, float]] | None = None,
           reports: bool = True,
           speeds: tuple[float, float, float] = (CRUISE_SPEED, CLIMB_SPEED, DESCENT_SPEED),
-          acceptance_m: float = ACCEPTANCE_M) -> tuple[Run, list[Event]]:  # fmt: skip
+          acceptance_m: float = ACCEPTANCE_M,
+          rtl: Callable[[Point], Trajectory] | None = None) -> tuple[Run, list[Event]]:  # fmt: skip
     """Begin a mission at item `seq` from the point `here` (where the vehicle holds); speeds
-    (cruise, climb, descent) [m/s] until a DO_CHANGE_SPEED item."""
+    (cruise, climb, descent) [m/s] until a DO_CHANGE_SPEED item; `rtl` flies its returns."""
     run = Run(
         tuple(items),
         home,
@@ -236,6 +240,7 @@ def start(items: Sequence[Item], home: Home, here: Point, t: float, seq: int = 0
         acceptance_m=acceptance_m,
         scenario=scenario,
         reports=reports,
+        rtl=rtl,
     )
     return _begin(run, seq, t)
 
@@ -274,6 +279,10 @@ def _begin(run: Run, seq: int, t: float) -> tuple[Run, list[Event]]:
     elif it.command == NAV_TAKEOFF:
         target = (x0, y0, altitude(it, run.home), psi)
         traj = waypoints([run.end, target], climb if target[2] >= z0 else descent)
+    elif it.command == NAV_RETURN_TO_LAUNCH and run.rtl is not None:
+        traj = run.rtl(run.end)
+        r = traj.r(traj.end)
+        target = (r.x[0], r.y[0], GROUND_AIM_Z, r.psi[0])
     elif it.command in (NAV_LAND, NAV_RETURN_TO_LAUNCH):
         p = (0.0, 0.0, 0.0) if it.command == NAV_RETURN_TO_LAUNCH else position(it, run.home)
         x, y = (x0, y0) if p is None else p[:2]

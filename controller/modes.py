@@ -549,16 +549,22 @@ def return_to_launch(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConf
 
 def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ...], t: float,
             scenario: Callable[[int], tuple[Trajectory, float]], default_scenario: int,
-            first: int | None = None, vc: VehicleConfig = VC
+            first: int | None = None, vc: VehicleConfig = VC,
+            safe_point: Callable[[Point], tuple[float, float]] = lambda p: (0.0, 0.0)
             ) -> tuple[Vehicle, list[ms.Event], str | None]:  # fmt: skip
     """Enter AUTO.MISSION: resume the paused mission, or start `items` at `first` (the
-    scenario `default_scenario` when no mission is uploaded). Returns the vehicle, the mission
-    events and the reason for a refusal."""
+    scenario `default_scenario` when no mission is uploaded); its return items fly rtl_path to
+    safe_point(where the return starts). Returns the vehicle, the mission events and the
+    reason for a refusal."""
     if not v.armed:
         return v, [], "mission refused: disarmed"
     # Start where the laws' reference is, braked to rest first if it moves: no step in it.
     brake, here = _stop_here(reference(v, s, t))
     speeds = (vc.cruise_speed, vc.takeoff_speed, vc.land_speed)
+
+    def rtl(p: Point) -> Trajectory:
+        return rtl_path(p, vc, safe_point(p))
+
     if not items:
         stand_in = [ms.Item(ms.FRAME_MISSION, ms.QL_SCENARIO, param1=float(default_scenario))]
         run, events = ms.start(stand_in, home, here, t, 0, scenario, reports=False,
@@ -569,7 +575,7 @@ def mission(v: Vehicle, items: Sequence[ms.Item], home: Home, s: tuple[float, ..
         if first is not None and not 0 <= first < len(items):
             return v, [], f"mission refused: no item {first}"
         run, events = ms.start(items, home, here, t, first or 0, scenario, speeds=speeds,
-                               acceptance_m=vc.acceptance_radius_m)  # fmt: skip
+                               acceptance_m=vc.acceptance_radius_m, rtl=rtl)  # fmt: skip
     if run.leg is not None:
         run = run._replace(leg=_then(brake, run.leg))
     v = _auto(v, SUB_MISSION, trajectory=None, t_start=t, target=None, run=run)

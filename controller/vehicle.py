@@ -1149,7 +1149,7 @@ class VehicleProcess:
         code = params_mav.SCENARIO_CODES.index(self.scenario_name)
         self.v, events, why = modes.mission(self.v, self.mission.items, self.home, self.s,
                                             self.t, self.scenario_of, code, first,
-                                            self.flight_cfg)  # fmt: skip
+                                            self.flight_cfg, self.safe_point)  # fmt: skip
         what = f"{len(self.mission.items)} items" if self.mission.items else self.scenario_name
         result = self._report(why, f"mode: mission ({what})")
         self.on_mission_events(events)

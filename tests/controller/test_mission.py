@@ -4,6 +4,7 @@ acceptance radius, on a reference without steps, and lands."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -86,17 +87,18 @@ def test_a_mission_outside_the_geofence_underground_or_too_long_is_refused():
     assert why.result == ms.DENIED and why.reason == "item 2 outside the geofence"
 
 
-def fly(items, t_end: float, pause: tuple[float, float] | None = None):
+def fly(items, t_end: float, pause: tuple[float, float] | None = None, vc=modes.VC,
+        safe_point=lambda p: (0.0, 0.0)):  # fmt: skip
     """The vehicle core flying `items` from the ground on the Eq. 1 plant with the hybrid laws
-    (pause: hold from t0 to t1, then resume). Returns the log, every event with its time and
-    state, and the final vehicle."""
+    (pause: hold from t0 to t1, then resume; vc the [vehicle] table; safe_point where a return
+    goes). Returns the log, every event with its time and state, and the final vehicle."""
     p, rotors = CFG.plant, CFG.rotor
     laws = make_laws("hybrid", CFG.nominal, CFG.gains, CFG.pid, rotors)
     d = make_disturbance(CFG.disturbance, p, "none")
     dt_us, h_us, n = CFG.sim.control_dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps
     s, w = State(), (0.0,) * 4
     v, _ = modes.arm(modes.Vehicle(), True, s)
-    v, events, why = modes.mission(v, items, HOME, s, 0.0, scenario, 0)
+    v, events, why = modes.mission(v, items, HOME, s, 0.0, scenario, 0, None, vc, safe_point)
     assert why is None
     log, seen, c = [], [(0.0, e, s) for e in events], None
     for k in range(round(t_end * 1e6 / dt_us)):
@@ -106,7 +108,7 @@ def fly(items, t_end: float, pause: tuple[float, float] | None = None):
         if pause and k == round(pause[1] * 1e6 / dt_us):
             v, events, _ = modes.mission(v, items, HOME, s, t, scenario, 0)
             seen += [(t, e, s) for e in events]
-        v, _, events = modes.update(v, s, t)
+        v, _, events = modes.update(v, s, t, vc)
         seen += [(t, e, s) for e in events]
         if not v.armed:
             break
@@ -165,6 +167,20 @@ def test_a_mission_ending_in_return_to_launch_lands_at_home():
     log, seen, v = fly(items, 60.0)
     assert not v.armed
     assert math.hypot(log[-1, 1], log[-1, 2]) < 0.1 and log[-1, 3] <= ms.LANDED_Z
+
+
+def test_a_return_item_flies_the_vehicles_return_to_its_safe_point():
+    """As PX4 switches to its RTL at a return item: RTL_RETURN_ALT (5 m here) climbed first,
+    then across to the safe point the vehicle picked (a rally point at (6, 6)), landed there."""
+    vc = dataclasses.replace(modes.VC, rtl_return_alt_m=5.0)
+    items = [takeoff(2.0), at(3, -2, 2), ms.Item(ms.FRAME_MISSION, ms.NAV_RETURN_TO_LAUNCH)]
+    log, seen, v = fly(items, 80.0, vc=vc, safe_point=lambda p: (6.0, 6.0))
+    assert not v.armed
+    assert math.hypot(log[-1, 1] - 6.0, log[-1, 2] - 6.0) < 0.1 and log[-1, 3] <= ms.LANDED_Z
+    t_at = next(t for t, e, _ in seen if e.kind == "reached" and e.seq == 1)
+    after = log[log[:, 0] > t_at]
+    leaving = after[np.hypot(after[:, 1] - 3.0, after[:, 2] + 2.0) > 0.5]
+    assert leaving[0, 3] > 4.8  # climbed to RTL_RETURN_ALT before it went across
 
 
 def test_a_scenario_item_flies_the_papers_reference_from_home():
