@@ -19,6 +19,8 @@ import pytest
 from tests.vehicle_stack import free_udp_port, vehicle_stack
 
 CLIENTS = Path(__file__).parent / "clients"
+# Each is a whole flight paced by a client's wall clock (10-60 s): long flights, by the marker.
+pytestmark = pytest.mark.slow
 
 
 def run_client(tmp_path: Path, script: str, *vehicle_args: str, config: str = ""
