@@ -23,12 +23,11 @@ from typing import Any
 
 from mcap.reader import make_reader
 from mcap.writer import Writer
-from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.bridge.params import ZenohConfig
 from quadlink.bridge.routing import LinkStats
 from quadlink.bridge.zsession import key_prefix, open_session
-from quadlink.common.wire import receiver
+from quadlink.common.wire import dialect, header, is_bad, receiver
 
 log = logging.getLogger("quadlink.record")
 
@@ -46,7 +45,7 @@ class Recorder:
         self.channels: dict[str, int] = {}
         self.q: queue.Queue = queue.Queue()
         self.stats: dict[str, LinkStats] = {}  # per raw topic: frames and sequence gaps
-        self.parsers: dict[str, mavlink2.MAVLink] = {}
+        self.parsers: dict[str, dialect.MAVLink] = {}
         self.counts: dict[str, int] = {}
         self.first_ns: int | None = None
         self.session = open_session(z, listens=False)
@@ -78,11 +77,11 @@ class Recorder:
                 mav = self.parsers.get(topic) or self.parsers.setdefault(topic, receiver())
                 st = self.stats.setdefault(topic, LinkStats())
                 for m in mav.parse_buffer(data) or []:
-                    if isinstance(m, mavlink2.MAVLink_bad_data):
+                    if is_bad(m):
                         st.crc_errors += 1
                         continue
-                    seq = m.get_seq()
-                    st.received(m.get_srcSystem(), m.get_srcComponent(), seq, len(data))
+                    seq, sysid, compid = header(m)
+                    st.received(sysid, compid, seq, len(data))
             self.counts[topic] = self.counts.get(topic, 0) + 1
             self.w.add_message(self._channel(topic), t_ns, data, t_ns, seq)
 
@@ -108,12 +107,12 @@ class Recorder:
 
 def read_frames(path: Path, topic_filter: Callable[[str], bool] = lambda t: True):
     """(topic, log_time [s], decoded message) for every raw frame in a record, in order."""
-    parsers: dict[str, mavlink2.MAVLink] = {}
+    parsers: dict[str, dialect.MAVLink] = {}
     with Path(path).open("rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
             if channel.message_encoding != RAW_ENCODING or not topic_filter(channel.topic):
                 continue
             mav = parsers.get(channel.topic) or parsers.setdefault(channel.topic, receiver())
             for m in mav.parse_buffer(message.data) or []:
-                if not isinstance(m, mavlink2.MAVLink_bad_data):
+                if not is_bad(m):
                     yield channel.topic, message.log_time * 1e-9, m

@@ -23,12 +23,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from pymavlink.dialects.v20 import common as mavlink2
-
 from quadlink.bridge.params import BridgeConfig, parse_endpoint, parse_host_port
 from quadlink.bridge.routing import LinkStats, TokenBucket, destinations
 from quadlink.common.faults import FaultLog
-from quadlink.common.wire import receiver
+from quadlink.common.wire import dialect, header, is_bad, receiver
 
 log = logging.getLogger("quadlink.bridge")
 
@@ -47,7 +45,7 @@ class Link:
     is_vehicle: bool = False
     stats: LinkStats = field(default_factory=LinkStats)
     seen: set[tuple[int, int]] = field(default_factory=set)
-    mav: mavlink2.MAVLink = field(default_factory=receiver)
+    mav: dialect.MAVLink = field(default_factory=receiver)
     bucket: TokenBucket | None = None
     last_rx: float = field(default_factory=time.monotonic)
 
@@ -239,7 +237,7 @@ class Router:
             self.faults("truncated frame", f"{link.name}: {link.mav.buf_len()} bytes left over")
             link.mav = receiver()  # a datagram's leftover never joins the next one
         for m in msgs:
-            if isinstance(m, mavlink2.MAVLink_bad_data):
+            if is_bad(m):
                 link.stats.crc_errors += 1
                 self.faults("bad frame", f"{link.name}: {m.reason}")
                 continue
@@ -249,12 +247,12 @@ class Router:
     def route(self, source: Link, m, now: float | None = None) -> list[Link]:
         """Forward the frame of message m from `source`; the links it went to."""
         frame = bytes(m.get_msgbuf())
-        sysid, compid = m.get_srcSystem(), m.get_srcComponent()
+        seq, sysid, compid = header(m)
         if source.bucket is not None and not source.bucket.take(now or time.monotonic()):
             source.stats.flood_dropped += 1
             self.faults("flood", f"{source.name} beyond {self.cfg.max_rx_rate:g} frames/s")
             return []
-        source.stats.received(sysid, compid, m.get_seq(), len(frame))
+        source.stats.received(sysid, compid, seq, len(frame))
         source.seen.add((sysid, compid))
         if self.tap is not None:
             self.tap(source, m, frame)

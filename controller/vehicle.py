@@ -1240,14 +1240,18 @@ class VehicleProcess:
         v, s, home = self.v, self.s, self.home
         ms_boot = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
         if mid == 0:
-            # As PX4's HEARTBEAT stream: every mode here is an auto mode (offboard included).
+            # As PX4's mavlink_main.cpp (get_mavlink_navigation_mode): the stick modes take
+            # manual input (altitude mode without guidance); the others, offboard included, are
+            # auto modes.
+            manual = v.main_mode in (modes.MAIN_POSCTL, modes.MAIN_ALTCTL)
             base = (
                 mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                | mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
-                | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
                 | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
+                | (mavlink2.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED if manual
+                   else mavlink2.MAV_MODE_FLAG_AUTO_ENABLED)
+                | (0 if v.main_mode == modes.MAIN_ALTCTL else mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED)
                 | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)
-            )
+            )  # fmt: skip
             self.vlink.send(mavlink2.MAVLink_heartbeat_message(
                 mavlink2.MAV_TYPE_QUADROTOR, self.autopilot, base, v.custom_mode,
                 mavlink2.MAV_STATE_ACTIVE if v.armed else mavlink2.MAV_STATE_STANDBY,

@@ -100,17 +100,18 @@ def cmd_plot(args: argparse.Namespace, cfg: Config) -> int:
 def cmd_mission(args: argparse.Namespace, _cfg: object) -> int:
     """Fly a mission file against a MAVLink vehicle; exit 0 when it passed, 1 when it failed."""
     from quadlink.mission_runner import MissionRun
-    from quadlink.missions import MissionFileError, read_mission
+    from quadlink.missions import MissionFileError, read_lists
 
     try:
-        items = read_mission(Path(args.file))
+        plan = read_lists(Path(args.file))
     except MissionFileError as e:
         raise ConfigError(str(e)) from None
-    if not items:
+    if not plan.mission:
         raise ConfigError(f"{args.file}: no mission items")
     run = MissionRun(args.connect, say=lambda text: print(text, flush=True))
     try:
-        outcome = run.fly(items, args.timeout, args.tolerance)
+        outcome = run.fly(plan.mission, args.timeout, args.tolerance, fence=plan.fence,
+                          rally=plan.rally)  # fmt: skip
     finally:
         run.close()
     return 0 if outcome.ok else 1

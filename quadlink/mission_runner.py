@@ -1,8 +1,9 @@
 """`quadlink mission run FILE`: fly a mission file against any MAVLink vehicle and judge it.
 I/O shell (pymavlink's mavutil, so any of its connection URLs works: udpin:, udpout:, tcp:).
 
-It connects, waits for the vehicle's HEARTBEAT and a position, uploads the mission (MISSION_COUNT,
-MISSION_REQUEST_INT, MISSION_ITEM_INT, MISSION_ACK), arms, switches to AUTO.MISSION (DO_SET_MODE
+It connects, waits for the vehicle's HEARTBEAT and a position, uploads the plan's fence and rally
+points when it has them, then the mission (MISSION_COUNT, MISSION_REQUEST_INT, MISSION_ITEM_INT,
+MISSION_ACK, each carrying its list's mission_type), arms, switches to AUTO.MISSION (DO_SET_MODE
 1, 4, 4: PX4's encoding), and follows MISSION_ITEM_REACHED and MISSION_CURRENT until
 mission_state COMPLETE (and, when the mission ends on the ground, until the vehicle disarms).
 It passes when every item was reached, in order, within the timeout and, for positions, within
@@ -92,11 +93,12 @@ class MissionRun:
                 return ack.result
         return None
 
-    def upload(self, items: Sequence[Item]) -> tuple[int | None, str]:
-        """The mission protocol's upload; (MAV_MISSION_RESULT or None, the vehicle's reason)."""
+    def upload(self, items: Sequence[Item], mission_type: int = 0) -> tuple[int | None, str]:
+        """The mission protocol's upload of one list (0 mission, 1 fence, 2 rally);
+        (MAV_MISSION_RESULT or None, the vehicle's reason)."""
         self.warnings.clear()
         for _ in range(3):
-            self.conn.mav.mission_count_send(*self.target, len(items), 0)
+            self.conn.mav.mission_count_send(*self.target, len(items), mission_type)
             while True:
                 m = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 2.0)
                 if m is None:
@@ -109,12 +111,14 @@ class MissionRun:
                     self.conn.mav.mission_item_int_send(
                         *self.target, m.seq, it.frame, it.command, int(m.seq == 0),
                         it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x, it.y,
-                        it.z, 0)  # fmt: skip
+                        it.z, mission_type)  # fmt: skip
         return None, "no MISSION_ACK"
 
     def fly(self, items: Sequence[Item], timeout_s: float, tolerance_m: float | None,
-            connect_timeout_s: float = 30.0) -> Outcome:  # fmt: skip
-        """Upload, arm, start and follow the mission; its outcome."""
+            connect_timeout_s: float = 30.0, fence: Sequence[Item] = (),
+            rally: Sequence[Item] = ()) -> Outcome:  # fmt: skip
+        """Upload (the fence and rally points first, when given), arm, start and follow the
+        mission; its outcome."""
         t0 = time.monotonic()
 
         def fail(reason: str, reached=()) -> Outcome:
@@ -123,12 +127,18 @@ class MissionRun:
 
         if not self.connect(connect_timeout_s):
             return fail(f"no vehicle (HEARTBEAT and position) within {connect_timeout_s:g} s")
-        self.say(f"vehicle {self.target[0]}/{self.target[1]}: uploading {len(items)} items")
-        result, why = self.upload(items)
-        if result != 0:
-            name = "no answer" if result is None else mavutil.mavlink.enums[
-                "MAV_MISSION_RESULT"][result].name.removeprefix("MAV_MISSION_")  # fmt: skip
-            return fail(f"upload refused: {name}" + (f" ({why})" if why else ""))
+        for what, lst, mission_type in (("fence", fence, 1), ("rally", rally, 2),
+                                        ("mission", items, 0)):  # fmt: skip
+            if not lst:
+                continue
+            self.say(f"vehicle {self.target[0]}/{self.target[1]}: uploading {len(lst)} {what} "
+                     "items")  # fmt: skip
+            result, why = self.upload(lst, mission_type)
+            if result != 0:
+                name = "no answer" if result is None else mavutil.mavlink.enums[
+                    "MAV_MISSION_RESULT"][result].name.removeprefix("MAV_MISSION_")  # fmt: skip
+                prefix = "upload" if what == "mission" else f"{what} upload"
+                return fail(f"{prefix} refused: {name}" + (f" ({why})" if why else ""))
         if (r := self.command(400, 1.0)) != 0:
             return fail(f"arming refused (result {r}): {'; '.join(self.warnings[-2:])}")
         if (r := self.command(176, 1.0, 4.0, 4.0)) != 0:

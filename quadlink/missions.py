@@ -3,9 +3,13 @@ controller.mission.Item's. Pure.
 
 `.plan`: mission.items of type SimpleItem (command, frame, params [7, null = NaN],
 autoContinue); a ComplexItem (survey, corridor scan) is refused. Positions in the global frames
-(0, 3, 5, 6) become degE7. WPL 110: `seq current frame command p1 p2 p3 p4 x y z autocontinue`
-per line, tab- or space-separated, after the header line; line 0 is the home position
-(ArduPilot's convention, which QGroundControl and MAVProxy write) and is not a mission item.
+(0, 3, 5, 6) become degE7. Its geoFence (polygons and circles, inclusion or not) and
+rallyPoints become the FENCE and RALLY lists as QGroundControl's GeoFenceManager and
+RallyPointManager send them: vertices and circles in MAV_FRAME_GLOBAL with the vertex count or
+the radius in param1, rally points in GLOBAL_RELATIVE_ALT.
+WPL 110: `seq current frame command p1 p2 p3 p4 x y z autocontinue` per line, tab- or
+space-separated, after the header line; line 0 is the home position (ArduPilot's convention,
+which QGroundControl and MAVProxy write) and is not a mission item.
 """
 
 from __future__ import annotations
@@ -13,13 +17,70 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
-from quadlink.controller.mission import GLOBAL_FRAMES, Item
+from quadlink.controller.geofence import (
+    CIRCLE_EXCLUSION,
+    CIRCLE_INCLUSION,
+    POLYGON_EXCLUSION,
+    POLYGON_INCLUSION,
+    RALLY_POINT,
+)
+from quadlink.controller.mission import (
+    FRAME_GLOBAL,
+    FRAME_GLOBAL_RELATIVE_ALT,
+    GLOBAL_FRAMES,
+    Item,
+)
 
 
 class MissionFileError(ValueError):
     """A mission file that cannot be read; the message names the file and the place."""
+
+
+class Plan(NamedTuple):
+    """A mission file's three lists, as the mission protocol carries them."""
+
+    mission: list[Item]
+    fence: list[Item]
+    rally: list[Item]
+
+
+def _deg_e7(lat: Any, lon: Any) -> tuple[int, int]:
+    return round(_number(lat) * 1e7), round(_number(lon) * 1e7)
+
+
+def _fence(doc: dict, name: str) -> list[Item]:
+    fence = doc.get("geoFence") or {}
+    items = []
+    for k, poly in enumerate(fence.get("polygons", [])):
+        try:
+            cmd = POLYGON_INCLUSION if poly.get("inclusion", True) else POLYGON_EXCLUSION
+            pts = poly["polygon"]
+            items += [Item(FRAME_GLOBAL, cmd, 1, float(len(pts)), x=x, y=y)
+                      for x, y in (_deg_e7(*p[:2]) for p in pts)]  # fmt: skip
+        except (AttributeError, KeyError, TypeError, ValueError) as e:
+            raise MissionFileError(f"{name}: geoFence polygon {k}: {e!r}") from None
+    for k, c in enumerate(fence.get("circles", [])):
+        try:
+            cmd = CIRCLE_INCLUSION if c.get("inclusion", True) else CIRCLE_EXCLUSION
+            x, y = _deg_e7(*c["circle"]["center"][:2])
+            items.append(Item(FRAME_GLOBAL, cmd, 1, _number(c["circle"]["radius"]), x=x, y=y))
+        except (AttributeError, KeyError, TypeError, ValueError) as e:
+            raise MissionFileError(f"{name}: geoFence circle {k}: {e!r}") from None
+    return items
+
+
+def _rally(doc: dict, name: str) -> list[Item]:
+    items = []
+    for k, p in enumerate((doc.get("rallyPoints") or {}).get("points", [])):
+        try:
+            x, y = _deg_e7(*p[:2])
+            items.append(Item(FRAME_GLOBAL_RELATIVE_ALT, RALLY_POINT, 1, x=x, y=y,
+                              z=_number(p[2])))  # fmt: skip
+        except (IndexError, TypeError, ValueError) as e:
+            raise MissionFileError(f"{name}: rally point {k}: {e!r}") from None
+    return items
 
 
 def _item(frame: int, command: int, params: list[float], autocontinue: int) -> Item:
@@ -40,7 +101,12 @@ def _number(v: Any) -> float:
 
 
 def read_plan(text: str, name: str = "plan") -> list[Item]:
-    """The items of a QGroundControl .plan document."""
+    """The mission items of a QGroundControl .plan document."""
+    return read_plan_lists(text, name).mission
+
+
+def read_plan_lists(text: str, name: str = "plan") -> Plan:
+    """The mission, fence and rally lists of a QGroundControl .plan document."""
     try:
         doc = json.loads(text)
         raw = doc["mission"]["items"]
@@ -59,7 +125,7 @@ def read_plan(text: str, name: str = "plan") -> list[Item]:
                                int(bool(it.get("autoContinue", True)))))  # fmt: skip
         except (KeyError, TypeError, ValueError) as e:
             raise MissionFileError(f"{name}: item {i}: {e!r}") from None
-    return items
+    return Plan(items, _fence(doc, name), _rally(doc, name))
 
 
 def read_wpl(text: str, name: str = "waypoints") -> list[Item]:
@@ -85,11 +151,16 @@ def read_wpl(text: str, name: str = "waypoints") -> list[Item]:
 
 
 def read_mission(path: Path) -> list[Item]:
-    """A .plan or WPL 110 file's items (by content: a plan is JSON)."""
+    """A .plan or WPL 110 file's mission items (by content: a plan is JSON)."""
+    return read_lists(path).mission
+
+
+def read_lists(path: Path) -> Plan:
+    """A .plan file's mission, fence and rally lists, or a WPL 110 file's mission."""
     try:
         text = Path(path).read_text()
     except OSError as e:
         raise MissionFileError(f"{path}: {e.strerror}") from None
     if text.lstrip().startswith("{"):
-        return read_plan(text, str(path))
-    return read_wpl(text, str(path))
+        return read_plan_lists(text, str(path))
+    return Plan(read_wpl(text, str(path)), [], [])

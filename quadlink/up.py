@@ -100,11 +100,12 @@ def say(text: str) -> None:
 def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
     """Run the stack; fly the mission unless --no-mission. 0 when the mission passed."""
     from quadlink.mission_runner import MissionRun
-    from quadlink.missions import MissionFileError, read_mission
+    from quadlink.missions import MissionFileError, Plan, read_lists
 
     i = cfg.sitl.instance if args.instance is None else args.instance
     try:
-        items = read_mission(Path(args.mission)) if args.mission else default_mission()
+        plan = read_lists(Path(args.mission)) if args.mission else Plan(default_mission(), [], [])
+        items = plan.mission
     except MissionFileError as e:
         raise ConfigError(str(e)) from None
     for kind, port, what in ((socket.SOCK_STREAM, cfg.sitl.port_base + i, "the simulator"),
@@ -156,7 +157,8 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
                     if run.connect(READY_TIMEOUT_S):
                         for mid in (30, 32, 85, 350):
                             run.command(511, float(mid), 1e6 / STREAMS_HZ)
-                    result.append(run.fly(items, args.timeout, args.tolerance))
+                    result.append(run.fly(items, args.timeout, args.tolerance,
+                                          fence=plan.fence, rally=plan.rally))  # fmt: skip
                 except Exception as e:  # the reason goes to the user, not a traceback
                     result.append(e)
 

@@ -11,8 +11,10 @@ from pathlib import Path
 
 import pytest
 
+from quadlink.common.frames import Home
+from quadlink.controller import geofence as gf
 from quadlink.controller import mission as ms
-from quadlink.missions import MissionFileError, read_mission, read_plan, read_wpl
+from quadlink.missions import MissionFileError, read_lists, read_mission, read_plan, read_wpl
 from tests.vehicle_stack import Gcs, bridged_stack, free_tcp_port
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
@@ -26,6 +28,27 @@ def test_the_mission_files_read_into_items():
     assert [it.command for it in zigzag] == [22, 178, 16, 16, 19, 20]  # home line dropped
     spiral = read_mission(MISSIONS / "spiral.plan")
     assert (spiral[0].command, spiral[0].param1) == (ms.QL_SCENARIO, 2.0)
+
+
+def test_a_plans_geofence_and_rally_points_read_as_qgroundcontrol_sends_them():
+    """square.plan's fence (a 15 m square around the mission, a 1 m exclusion circle inside)
+    and rally point: polygon vertices and circles in MAV_FRAME_GLOBAL, the vertex count or the
+    radius in param1; the rally point in GLOBAL_RELATIVE_ALT. The vehicle's checks accept them,
+    and they land where the plan put them."""
+    plan = read_lists(MISSIONS / "square.plan")
+    assert [(it.frame, it.command, it.param1) for it in plan.fence] == [
+        (0, 5001, 4.0)] * 4 + [(0, 5004, 1.0)]  # fmt: skip
+    assert [(it.frame, it.command, it.z) for it in plan.rally] == [(3, 5100, 5.0)]
+    assert gf.check_fence(plan.fence) is None and gf.check_rally(plan.rally) is None
+    square, hole = gf.zones(plan.fence, Home())
+    assert square.vertices[0] == pytest.approx((-5.0, -5.0), abs=0.01)
+    assert hole.centre == pytest.approx((2.5, 2.5), abs=0.01) and not hole.inclusion
+    assert gf.rally_points(plan.rally, Home())[0] == pytest.approx((8.0, 8.0), abs=0.01)
+    assert read_lists(MISSIONS / "zigzag.waypoints").fence == []  # WPL: a mission only
+    with pytest.raises(MissionFileError, match="geoFence circle 0"):
+        read_plan('{"mission": {"items": []}, "geoFence": {"circles": [{"circle": 1}]}}', "x")
+    with pytest.raises(MissionFileError, match="rally point 0"):
+        read_plan('{"mission": {"items": []}, "rallyPoints": {"points": [[1, 2]]}}', "bad.plan")
 
 
 @pytest.mark.parametrize("text, where", [
@@ -67,6 +90,8 @@ def test_every_mission_file_flies_through_the_stack_and_passes(tmp_path, name):
     run = fly(tmp_path, MISSIONS / name, "--tolerance", "0.5", "--timeout", "200")
     assert run.returncode == 0, run.stdout + run.stderr
     assert "PASS" in run.stdout
+    if name == "square.plan":  # its fence and rally point went first, and were accepted
+        assert "uploading 5 fence items" in run.stdout and "uploading 1 rally items" in run.stdout
 
 
 def test_a_mission_beyond_the_geofence_fails_with_the_vehicles_reason(tmp_path):

@@ -56,7 +56,7 @@ def test_autopilot_version_and_home_are_served_and_unknown_requests_refused(stac
     assert gcs.command(410).result == 0  # GET_HOME_POSITION
     home = gcs.next("HOME_POSITION")
     assert home.latitude == round(47.397742 * 1e7)
-    assert gcs.command(512, 435.0).result == 3  # AVAILABLE_MODES: not sent, so UNSUPPORTED
+    assert gcs.command(512, 397.0).result == 3  # COMPONENT_METADATA: not served, UNSUPPORTED
     assert gcs.command(400, math.nan).result == 2  # a NaN arm request is refused, not taken
 
 

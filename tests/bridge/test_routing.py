@@ -36,3 +36,28 @@ def test_the_token_bucket_passes_the_rate_and_cuts_the_rest():
     b = TokenBucket(rate=100.0, burst=10.0)
     passed = sum(b.take(k * 1e-4) for k in range(10_000))  # 10 000 events in 1 s
     assert 105 <= passed <= 112  # the burst plus 100 per second
+
+
+def test_a_frame_no_dialect_defines_keeps_its_header_and_counts_no_loss():
+    """pymavlink hands back a message it has no definition for (here ArduPilot's AHRS, which
+    development.xml lacks) with sequence and ids 0; the router and recorder read them from the
+    frame's own header, so a sender mixing such frames with known ones shows no gaps (the
+    vehicle's CURRENT_MODE read by a common.xml parser once showed 76 in a minute)."""
+    from pymavlink.dialects.v20 import ardupilotmega, common, development
+
+    from quadlink.common.wire import header, is_bad, pack, receiver
+
+    tx = common.MAVLink(None, srcSystem=7, srcComponent=1)
+    msgs = [common.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3),
+            ardupilotmega.MAVLink_ahrs_message(0, 0, 0, 0, 0, 0, 0),
+            development.MAVLink_current_mode_message(0, 4 << 16, 4 << 16)] * 3  # fmt: skip
+    frames = b"".join(pack(m, tx) for m in msgs)
+    st = LinkStats()
+    got = receiver().parse_buffer(frames)
+    assert [m.get_type() for m in got][:3] == ["HEARTBEAT", "UNKNOWN_163", "CURRENT_MODE"]
+    for m in got:
+        assert not is_bad(m)
+        seq, sysid, compid = header(m)
+        assert (sysid, compid) == (7, 1)
+        st.received(sysid, compid, seq, len(m.get_msgbuf()))
+    assert [header(m)[0] for m in got] == list(range(9)) and st.seq_gaps == 0
