@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from quadlink.common import fastpath
 from quadlink.common import mavlink_codec as codec
 from quadlink.common.frames import Home
 from quadlink.common.wire import pack
@@ -81,6 +82,7 @@ class HilLink:
         self.sock.settimeout(2.0)
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
         self.mav.robust_parsing = True
+        self.rx = fastpath.Receiver(self.mav)  # HIL_SENSOR and the state by the fast path
         log.info("connected to the simulator at tcp://%s:%d", host, port)
 
     @classmethod
@@ -94,6 +96,11 @@ class HilLink:
     def send(self, msg) -> None:
         self.sock.sendall(pack(msg, self.mav))
 
+    def send_actuators(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
+        """HIL_ACTUATOR_CONTROLS for the sensors of t_us, by the fast path."""
+        fields = codec.actuator_controls(t_us, u, armed)
+        self.sock.sendall(fastpath.encode("hil_actuator_controls", fields, self.mav))
+
     def recv(self) -> list | None:
         """The messages the next chunk completes ([] for part of a frame); None when nothing
         came for 2 s; ConnectionError when the simulator closed."""
@@ -103,7 +110,7 @@ class HilLink:
             return None
         if not data:
             raise ConnectionError("the simulator closed the connection")
-        return self.mav.parse_buffer(data) or []
+        return self.rx.parse(data)
 
     def pending(self, timeout_s: float) -> bool:
         """Something arrives within timeout_s."""
@@ -235,10 +242,6 @@ def fly(
     estimated = isinstance(source, SensorEstimate)
     untrue: int | None = None  # the estimator's last row, waiting for its step's ground truth
 
-    def send(t_us: int, u: tuple[float, ...], armed: bool) -> None:
-        link.send(mavlink2.MAVLink_hil_actuator_controls_message(
-            **codec.actuator_controls(t_us, u, armed)))  # fmt: skip
-
     while not stop():
         msgs = link.recv()
         if msgs is None:
@@ -257,7 +260,7 @@ def fly(
                     untrue = None
             if name == "HIL_SENSOR":
                 if sensor_t is not None:  # no state came for the previous sensors: motors off
-                    send(sensor_t, (0.0,) * 4, False)
+                    link.send_actuators(sensor_t, (0.0,) * 4, False)
                 sensor_t = m.time_usec
             elif name == "COMMAND_ACK" and m.result != 0:
                 log.warning("simulator refused command %d (result %d)", m.command, m.result)
@@ -276,7 +279,7 @@ def fly(
                 c = control_init(laws, s, ref)
             out, c = control_step(laws, s, ref, c, dt)
             u = tuple(w / laws.rotors.omega_max for w in out.w) if flight.armed else (0.0,) * 4
-            send(sensor_t, u, flight.armed)
+            link.send_actuators(sensor_t, u, flight.armed)
             truth = (float("nan"),) * 6 if estimated else s[:6]  # an estimate's comes later
             flight.rows.append(
                 (t, *s, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *u, *truth)
@@ -288,6 +291,7 @@ def fly(
             if no_fix or not link.pending(STATE_WAIT_S):
                 # No estimate before the first fix, or no state for these sensors: answer with
                 # the motors off before the first fix, else with the held command.
-                send(sensor_t, (0.0,) * 4 if no_fix else u, flight.armed and not no_fix)
+                off = no_fix or not flight.armed
+                link.send_actuators(sensor_t, (0.0,) * 4 if no_fix else u, not off)
                 sensor_t = None
     return flight

@@ -603,8 +603,7 @@ class VehicleProcess:
     def answer(self, t_us: int, u: tuple[float, ...], armed: bool) -> None:
         if self.hil is None:
             return
-        self.hil.send(mavlink2.MAVLink_hil_actuator_controls_message(
-            **codec.actuator_controls(t_us, u, armed)))  # fmt: skip
+        self.hil.send_actuators(t_us, u, armed)
 
     # ------------------------------------------------------------ ground stations
     def statustext(self, severity: int, text: str) -> None:

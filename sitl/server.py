@@ -55,6 +55,7 @@ import numpy as np
 # v20 dialect directly gives MAVLink 2 framing (0xFD) regardless of the environment.
 from pymavlink.dialects.v20 import common as mavlink2
 
+from quadlink.common import fastpath
 from quadlink.common import mavlink_codec as codec
 from quadlink.common.faults import FaultLog
 from quadlink.common.frames import WireState, to_wire
@@ -163,6 +164,7 @@ class Session:
         sc = cfg.sitl
         self.mav = mavlink2.MAVLink(None, srcSystem=sc.sysid, srcComponent=SIM_COMPONENT)
         self.mav.robust_parsing = True
+        self.rx = fastpath.Receiver(self.mav)  # HIL_ACTUATOR_CONTROLS by the fast path
         self.home = sc.home
         self.dt_us = cfg.sim.control_dt_us
         self.d = make_disturbance(cfg.disturbance, cfg.plant)
@@ -199,7 +201,7 @@ class Session:
     # ------------------------------------------------------------ wire
     def send(self, name: str, fields: dict) -> None:
         """Encode one message into the outgoing buffer (flush() sends it)."""
-        self.out += pack(getattr(mavlink2, f"MAVLink_{name}_message")(**fields), self.mav)
+        self.out += fastpath.encode(name, fields, self.mav)
 
     def flush(self) -> None:
         """Send the buffered messages, then any STATUSTEXT, in one write; a failed or blocked
@@ -289,7 +291,7 @@ class Session:
     def parse(self, data: bytes) -> None:
         """Feed bytes to the MAVLink parser and handle every message they complete."""
         try:
-            msgs = self.mav.parse_buffer(data) or []
+            msgs = self.rx.parse(data)
         except Exception as e:  # pymavlink may raise on malformed frames even when robust
             self.fault("malformed frame", f"{type(e).__name__}: {e}")
             self.lost_frame = True
@@ -305,11 +307,7 @@ class Session:
         frames included, while it waits for a frame that never completes; called when an answer
         is overdue, this finds the frames inside.
         """
-        held = bytes(self.mav.buf[self.mav.buf_index :])
-        self.mav.buf = bytearray()
-        self.mav.buf_index = 0
-        self.mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
-        self.mav.have_prefix_error = False
+        held = self.rx.drain()
         if len(held) > 1:
             self.fault("resynchronised", f"{len(held)} held bytes parsed again, one dropped")
             self.parse(held[1:])
@@ -542,7 +540,7 @@ class Session:
                 if self.udp:
                     self.resend("UDP answer overdue")
                     next_resend = waited + UDP_RESEND_AFTER_S
-                elif self.lost_frame or self.mav.buf_len() > 0:
+                elif self.lost_frame or self.rx.held() > 0:
                     # After bad bytes the answer may have been swallowed by a broken frame.
                     self.resync()
                     if not self.inbox:

@@ -1,0 +1,165 @@
+"""A fast path for the MAVLink messages that cross every lockstep period (HIL_SENSOR,
+HIL_STATE_QUATERNION, ODOMETRY and HIL_GPS out of the simulator, HIL_ACTUATOR_CONTROLS back):
+each message's wire layout taken once from pymavlink's generated class (its struct, field order,
+array lengths, CRC extra), then one struct pack and one CRC call per frame. The frames are
+pymavlink's byte for byte (MAVLink 2, unsigned, trailing zero bytes of the payload cut down to
+one, as MAVLink 2 sends them; tests/test_fastpath.py checks it over random fields and every
+truncation); pymavlink still encodes and decodes everything else.
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import sys
+from collections.abc import Mapping
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+from pymavlink.generator import mavcrc
+
+from quadlink.common.wire import pack
+
+_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sysid, compid, msgid
+_CRC = struct.Struct("<H")
+MAGIC_V2 = 0xFD
+
+
+def _crc(data: bytes) -> int:
+    """CRC-16/MCRF4XX, MAVLink's: fastcrc's when pymavlink found it, else pymavlink's own."""
+    if mavcrc.mcrf4xx is not None:
+        return mavcrc.mcrf4xx(data, 0xFFFF)
+    return mavcrc.x25crc(data).crc
+
+
+class Layout:
+    """One message's wire layout, read from its pymavlink class."""
+
+    def __init__(self, cls: Any) -> None:
+        self.cls, self.id = cls, cls.id
+        self.extra = bytes((cls.crc_extra,))
+        self.struct = cls.unpacker
+        self.fields = tuple(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
+        # What the generated __init__ (and MAVLink_message's) set besides the fields.
+        self.base = {"_payload": None, "_msgbuf": bytearray(), "_crc": None,
+                     "_fieldnames": cls.fieldnames, "_type": cls.msgname, "_signed": False,
+                     "_link_id": None, "_instances": None, "_instance_field": cls.instance_field,
+                     "_instance_offset": cls.instance_offset}  # fmt: skip
+
+    def payload(self, fields: Mapping[str, Any]) -> bytes:
+        """The full payload of `fields` (every field by name; arrays as sequences)."""
+        values: list[Any] = []
+        for name, n in self.fields:
+            v = fields[name]
+            if n:
+                values.extend(v)
+            else:
+                values.append(v)
+        return self.struct.pack(*values)
+
+    def frame(self, fields: Mapping[str, Any], seq: int, sysid: int, compid: int) -> bytes:
+        """The MAVLink 2 frame of `fields`, as pymavlink packs it."""
+        p = self.payload(fields)
+        n = len(p)
+        while n > 1 and p[n - 1] == 0:
+            n -= 1
+        body = _HEADER.pack(MAGIC_V2, n, 0, 0, seq, sysid, compid, self.id & 0xFFFF,
+                            self.id >> 16)[1:] + p[:n]  # fmt: skip
+        return b"\xfd" + body + _CRC.pack(_crc(body + self.extra))
+
+
+# QUADLINK_FASTPATH=0 sends everything through pymavlink: the benchmarks' baseline.
+ENABLED = os.environ.get("QUADLINK_FASTPATH", "1") != "0"
+FAST = ("hil_sensor", "hil_state_quaternion", "odometry", "hil_gps", "hil_actuator_controls")
+LAYOUTS = {name: Layout(getattr(mavlink2, f"MAVLink_{name}_message")) for name in FAST}
+
+
+def encode(name: str, fields: Mapping[str, Any], mav: Any) -> bytes:
+    """The frame of message `name` (pymavlink's lower-case name) from `mav`'s system, advancing
+    its sequence number: by the fast path where it has the layout, else by pymavlink."""
+    layout = LAYOUTS.get(name) if ENABLED else None
+    if layout is None or mav.signing.sign_outgoing:
+        return pack(getattr(mavlink2, f"MAVLink_{name}_message")(**fields), mav)
+    data = layout.frame(fields, mav.seq, mav.srcSystem, mav.srcComponent)
+    mav.seq = (mav.seq + 1) % 256
+    return data
+
+
+def _decode(layout: Layout, frame: bytes, crc: int) -> Any:
+    """The pymavlink message of a checked fast-path frame, as pymavlink's decode builds it."""
+    n = frame[1]
+    values = layout.struct.unpack(frame[10 : 10 + n] + bytes(layout.struct.size - n))
+    d = dict(layout.base)
+    i = 0
+    for name, k in layout.fields:
+        if k:
+            d[name] = list(values[i : i + k])
+            i += k
+        else:
+            d[name] = values[i]
+            i += 1
+    d["_msgbuf"], d["_payload"], d["_crc"] = bytearray(frame), frame[10 : 10 + n], crc
+    d["_header"] = mavlink2.MAVLink_header(layout.id, frame[2], frame[3], n, frame[4], frame[5],
+                                           frame[6])  # fmt: skip
+    m = object.__new__(layout.cls)  # the generated __init__'s work, done once above
+    m.__dict__ = d
+    return m
+
+
+BY_ID = {layout.id: layout for layout in LAYOUTS.values()}
+
+
+class Receiver:
+    """The messages of a byte stream, as pymavlink's parser `mav` (robust) gives them: while
+    the stream is clean (whole MAVLink 2 frames of messages the dialect defines, unsigned, CRCs
+    good), each frame is taken whole, a fast-path message decoded by its layout and any other
+    by `mav`; from the first thing that is not (garbage, a stray frame start, a damaged or
+    signed frame), everything goes to `mav` until it holds nothing back, so a bad stream is
+    read, reported and resynchronised exactly as pymavlink alone reads it."""
+
+    def __init__(self, mav: Any) -> None:
+        self.mav, self.buf = mav, bytearray()
+        self.known = sys.modules[type(mav).__module__].mavlink_map
+
+    def parse(self, data: bytes) -> list:
+        """The messages `data` completes."""
+        self.buf += data
+        b, out = self.buf, []
+        while b:
+            if self.mav.buf_len() == 0 and b[0] == MAGIC_V2:
+                if len(b) < 10:
+                    break  # wait for the header
+                total = 12 + b[1] + (13 if b[2] & 1 else 0)  # header, payload, CRC, signature
+                if len(b) < total:
+                    break  # wait for the frame
+                msgid = b[7] | b[8] << 8 | b[9] << 16
+                cls = self.known.get(msgid)
+                if cls is not None and not b[2] & 1:
+                    crc = _CRC.unpack_from(b, total - 2)[0]
+                    if crc == _crc(bytes(b[1 : total - 2]) + bytes((cls.crc_extra,))):
+                        frame = bytes(b[:total])
+                        del b[:total]
+                        layout = BY_ID.get(msgid) if ENABLED else None
+                        if layout is not None:
+                            out.append(_decode(layout, frame, crc))
+                        else:
+                            out += self.mav.parse_buffer(frame) or []
+                        continue
+            out += self.mav.parse_buffer(bytes(b)) or []
+            b.clear()
+        return out
+
+    def held(self) -> int:
+        """How many bytes wait for a frame's end (the receiver's and its parser's)."""
+        return len(self.buf) + self.mav.buf_len()
+
+    def drain(self) -> bytes:
+        """The bytes held back, by the receiver or its parser, waiting for a frame's end; both
+        emptied (a stray frame start can hold real frames back: the caller parses them again)."""
+        mav = self.mav
+        held = bytes(self.buf) + bytes(mav.buf[mav.buf_index :])
+        self.buf.clear()
+        mav.buf, mav.buf_index = bytearray(), 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+        return held
