@@ -56,6 +56,7 @@ from quadlink.common.frames import (
     ned_to_geodetic,
     quaternion_from_euler,
     rotate_to_body,
+    to_wire,
 )
 from quadlink.common.schema import ConfigError
 from quadlink.common.version import VERSION
@@ -159,7 +160,8 @@ STREAMS = {  # message id: (name, default interval [s])
         ("GPS_RAW_INT", 1.0),
         ("BATTERY_STATUS", 1.0),
         ("HIGHRES_IMU", -1.0),
-        ("SCALED_IMU", -1.0),  # -1: on request
+        ("SCALED_IMU", -1.0),
+        ("ODOMETRY", -1.0),  # -1: on request
     )
 } | {  # development.xml's: the standard-modes protocol
     mavlink_dev.MAVLINK_MSG_ID_CURRENT_MODE: ("CURRENT_MODE", 1.0),
@@ -1275,6 +1277,12 @@ class VehicleProcess:
                 sensors | prearm, sensors | prearm, healthy | (prearm if armable else 0), 0,
                 round(self.battery.voltage * 1000.0), bat["current_battery"],
                 bat["battery_remaining"], 0, 0, 0, 0, 0, 0))  # fmt: skip
+            return
+        if mid == mavlink2.MAVLINK_MSG_ID_ODOMETRY:
+            if s is not None:  # pose and rates of one instant (MAVSDK's odometry)
+                w = to_wire(s, (0.0, 0.0, 0.0), self.laws.p.g)
+                self.vlink.send(mavlink2.MAVLink_odometry_message(
+                    **codec.odometry(ms_boot * 1000, w)))  # fmt: skip
             return
         if mid == mavlink_dev.MAVLINK_MSG_ID_CURRENT_MODE:
             pair = (v.custom_mode >> 16 & 0xFF, v.custom_mode >> 24 & 0xFF)

@@ -66,13 +66,22 @@ def main(port: int) -> None:
     action.do_orbit(radius, 2.0, OrbitYawBehavior.HOLD_FRONT_TO_CIRCLE_CENTER, centre_lat,
                     centre_lon, home.absolute_altitude_m + up)  # fmt: skip
 
+    # The centre in the vehicle's local NED frame (home, the origin), and ODOMETRY: position
+    # and attitude of one instant. The stack runs faster than real time, so a heading and a
+    # position from two messages can be a large part of a turn apart.
+    centre_n = math.radians(centre_lat - home.latitude_deg) * R_EARTH
+    centre_e = math.radians(centre_lon - home.longitude_deg) * R_EARTH * math.cos(
+        math.radians(home.latitude_deg))  # fmt: skip
+    tel.set_rate_odometry(20.0)
+
     def polar() -> tuple[float, float, float]:
         """(distance to the centre, bearing from it, heading error to the centre) [m, rad, deg]"""
-        p = tel.position()
-        dn = math.radians(p.latitude_deg - centre_lat) * R_EARTH
-        de = math.radians(p.longitude_deg - centre_lon) * R_EARTH * math.cos(math.radians(lat))
-        to_centre = math.degrees(math.atan2(-de, -dn)) % 360.0  # heading towards the centre
-        err = (tel.heading().heading_deg - to_centre + 180.0) % 360.0 - 180.0
+        o = tel.odometry()
+        dn, de = o.position_body.x_m - centre_n, o.position_body.y_m - centre_e
+        w, x, y, z = o.q.w, o.q.x, o.q.y, o.q.z
+        heading = math.degrees(math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z)))
+        to_centre = math.degrees(math.atan2(-de, -dn))  # heading towards the centre
+        err = (heading - to_centre + 180.0) % 360.0 - 180.0
         return math.hypot(dn, de), math.atan2(dn, de), err
 
     wait("on the circle", lambda: abs(polar()[0] - radius) < 0.3 and tel.flight_mode()
