@@ -35,6 +35,7 @@ def main(port: int) -> None:
     tel, action, offboard = Telemetry(system), Action(system), Offboard(system)
     home = home_position(tel)
     tel.set_rate_position_velocity_ned(20.0)
+    tel.set_rate_odometry(20.0)
     action.arm()
     action.takeoff()
     wait("in the air, holding", lambda: tel.position().relative_altitude_m > 2.3
@@ -50,14 +51,14 @@ def main(port: int) -> None:
     wait("offboard", lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5.0)
     time.sleep(3.0)
     # Rates from the vehicle's own ATTITUDE (the stack may run faster than real time, so not
-    # from wall-clock differences).
+    # from wall-clock differences); the course against the nose from ODOMETRY's body velocity,
+    # one instant's (a heading and a velocity from two messages can be far apart in a turn).
     speeds, lags, rates = [], [], []
     t_end = time.monotonic() + 3.0
     while time.monotonic() < t_end:
-        _, v = ned()
-        course = math.degrees(math.atan2(v.east_m_s, v.north_m_s))
-        lags.append((tel.heading().heading_deg - course + 180.0) % 360.0 - 180.0)
-        speeds.append(math.hypot(v.north_m_s, v.east_m_s))
+        vb = tel.odometry().velocity_body
+        lags.append(-math.degrees(math.atan2(vb.y_m_s, vb.x_m_s)))  # nose minus course
+        speeds.append(math.hypot(vb.x_m_s, vb.y_m_s))
         rates.append(math.degrees(tel.attitude_angular_velocity_body().yaw_rad_s))
         time.sleep(0.05)
     say("body velocity", speed_min=min(speeds), speed_max=max(speeds), course_lag_deg_min=min(lags),
