@@ -333,7 +333,7 @@ def test_qgc_fence_and_rally_a_go_to_outside_is_refused_and_a_breach_lands_at_th
     breach, and GF_ACTION's default, return, lands at the closest safe point: the rally point,
     not home."""
     gcs = stack
-    gcs.next("HEARTBEAT")
+    gcs.next("LOCAL_POSITION_NED")  # the simulator is up: arming can pass
     assert gcs.command(512, 148.0).result == 0
     caps = gcs.next("AUTOPILOT_VERSION").capabilities
     assert caps & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
