@@ -255,7 +255,7 @@ def test_qgc_reads_px4_parameters_byte_wise_and_its_setup_checks_pass(stack):
     view warns about when missing; each with PX4's type. A PARAM_SET of an INT32 in QGC's form
     (byte-wise, typed INT32) changes what the vehicle does."""
     gcs = stack
-    gcs.next("HEARTBEAT")
+    gcs.next("LOCAL_POSITION_NED")  # the simulator is up: its take-off can pass
     assert gcs.command(512, 148.0).result == 0
     caps = gcs.next("AUTOPILOT_VERSION").capabilities
     assert caps & mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
