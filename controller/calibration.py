@@ -42,6 +42,9 @@ class Offsets(NamedTuple):
     level: tuple[float, float] = (0.0, 0.0)  # the board's roll, pitch [rad]
 
 
+NONE = Offsets()  # nothing calibrated: readings pass as they are
+
+
 class Run(NamedTuple):
     """A calibration under way: the sums of the raw readings so far, and of the field expected."""
 

@@ -409,7 +409,8 @@ def face_roi(v: Vehicle, s: tuple[float, ...], t: float, dt: float) -> Vehicle:
     heading the same way, then the mode's heading takes over. OFFBOARD and position mode fly
     their own heading: the ROI waits."""
     if v.steered or (v.roi is None and v.heading_ref is None):
-        return v._replace(heading_ref=None)
+        # Every period runs this: no new Vehicle when there is nothing to change.
+        return v if v.heading_ref is None else v._replace(heading_ref=None)
     base = _mode_reference(v, s, t)
     here = v.heading_ref or tuple(base.psi)
     if v.roi is not None and v.main_mode == MAIN_AUTO and v.sub_mode in ROI_MODES:

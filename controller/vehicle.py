@@ -257,7 +257,7 @@ class VehicleProcess:
         # relay them (what PX4's sensors would report), read only when those are sent.
         self.imu = None
         self.gps = None
-        self.offsets = calibration.Offsets()  # what PREFLIGHT_CALIBRATION found; applied to
+        self.offsets = calibration.NONE  # what PREFLIGHT_CALIBRATION found; applied to
         self.cal: calibration.Run | None = None  # HIL_SENSOR as it comes; a calibration under way
         self.last_sensor_wall = -math.inf
         self.intervals = {mid: iv for mid, (_, iv) in STREAMS.items()}
@@ -385,7 +385,7 @@ class VehicleProcess:
         mag = (m.xmag, m.ymag, m.zmag)
         if self.cal is not None:
             self.calibration_step(gyro, accel, mag)
-        if self.offsets != calibration.Offsets():
+        if self.offsets is not calibration.NONE:
             (m.xgyro, m.ygyro, m.zgyro), (m.xacc, m.yacc, m.zacc), (m.xmag, m.ymag, m.zmag) = (
                 calibration.correct(self.offsets, gyro, accel, mag))  # fmt: skip
 
