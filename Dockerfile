@@ -1,7 +1,12 @@
 # One image for every role of the stack (docker-compose.yml picks the command): sitl, bridge,
 # controller, monitor, foxglove, record, mission. Non-root; dependencies pinned by
 # constraints.txt, the same file scripts/_venv.sh installs the tests with.
-FROM python:3.11-slim
+#
+# BASE: any image with CPython 3.11 whose `python` has pip. Users get python:3.11-slim; where no
+# registry can be reached, scripts/docker-images makes quadlink-base:bookworm from Debian's
+# packages (docker-compose.yml passes QUADLINK_BASE through).
+ARG BASE=python:3.11-slim
+FROM ${BASE}
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \

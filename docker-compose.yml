@@ -8,10 +8,11 @@
 #   docker compose up                     # zenoh, sitl, bridge, controller
 #   docker compose --profile monitor up   # and the Foxglove live view on ws://localhost:8765
 
-name: quadlink
-
 x-quadlink: &quadlink
-  build: .
+  build:
+    context: .
+    args:
+      BASE: ${QUADLINK_BASE:-python:3.11-slim}  # scripts/docker-images makes one without a registry
   image: quadlink:0.1.0
   environment:
     QUADLINK_CONFIG: /config/quadlink.toml
@@ -23,7 +24,8 @@ services:
   zenoh:
     # The router of the eclipse-zenoh version in constraints.txt, with its defaults (zenohd
     # listens on tcp/7447; multicast does not cross Docker's bridge network anyway).
-    image: eclipse/zenoh:1.10.2
+    # ZENOH_IMAGE: the same router built here from crates.io (scripts/docker-images).
+    image: ${ZENOH_IMAGE:-eclipse/zenoh:1.10.2}
     ports:
       - "7447:7447"
     restart: unless-stopped

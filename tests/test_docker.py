@@ -1,4 +1,4 @@
-"""docker-compose.yml and the Dockerfile, checked statically (no Docker engine runs here): the
+"""docker-compose.yml and the Dockerfile, checked statically (tests/test_compose.py runs them): the
 compose file is valid against the Compose Specification's schema, every service's command is a
 real quadlink command line, ports and key expressions agree with the code's defaults, and the
 image installs exactly what the tests install."""
@@ -69,7 +69,9 @@ def test_ports_and_key_expressions_agree_with_the_code():
     assert "5760:5760" in s["bridge"]["ports"] and "tcp-listen:0.0.0.0:5760" in cfg.bridge.endpoints
     pins = dict(ln.split("==") for ln in (ROOT / "constraints.txt").read_text().splitlines()
                 if "==" in ln)  # fmt: skip
-    assert s["zenoh"]["image"] == f"eclipse/zenoh:{pins['eclipse-zenoh']}"  # router = library
+    zenoh = pins["eclipse-zenoh"]  # router = library, official or built here
+    assert s["zenoh"]["image"] == f"${{ZENOH_IMAGE:-eclipse/zenoh:{zenoh}}}"
+    assert "zv=\"$(sed -n 's/^eclipse-zenoh==//p'" in (ROOT / "scripts/docker-images").read_text()
     for svc in b.values():  # one config for all, where the image expects it
         assert svc["environment"]["QUADLINK_CONFIG"] == "/config/quadlink.toml"
         assert "./config/compose.toml:/config/quadlink.toml:ro" in svc["volumes"]
@@ -80,7 +82,10 @@ def test_the_image_installs_what_the_tests_install():
     venv = (ROOT / "scripts/_venv.sh").read_text()
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
     py = project["project"]["requires-python"].removeprefix(">=")
-    assert re.search(rf"^FROM python:{re.escape(py)}-slim$", docker, re.M)
+    assert re.search(rf"^ARG BASE=python:{re.escape(py)}-slim$", docker, re.M)
+    assert re.search(r"^FROM \$\{BASE\}$", docker, re.M)
+    assert "suite=bookworm  # the Debian release whose python3 is 3.11" in (
+        ROOT / "scripts/docker-images").read_text() and py == "3.11"  # fmt: skip
     assert "pip install -c constraints.txt ." in docker  # the runtime part of ...
     assert '-m pip install --quiet -c "$root/constraints.txt" -e "$root[dev]"' in venv  # this
     for folder in project["tool"]["setuptools"]["package-dir"].values():
