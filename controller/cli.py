@@ -26,7 +26,8 @@ def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
     laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
     stopped = stop_on_signals()
     try:
-        link = HilLink(args.host, sc.port, sysid=sc.sysid, connect_timeout_s=args.connect_timeout)
+        link = HilLink(args.host, sc.port, sysid=sc.sysid, connect_timeout_s=args.connect_timeout,
+                       spin_s=sc.spin_us * 1e-6)  # fmt: skip
     except ConnectionError as e:
         raise ConfigError(str(e)) from None
     if args.vehicle:
@@ -80,7 +81,8 @@ def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, t
         traj.name)  # fmt: skip
     try:
         proc.run(lambda: bool(stopped),
-                 lambda: HilLink.try_connect(args.host, sc.port, sc.sysid))  # fmt: skip
+                 lambda: HilLink.try_connect(args.host, sc.port, sc.sysid,
+                                             sc.spin_us * 1e-6))  # fmt: skip
     finally:
         if proc.hil is not None:
             proc.hil.close()

@@ -27,6 +27,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from quadlink.common import fastpath
 from quadlink.common import mavlink_codec as codec
 from quadlink.common.frames import Home
+from quadlink.common.poll import Poller
 from quadlink.common.wire import pack
 from quadlink.controller.estimator import (
     Estimate,
@@ -64,7 +65,8 @@ class Flight:
 class HilLink:
     """TCP client of the simulator; encodes and decodes with pymavlink (MAVLink 2)."""
 
-    def __init__(self, host: str, port: int, sysid: int, connect_timeout_s: float = 30.0) -> None:
+    def __init__(self, host: str, port: int, sysid: int, connect_timeout_s: float = 30.0,
+                 spin_s: float = 0.0) -> None:  # fmt: skip
         deadline = time.monotonic() + connect_timeout_s
         next_log = time.monotonic() + 2.0
         while True:
@@ -83,13 +85,14 @@ class HilLink:
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
         self.mav.robust_parsing = True
         self.rx = fastpath.Receiver(self.mav)  # HIL_SENSOR and the state by the fast path
+        self.poller = Poller(spin_s)  # the sensors of a lockstep simulator are polled for
         log.info("connected to the simulator at tcp://%s:%d", host, port)
 
     @classmethod
-    def try_connect(cls, host: str, port: int, sysid: int) -> HilLink | None:
+    def try_connect(cls, host: str, port: int, sysid: int, spin_s: float = 0.0) -> HilLink | None:
         """One quick attempt: the link, or None if the simulator is not listening."""
         try:
-            return cls(host, port, sysid, connect_timeout_s=0.0)
+            return cls(host, port, sysid, connect_timeout_s=0.0, spin_s=spin_s)
         except ConnectionError:
             return None
 
@@ -104,10 +107,9 @@ class HilLink:
     def recv(self) -> list | None:
         """The messages the next chunk completes ([] for part of a frame); None when nothing
         came for 2 s; ConnectionError when the simulator closed."""
-        try:
-            data = self.sock.recv(65536)
-        except TimeoutError:
+        if not self.poller.wait([self.sock], 2.0):
             return None
+        data = self.sock.recv(65536)
         if not data:
             raise ConnectionError("the simulator closed the connection")
         return self.rx.parse(data)

@@ -33,7 +33,6 @@ import dataclasses
 import itertools
 import logging
 import math
-import select
 import socket
 import time
 from collections.abc import Callable
@@ -58,6 +57,7 @@ from quadlink.common.frames import (
     rotate_to_body,
     to_wire,
 )
+from quadlink.common.poll import Poller
 from quadlink.common.schema import ConfigError
 from quadlink.common.version import VERSION
 from quadlink.common.wire import pack
@@ -260,6 +260,7 @@ class VehicleProcess:
         self.offsets = calibration.NONE  # what PREFLIGHT_CALIBRATION found; applied to
         self.cal: calibration.Run | None = None  # HIL_SENSOR as it comes; a calibration under way
         self.last_sensor_wall = -math.inf
+        self.poller = Poller(cfg.sitl.spin_us * 1e-6)  # a lockstep simulator's sensors
         self.intervals = {mid: iv for mid, (_, iv) in STREAMS.items()}
         self.next_due = {mid: 0.0 for mid in STREAMS}
         self.boot = time.monotonic()
@@ -1406,7 +1407,7 @@ class VehicleProcess:
             if self.sensor_t is not None:  # sensors waiting for their state
                 wait = min(wait, STATE_WAIT_S)
             watch = [self.vlink] + ([self.hil.sock] if self.hil is not None else [])
-            ready, _, _ = select.select(watch, [], [], wait)
+            ready = self.poller.wait(watch, wait)
             if (self.hil is not None and self.sensor_t is not None and self.hil.sock not in ready
                     and time.monotonic() - self.last_sensor_wall >= STATE_WAIT_S):  # fmt: skip
                 self.answer(self.sensor_t, self.last_u, self.v.armed)  # no state came: hold

@@ -66,6 +66,7 @@ class SitlConfig:
     actuator_timeout_s: float = param(0.5, "s", lo=0.0, lo_open=True, doc="real-time failsafe")
     lockstep_log_s: float = param(2.0, "s", lo=0.0, lo_open=True, doc="log a stalled wait")
     lockstep_timeout_s: float = param(0.0, "s", lo=0.0, doc="drop a stalled peer; 0 = never")
+    spin_us: int = param(300, "us", lo=0, doc="poll for a lockstep answer before sleeping; 0 = no")
     on_reconnect: str = param("fresh", choices=("fresh", "resume"))
     initial: tuple[float, float, float, float] = param(
         (0.0, 0.0, 0.0, 0.0), "m, m, m, rad", doc="x, y, z, psi of a fresh flight"

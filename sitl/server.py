@@ -59,6 +59,7 @@ from quadlink.common import fastpath
 from quadlink.common import mavlink_codec as codec
 from quadlink.common.faults import FaultLog
 from quadlink.common.frames import WireState, to_wire
+from quadlink.common.poll import Poller
 from quadlink.common.wire import pack
 from quadlink.sitl.config import SimulatorSettings
 from quadlink.sitl.disturbances import make_disturbance
@@ -165,6 +166,7 @@ class Session:
         self.mav = mavlink2.MAVLink(None, srcSystem=sc.sysid, srcComponent=SIM_COMPONENT)
         self.mav.robust_parsing = True
         self.rx = fastpath.Receiver(self.mav)  # HIL_ACTUATOR_CONTROLS by the fast path
+        self.poller = Poller(sc.spin_us * 1e-6)
         self.home = sc.home
         self.dt_us = cfg.sim.control_dt_us
         self.d = make_disturbance(cfg.disturbance, cfg.plant)
@@ -250,7 +252,7 @@ class Session:
                 ready = [self.link]
             else:
                 watch = [self.link] + ([self.listener] if self.listener is not None else [])
-                ready, _, _ = select.select(watch, [], [], max(0.0, timeout_s))
+                ready = self.poller.wait(watch, timeout_s)
             if self.listener is not None and self.listener in ready and self.link not in ready:
                 # A new connection: if the current peer has just closed, its end of stream is
                 # about to arrive; give it a moment before turning the newcomer away.
@@ -375,7 +377,7 @@ class Session:
     # ------------------------------------------------------------ plant
     def apply(self, m) -> bool:
         """Take a HIL_ACTUATOR_CONTROLS as the held command; False if rejected."""
-        cmd = codec.decode_actuator_controls(list(m.controls), m.mode)
+        cmd = codec.decode_actuator_controls(m.controls, m.mode)
         if cmd.u is None:  # rejected: it holds off nothing, the failsafe timer included
             self.fault("non-finite controls", f"HIL_ACTUATOR_CONTROLS.controls[0..3] = "
                        f"{list(m.controls)[:4]}: rejected, holding last command")  # fmt: skip

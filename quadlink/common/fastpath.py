@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 import struct
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -25,11 +25,16 @@ _CRC = struct.Struct("<H")
 MAGIC_V2 = 0xFD
 
 
-def _crc(data: bytes) -> int:
-    """CRC-16/MCRF4XX, MAVLink's: fastcrc's when pymavlink found it, else pymavlink's own."""
-    if mavcrc.mcrf4xx is not None:
-        return mavcrc.mcrf4xx(data, 0xFFFF)
-    return mavcrc.x25crc(data).crc
+def _crc(data: bytes, extra: int) -> int:
+    """CRC-16/MCRF4XX, MAVLink's, of data then the message's CRC extra byte: fastcrc's when
+    pymavlink found it (chained: the CRC has no final XOR), else pymavlink's own."""
+    if _MCRF4XX is not None:
+        return _MCRF4XX(_EXTRA[extra], _MCRF4XX(data, 0xFFFF))
+    return mavcrc.x25crc(data + _EXTRA[extra]).crc
+
+
+_MCRF4XX = mavcrc.mcrf4xx
+_EXTRA = [bytes((i,)) for i in range(256)]
 
 
 class Layout:
@@ -37,7 +42,7 @@ class Layout:
 
     def __init__(self, cls: Any) -> None:
         self.cls, self.id = cls, cls.id
-        self.extra = bytes((cls.crc_extra,))
+        self.extra = cls.crc_extra
         self.struct = cls.unpacker
         self.fields = tuple(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
         # What the generated __init__ (and MAVLink_message's) set besides the fields.
@@ -45,17 +50,23 @@ class Layout:
                      "_fieldnames": cls.fieldnames, "_type": cls.msgname, "_signed": False,
                      "_link_id": None, "_instances": None, "_instance_field": cls.instance_field,
                      "_instance_offset": cls.instance_offset}  # fmt: skip
-
-    def payload(self, fields: Mapping[str, Any]) -> bytes:
-        """The full payload of `fields` (every field by name; arrays as sequences)."""
-        values: list[Any] = []
+        # The per-field work of packing and unpacking, written out once for this message as
+        # pymavlink's generator writes its pack(): no loop over the fields per frame.
+        packed, built, i = [], [], 0
         for name, n in self.fields:
-            v = fields[name]
-            if n:
-                values.extend(v)
-            else:
-                values.append(v)
-        return self.struct.pack(*values)
+            packed.append(f"*f[{name!r}]" if n else f"f[{name!r}]")
+            built.append(f"{name!r}: " + (f"list(v[{i}:{i + n}])" if n else f"v[{i}]"))
+            i += n or 1
+        ns: dict[str, Any] = {"_pack": self.struct.pack}
+        source = (
+            f"def payload(f):\n    return _pack({', '.join(packed)})\n"
+            f"def fields_of(v, base):\n    return {{**base, {', '.join(built)}}}\n"
+        )
+        exec(source, ns)  # fmt: skip
+        self.payload: Callable[[Mapping[str, Any]], bytes] = ns["payload"]
+        """The full payload of a mapping of every field by name (arrays as sequences)."""
+        self.fields_of: Callable[[tuple, dict], dict] = ns["fields_of"]
+        """The message's attribute dict from the unpacked values and `base`."""
 
     def frame(self, fields: Mapping[str, Any], seq: int, sysid: int, compid: int) -> bytes:
         """The MAVLink 2 frame of `fields`, as pymavlink packs it."""
@@ -65,7 +76,7 @@ class Layout:
             n -= 1
         body = _HEADER.pack(MAGIC_V2, n, 0, 0, seq, sysid, compid, self.id & 0xFFFF,
                             self.id >> 16)[1:] + p[:n]  # fmt: skip
-        return b"\xfd" + body + _CRC.pack(_crc(body + self.extra))
+        return b"\xfd" + body + _CRC.pack(_crc(body, self.extra))
 
 
 # QUADLINK_FASTPATH=0 sends everything through pymavlink: the benchmarks' baseline.
@@ -88,17 +99,10 @@ def encode(name: str, fields: Mapping[str, Any], mav: Any) -> bytes:
 def _decode(layout: Layout, frame: bytes, crc: int) -> Any:
     """The pymavlink message of a checked fast-path frame, as pymavlink's decode builds it."""
     n = frame[1]
-    values = layout.struct.unpack(frame[10 : 10 + n] + bytes(layout.struct.size - n))
-    d = dict(layout.base)
-    i = 0
-    for name, k in layout.fields:
-        if k:
-            d[name] = list(values[i : i + k])
-            i += k
-        else:
-            d[name] = values[i]
-            i += 1
-    d["_msgbuf"], d["_payload"], d["_crc"] = bytearray(frame), frame[10 : 10 + n], crc
+    payload = frame[10 : 10 + n]
+    d = layout.fields_of(layout.struct.unpack(payload + bytes(layout.struct.size - n)),
+                         layout.base)  # fmt: skip
+    d["_msgbuf"], d["_payload"], d["_crc"] = bytearray(frame), payload, crc
     d["_header"] = mavlink2.MAVLink_header(layout.id, frame[2], frame[3], n, frame[4], frame[5],
                                            frame[6])  # fmt: skip
     m = object.__new__(layout.cls)  # the generated __init__'s work, done once above
@@ -136,8 +140,8 @@ class Receiver:
                 cls = self.known.get(msgid)
                 if cls is not None and not b[2] & 1:
                     crc = _CRC.unpack_from(b, total - 2)[0]
-                    if crc == _crc(bytes(b[1 : total - 2]) + bytes((cls.crc_extra,))):
-                        frame = bytes(b[:total])
+                    frame = bytes(b) if total == len(b) else bytes(b[:total])
+                    if crc == _crc(frame[1:-2], cls.crc_extra):
                         del b[:total]
                         layout = BY_ID.get(msgid) if ENABLED else None
                         if layout is not None:

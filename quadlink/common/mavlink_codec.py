@@ -238,12 +238,16 @@ def decode_actuator_controls(controls: list[float], mode: int, n_motors: int = 4
     exists for it); values outside [0, 1] are clamped and counted.
     """
     motors = controls[:n_motors]
+    armed = bool(mode & MAV_MODE_FLAG_SAFETY_ARMED)
+    if (len(motors) == n_motors and isfinite(sum(motors))
+            and min(motors) >= 0.0 and max(motors) <= 1.0):  # fmt: skip
+        return MotorCommands(tuple(motors), 0, 0, armed)  # every period's case, at C speed
     nonfinite = sum(1 for c in motors if not isfinite(c))
     if nonfinite or len(motors) < n_motors:
         return MotorCommands(None, 0, nonfinite or n_motors - len(motors), False)
     u = tuple(min(1.0, max(0.0, c)) for c in motors)
     clamped = sum(1 for a, b in zip(u, motors, strict=True) if a != b)
-    return MotorCommands(u, clamped, 0, bool(mode & MAV_MODE_FLAG_SAFETY_ARMED))
+    return MotorCommands(u, clamped, 0, armed)
 
 
 def actuator_controls(t_us: int, u: tuple[float, ...], armed: bool) -> dict[str, Any]:
