@@ -23,11 +23,15 @@ COPY bridge ./bridge
 COPY missions ./missions
 COPY config ./config
 # The project and its runtime dependencies at the versions the tests ran (no dev extra here).
+# The plant's compiled kernel (sitl.kernel) is compiled here, once, into numba's cache: a
+# simulator container then starts in a fraction of a second instead of compiling for four.
+ENV NUMBA_CACHE_DIR=/var/cache/quadlink-numba
 RUN python -m pip install -c constraints.txt . \
+    && (cd / && python -c "from quadlink.sitl import kernel; print('plant:', kernel.warm())") \
     && useradd --create-home --uid 1000 quadlink \
     && mkdir -p /config /out \
     && cp config/compose.toml /config/quadlink.toml \
-    && chown -R quadlink /out /config
+    && chown -R quadlink /out /config "$NUMBA_CACHE_DIR"
 USER quadlink
 WORKDIR /out
 

@@ -10,13 +10,18 @@ per wall second from the difference of a long and a 1 s flight (so start-up does
 and the simulator's round trip with the controller's compute in it.
 DESIGN.md's targets: >= 20x real time required, 30x the aim; round trip <= 150 / 400 us.
 
-    python bench/bench_sitl.py [--seconds 20]
+--baseline REV measures the tree of git revision REV too, alternated with this one in the same
+run (the machines are shared and noisy: only ratios of one run compare), and prints both.
+
+    python bench/bench_sitl.py [--seconds 20] [--baseline ae0be8f] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import re
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -31,81 +36,118 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from quadlink.config import Config
 from tests.sitl.px4_client import Px4LikeClient, SitlProcess
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tree_of(rev: str, into: Path) -> Path:
+    """The importable tree of git revision rev: quadlink/ with sitl, controller and bridge
+    linked in, as pyproject.toml maps them."""
+    src, stage = into / "src", into / "stage"
+    src.mkdir(parents=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
+                             capture_output=True).stdout  # fmt: skip
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    (stage / "quadlink").parent.mkdir(parents=True)
+    subprocess.run(["cp", "-r", str(src / "quadlink"), str(stage / "quadlink")], check=True)
+    for package in ("sitl", "controller", "bridge"):
+        (stage / "quadlink" / package).symlink_to(src / package)
+    return stage
+
+
+def measure(seconds: float, tree: Path, tmp: Path) -> dict[str, float]:
+    """One measurement of every figure, with the processes run from tree."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    p = Config().plant
+    u = sqrt(p.m * p.g / (4 * p.kt)) / Config().rotor.omega_max
+    steps = round(seconds * 250)
+    proc = SitlProcess(tmp, env=env, cwd=tmp)
+    try:
+        c = Px4LikeClient(proc.port)
+        c.fly(50, lambda s, latest: (u,) * 4)  # warm up
+        cycle = np.empty(steps)
+        t_start = time.perf_counter()
+        t_cmd = None
+        n = 0
+        while n < steps:
+            m = c.next()
+            if m.get_type() != "HIL_SENSOR":
+                continue
+            now = time.perf_counter()
+            if t_cmd is not None:
+                cycle[n] = (now - t_cmd) * 1e6
+                n += 1
+            c.actuators(m.time_usec, (u,) * 4)
+            t_cmd = time.perf_counter()
+        wall = time.perf_counter() - t_start
+        c.close()
+        rt = last_round_trip(proc, 0)
+        walls = []
+        for flight_s in (1.0, 1.0 + seconds):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "quadlink", "controller", "--port-base",
+                            str(proc.port), "--scenario", "spiral", "--controller",
+                            "hybrid-bl", "--duration", str(flight_s)], check=True,
+                           capture_output=True, timeout=300, env=env, cwd=tmp)  # fmt: skip
+            walls.append(time.perf_counter() - t0)
+        loop_rt = last_round_trip(proc, 1)
+    finally:
+        proc.close()
+    return {
+        "lockstep": seconds / wall,
+        "cycle p50": float(np.percentile(cycle, 50)),
+        "cycle p99": float(np.percentile(cycle, 99)),
+        "rt p50": rt[0], "rt p99": rt[1],
+        "loop": seconds / (walls[1] - walls[0]),
+        "loop rt p50": loop_rt[0], "loop rt p99": loop_rt[1],
+    }  # fmt: skip
+
+
+ROWS = (
+    ("lockstep over TCP loopback, 250 Hz [x real time] (target >= 20x, aim 30x)", "lockstep"),
+    ("client cycle, command out -> next HIL_SENSOR in, p50 [us]", "cycle p50"),
+    ("client cycle p99 [us]", "cycle p99"),
+    ("simulator round trip, HIL_SENSOR out -> command in, p50 [us] (target <= 100)", "rt p50"),
+    ("simulator round trip p99 [us] (target <= 300)", "rt p99"),
+    ("full loop, sitl + controller, spiral, hybrid-bl [x real time] (>= 20x, aim 30x)", "loop"),
+    ("round trip with the controller's compute, p50 [us]", "loop rt p50"),
+    ("round trip with the controller's compute, p99 [us]", "loop rt p99"),
+)
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="simulated seconds")
+    ap.add_argument("--baseline", default=None, help="git revision to measure alongside")
+    ap.add_argument("--repeat", type=int, default=1, help="alternated measurements of each")
     args = ap.parse_args()
-    p = Config().plant
-    u = sqrt(p.m * p.g / (4 * p.kt)) / Config().rotor.omega_max
-    steps = round(args.seconds * 250)
     with tempfile.TemporaryDirectory() as tmp:
-        proc = SitlProcess(Path(tmp))
-        try:
-            c = Px4LikeClient(proc.port)
-            c.fly(50, lambda s, latest: (u,) * 4)  # warm up
-            cycle = np.empty(steps)
-            t_start = time.perf_counter()
-            t_cmd = None
-            n = 0
-            while n < steps:
-                m = c.next()
-                if m.get_type() != "HIL_SENSOR":
-                    continue
-                now = time.perf_counter()
-                if t_cmd is not None:
-                    cycle[n] = (now - t_cmd) * 1e6
-                    n += 1
-                c.actuators(m.time_usec, (u,) * 4)
-                t_cmd = time.perf_counter()
-            wall = time.perf_counter() - t_start
-            c.close()
-            stats = last_round_trip(proc, 0)
-            walls = []
-            for seconds in (1.0, 1.0 + args.seconds):
-                t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-m", "quadlink", "controller", "--port-base",
-                                str(proc.port), "--scenario", "spiral", "--controller",
-                                "hybrid-bl", "--duration", str(seconds)], check=True,
-                               capture_output=True, timeout=300)  # fmt: skip
-                walls.append(time.perf_counter() - t0)
-            loop_stats = last_round_trip(proc, 1)
-        finally:
-            proc.close()
-    print(
-        f"lockstep over TCP loopback, 250 Hz: {args.seconds / wall:6.1f}x real time "
-        f"(target >= 20x, aim 30x)"
-    )
-    print(
-        f"client cycle (command out -> next HIL_SENSOR in): p50 {np.percentile(cycle, 50):.0f}"
-        f" us, p99 {np.percentile(cycle, 99):.0f} us"
-    )
-    if stats:
-        print(
-            f"simulator round trip (HIL_SENSOR out -> command in): p50 {stats[0]} us, "
-            f"p99 {stats[1]} us (target <= 150 / 400 us)"
-        )
-    print(
-        f"full loop, sitl + controller processes, spiral, hybrid: "
-        f"{args.seconds / (walls[1] - walls[0]):6.1f}x real time (target >= 20x, aim 30x)"
-    )
-    if loop_stats:
-        print(
-            f"simulator round trip with the controller's compute: p50 {loop_stats[0]} us, "
-            f"p99 {loop_stats[1]} us"
-        )
+        t = Path(tmp)
+        trees = {"this tree": ROOT}
+        if args.baseline:
+            trees[args.baseline] = tree_of(args.baseline, t / "baseline")
+        runs: dict[str, list[dict[str, float]]] = {name: [] for name in trees}
+        for _ in range(args.repeat):
+            for name, tree in trees.items():  # alternated: a slow spell hits both
+                runs[name].append(measure(args.seconds, tree, t))
+    names = list(trees)
+    print(f"{args.seconds:g} simulated seconds; median of {args.repeat} alternated runs each")
+    print(f"{'':84s}" + "".join(f"{n:>14s}" for n in names))
+    for label, key in ROWS:
+        values = [statistics.median(r[key] for r in runs[n]) for n in names]
+        fmt = "{:14.1f}" if key in ("lockstep", "loop") else "{:14.0f}"
+        print(f"{label:84s}" + "".join(fmt.format(v) for v in values))
 
 
-def last_round_trip(proc: SitlProcess, after: int) -> tuple[str, str] | None:
+def last_round_trip(proc: SitlProcess, after: int) -> tuple[float, float]:
     """The round-trip statistics the simulator logs when a peer leaves: the one after the
     `after`-th (0 = the first); waits up to 5 s for it."""
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline:
         found = re.findall(r"p50 (\d+) us, p99 (\d+) us", proc.text())
         if len(found) > after:
-            return found[-1]
+            return float(found[-1][0]), float(found[-1][1])
         time.sleep(0.05)
-    return None
+    return float("nan"), float("nan")
 
 
 if __name__ == "__main__":

@@ -23,13 +23,21 @@ from pathlib import Path
 # (group, pattern on "file:function"), first match wins; waiting is the blocking call itself.
 GROUPS = (
     (
-        "start-up (imports), not per period",
-        r"importlib|marshal|builtins\.compile|_imp\.|"
-        r"<frozen|method 'read' of '_io",
+        "start-up (imports, numba's cache), not per period",
+        r"importlib|marshal|builtins\.(compile|exec|eval|__build_class__)|_imp\.|"
+        r"<frozen|method 'read' of '_io|numba/|llvmlite/|/re/|inspect\.py|posix\.stat|"
+        r"open_code",
     ),
-    ("wait (select, blocking recv)", r"select\.select|method 'recv' of"),
+    # Polling for the peer's answer (quadlink.common.poll) is waiting too, awake.
+    (
+        "wait (select, poll, blocking recv)",
+        r"select\.select|method 'recv' of|poll\.py:\d+\(wait\)|sched_yield|\(fileno\)",
+    ),
     ("syscalls (send)", r"method 'send(all|to)?' of"),
-    ("plant (Eq. 1, RK4, rotors)", r"sitl/(dynamics|integrate|plant|mixing|disturbances)\.py"),
+    (
+        "plant (Eq. 1, RK4 compiled, rotors)",
+        r"sitl/(dynamics|integrate|plant|mixing|disturbances|kernel)\.py|numpy\.array",
+    ),
     ("sensors and wire state", r"sitl/sensors\.py|common/frames\.py"),
     ("laws and allocation", r"controller/(laws|flight|allocation|pid|references)\.py"),
     (

@@ -7,7 +7,9 @@ mode encoding; AUTOPILOT_VERSION states the PX4 interface emulated (PX4_VERSION,
 quadlink's own version, and a STATUSTEXT at start says both. It sends to a configured address
 (the bridge at 127.0.0.1:14590 + instance by default) and answers every sender at the address
 its packets come from. Telemetry runs on wall time, so ground stations see the vehicle whatever
-the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz, ATTITUDE and ATTITUDE_QUATERNION 20 Hz,
+the simulator's pace: HEARTBEAT and SYS_STATUS 1 Hz (HEARTBEAT also at once when the vehicle
+arms, disarms or changes mode: in lockstep at 25x PX4's 10 s of COM_DISARM_PRFLT pass in 0.4 s
+of wall time, between two scheduled HEARTBEATs), ATTITUDE and ATTITUDE_QUATERNION 20 Hz,
 LOCAL_POSITION_NED and GLOBAL_POSITION_INT 10 Hz, VFR_HUD 4 Hz, EXTENDED_SYS_STATE and
 MISSION_CURRENT 1 Hz (MISSION_CURRENT also at every change), HOME_POSITION 0.5 Hz, and while armed
 POSITION_TARGET_LOCAL_NED (the laws' reference) and DEBUG_FLOAT_ARRAY "QL_LAWS" 10 Hz (the laws'
@@ -287,6 +289,7 @@ class VehicleProcess:
         self.autopilot = (mavlink2.MAV_AUTOPILOT_PX4 if cfg.vehicle.autopilot == "px4"
                           else mavlink2.MAV_AUTOPILOT_GENERIC)  # fmt: skip
         self.gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
+        self.shown: tuple[bool, int] | None = None  # (armed, custom_mode) of the last HEARTBEAT
         self.gcs_lost = False
         self.fence_breached = False  # outside the geofence, its action taken
         self.zones: tuple[geofence.Zone, ...] = ()  # the uploaded fence, in the paper's frame
@@ -1254,6 +1257,7 @@ class VehicleProcess:
                 | (0 if v.main_mode == modes.MAIN_ALTCTL else mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED)
                 | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0)
             )  # fmt: skip
+            self.shown = (v.armed, v.custom_mode)
             self.vlink.send(mavlink2.MAVLink_heartbeat_message(
                 mavlink2.MAV_TYPE_QUADROTOR, self.autopilot, base, v.custom_mode,
                 mavlink2.MAV_STATE_ACTIVE if v.armed else mavlink2.MAV_STATE_STANDBY,
@@ -1378,6 +1382,8 @@ class VehicleProcess:
         """Send what is due; seconds until the next is due."""
         now = time.monotonic()
         wait = 0.05
+        if (self.v.armed, self.v.custom_mode) != self.shown and self.intervals.get(0, -1) >= 0:
+            self.send_stream(0)  # a change of state is shown at once, as well as every second
         for mid, interval in self.intervals.items():
             if interval < 0:
                 continue

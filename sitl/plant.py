@@ -12,8 +12,11 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from math import cos, exp
 
+import numpy as np
+
 from quadlink.sitl.dynamics import State, eq1_rhs
 from quadlink.sitl.integrate import rk4_step
+from quadlink.sitl.kernel import KERNEL, as_array
 from quadlink.sitl.mixing import AIRFRAMES, PLUS, Airframe, inputs_from_rotor_speeds, w_r_of
 from quadlink.sitl.params import Rotors, Table1
 
@@ -77,9 +80,22 @@ def _steps(
     ground: bool,
     af: Airframe,
 ) -> Sequence[float]:
-    """n RK4 steps of h with w held: the inner loop, on plain sequences."""
+    """n RK4 steps of h with w held: the inner loop, on plain sequences (compiled where
+    sitl.kernel can, with the same results)."""
     U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p, af)
     w_r = w_r_of(w, af)
+    if KERNEL is not None and not (ground and s[2] <= 0.0):
+        h2, x = 0.5 * h, list(s)
+        for tj in [t + j * h for j in range(n)]:  # the times rk4_step evaluates d at
+            x += d(tj)
+            x += d(tj + h2)
+            x += d(tj + h)
+        out = KERNEL(np.array(x), U1, U2, U3, U4, w_r, h, n, _table1_array(p))
+        # In the air throughout: the loop below would have done exactly this. A period that
+        # reaches the ground (z <= 0 before its last step, z < 0 after it) is flown below.
+        z = out[:, 2].tolist()
+        if not ground or ((n == 1 or min(z[:-1]) > 0.0) and z[-1] >= 0.0):
+            return out[-1].tolist()
 
     def f(tau: float, y: Sequence[float]) -> tuple[float, ...]:
         return eq1_rhs(y, U1, U2, U3, U4, w_r, d(tau), p)
@@ -93,6 +109,17 @@ def _steps(
         if ground and s[2] < 0.0:
             s = _stopped(s)
     return s
+
+
+_cached: tuple[Table1 | None, np.ndarray | None] = (None, None)
+
+
+def _table1_array(p: Table1) -> np.ndarray:
+    """p as the kernel takes it, converted once for the Table 1 in use."""
+    global _cached
+    if _cached[0] is not p:
+        _cached = (p, as_array(p))
+    return _cached[1]  # type: ignore[return-value]
 
 
 def plant_advance(

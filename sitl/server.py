@@ -61,6 +61,7 @@ from quadlink.common.faults import FaultLog
 from quadlink.common.frames import WireState, to_wire
 from quadlink.common.poll import Poller
 from quadlink.common.wire import pack
+from quadlink.sitl import kernel
 from quadlink.sitl.config import SimulatorSettings
 from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
@@ -632,6 +633,8 @@ class Simulator:
 
     def __init__(self, cfg: SimulatorSettings) -> None:
         self.cfg = cfg
+        t0 = time.perf_counter()
+        log.info("plant: %s (%.2f s)", kernel.warm(), time.perf_counter() - t0)
         self.faults = FaultLog(log=log)
         self.flight = Flight()
         self.sessions = 0

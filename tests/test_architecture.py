@@ -33,7 +33,7 @@ PURE = {
     "quadlink.common.frames", "quadlink.common.mavlink_codec", "quadlink.common.schema",
     "quadlink.sitl.params", "quadlink.sitl.dynamics", "quadlink.sitl.mixing",
     "quadlink.sitl.integrate", "quadlink.sitl.plant", "quadlink.sitl.disturbances",
-    "quadlink.sitl.sensors", "quadlink.sitl.config",
+    "quadlink.sitl.sensors", "quadlink.sitl.config", "quadlink.sitl.kernel",
     "quadlink.controller.params", "quadlink.controller.laws", "quadlink.controller.allocation",
     "quadlink.controller.references", "quadlink.controller.pid", "quadlink.controller.metrics",
     "quadlink.controller.flight", "quadlink.controller.estimator", "quadlink.controller.modes",

@@ -197,6 +197,9 @@ def test_leaving_the_papers_spiral_at_speed_keeps_the_vehicle_upright(tmp_path, 
     with vehicle_stack(tmp_path) as gcs:  # no mission uploaded: AUTO.MISSION flies the spiral
         gcs.next("LOCAL_POSITION_NED")
         assert gcs.command(511, 30.0, 4000.0).result == 0  # ATTITUDE at 250 Hz
+        # LOCAL_POSITION_NED too: telemetry runs on wall time and lockstep at 25x, so at its
+        # default 10 Hz the seconds at speed on the spiral can pass between two samples.
+        assert gcs.command(511, 32.0, 4000.0).result == 0
         assert gcs.command(400, 1.0).result == 0
         assert gcs.command(176, 1.0, 4.0, 4.0).result == 0  # DO_SET_MODE AUTO.MISSION
         # On the spiral (climbing 0.4 m/s; past the step to its start), at speed.

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import select
 from collections.abc import Sequence
+from os import sched_yield
 from time import perf_counter
 from typing import Protocol
 
@@ -40,6 +41,7 @@ class Poller:
                     return ready
                 if perf_counter() >= end:
                     break
+                sched_yield()  # the peer may share this core: let it run, it is what we wait for
         ready = select.select(socks, [], [], max(0.0, timeout_s - (perf_counter() - t0)))[0]
         # Spin next time only if this answer came within the spin: a lockstep peer's does.
         self.spinning = self.spin_s > 0.0 and bool(ready) and perf_counter() - t0 <= self.spin_s

@@ -25,7 +25,8 @@ class SitlProcess:
     """`quadlink sitl` in its own process on a free port; stopped and reaped on close()."""
 
     def __init__(self, tmp: Path, config: str = "", args: tuple[str, ...] = (),
-                 timeout_s: float = 20.0) -> None:  # fmt: skip
+                 timeout_s: float = 20.0, env: dict | None = None,
+                 cwd: Path | None = None) -> None:  # fmt: skip
         cfg = tmp / f"sitl_{time.monotonic_ns()}.toml"
         cfg.write_text(config)
         self.log = tmp / f"sitl_{time.monotonic_ns()}.log"
@@ -33,7 +34,7 @@ class SitlProcess:
         base = ("--port-base", "0") if "--port-base" not in args else ()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "quadlink", "sitl", "--config", str(cfg), *base, *args],
-            stdout=subprocess.DEVNULL, stderr=self._log_f,
+            stdout=subprocess.DEVNULL, stderr=self._log_f, env=env, cwd=cwd,
         )  # fmt: skip
         deadline = time.monotonic() + timeout_s
         self.port = None

@@ -1,0 +1,82 @@
+"""The compiled plant (sitl.kernel) flies exactly as the pure-Python plant: the same state and
+rotor speeds bit for bit, over random states in the air and on the ground, random rotor
+commands, every disturbance kind, motor lag or none, one to eight physics steps a period."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from quadlink.config import Config
+from quadlink.sitl import kernel, plant
+from quadlink.sitl.disturbances import KINDS, make_disturbance
+from quadlink.sitl.dynamics import State
+
+pytestmark = pytest.mark.skipif(kernel.KERNEL is None, reason=kernel.warm())
+
+CFG = Config()
+DISTURBANCES = {kind: make_disturbance(CFG.disturbance, CFG.plant, kind) for kind in KINDS}
+
+
+def angles(limit: float):
+    return st.floats(-limit, limit, allow_nan=False)
+
+
+STATES = st.builds(
+    State,
+    x=st.floats(-100, 100), y=st.floats(-100, 100),
+    z=st.one_of(st.just(0.0), st.floats(-0.01, 0.05), st.floats(0.0, 50.0)),
+    phi=angles(1.2), theta=angles(1.2), psi=angles(3.2),
+    x_dot=st.floats(-10, 10), y_dot=st.floats(-10, 10), z_dot=st.floats(-10, 10),
+    phi_dot=angles(5), theta_dot=angles(5), psi_dot=angles(5),
+)  # fmt: skip
+
+
+def both(*args):
+    compiled = plant.plant_advance(*args)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(plant, "KERNEL", None)
+        python = plant.plant_advance(*args)
+    return compiled, python
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    s=STATES,
+    u=st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4),
+    kind=st.sampled_from(KINDS),
+    t_us=st.integers(0, 60_000_000),
+    n=st.integers(1, 8),
+    tau=st.sampled_from([0.0, 0.02]),
+)
+def test_the_compiled_plant_is_the_python_plant_bit_for_bit(s, u, kind, t_us, n, tau):
+    rotor = replace(CFG.rotor, tau=tau)
+    w_cmd = tuple(ui * rotor.omega_max for ui in u)
+    w = tuple(0.9 * wc for wc in w_cmd)
+    compiled, python = both(s, w, w_cmd, t_us, 1000, n, CFG.plant, rotor,
+                            DISTURBANCES[kind])  # fmt: skip
+    assert compiled == python  # tuples of floats: equal means bit for bit (no NaN here)
+    assert all(type(v) is float for v in compiled[0])
+
+
+def test_a_hover_flight_of_a_minute_is_the_same_bit_for_bit(monkeypatch):
+    """Sixty seconds, 15 000 periods, the Table 3 disturbance: no drift between the two."""
+    p, r = CFG.plant, CFG.rotor
+    hover = (p.m * p.g / (4 * p.kt)) ** 0.5
+    d = DISTURBANCES["table3"]
+
+    def fly():
+        s, w = State(z=2.0), (hover,) * 4
+        for k in range(15_000):
+            s, w = plant.plant_advance(s, w, (hover * 1.001,) * 4, k * 4000, 1000, 4, p, r, d)
+        return s
+
+    compiled = fly()
+    with monkeypatch.context() as m:
+        m.setattr(plant, "KERNEL", None)
+        python = fly()
+    assert compiled == python
+    assert compiled.z > 2.0  # it climbed: the flight was in the air, not resting
