@@ -23,11 +23,11 @@ from tests.sitl.px4_client import SitlProcess
 class Gcs:
     """A ground station: binds a UDP port, the vehicle sends there; sysid 255, compid 190."""
 
-    def __init__(self, sysid: int = 255) -> None:
+    def __init__(self, sysid: int = 255, bind: tuple[str, int] = ("127.0.0.1", 0)) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # Room for a second of 250 Hz streams unread: each datagram costs about 1 kB of buffer.
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock.bind(bind)
         self.sock.settimeout(0.5)
         self.port = self.sock.getsockname()[1]
         # development.xml, a superset of common.xml, as QGroundControl's "all" dialect: it

@@ -1,0 +1,213 @@
+"""`docker compose up`, really run: the images made here without a registry
+(scripts/docker-images: a Debian 12 base by debootstrap, zenohd built from crates.io), the stack
+started and used from the host as a user would (a ground station on UDP 14550 reading the
+parameters, a Zenoh client on 7447, MAVSDK on 14540), the router restarted under a monitor, and
+nothing left behind by `down`. (Issue 12's flights, Foxglove and fault cases are not here yet.)
+
+Docker Compose v2 (`docker compose`) where the machine has it, else v1 (`docker-compose`, all
+Debian 12 packages); v1 has no `--wait`, so health is polled with `docker inspect` for both.
+The first run builds the images (zenohd's build takes about ten minutes on 2 cores, once per
+machine: scripts/docker-images caches it); skipped, saying why, only where `docker info` fails.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.vehicle_stack import Gcs
+
+ROOT = Path(__file__).resolve().parents[1]
+PROJECT = "quadlink"  # .env's COMPOSE_PROJECT_NAME
+SERVICES_UP = ("zenoh", "sitl", "bridge", "controller")
+
+
+def _docker_ok() -> str | None:
+    """Why Docker cannot run here, or None."""
+    if shutil.which("docker") is None:
+        return "no docker command"
+    r = subprocess.run(["docker", "info"], capture_output=True, text=True, timeout=60)
+    return None if r.returncode == 0 else f"docker info failed: {r.stderr.strip()[:200]}"
+
+
+WHY_NOT = _docker_ok()
+# The first test's setup builds the images: on a fresh machine zenohd's build alone takes ~10 min.
+pytestmark = [pytest.mark.docker, pytest.mark.timeout(3600),
+              pytest.mark.skipif(WHY_NOT is not None, reason=str(WHY_NOT))]  # fmt: skip
+
+
+def compose_command() -> list[str]:
+    """`docker compose` (v2) if the machine has it, else `docker-compose` (v1)."""
+    v2 = subprocess.run(["docker", "compose", "version"], capture_output=True, timeout=30)
+    return ["docker", "compose"] if v2.returncode == 0 else ["docker-compose"]
+
+
+class Stack:
+    """The compose project in ROOT, driven as a user drives it."""
+
+    def __init__(self, env: dict[str, str]) -> None:
+        self.env = env
+        self.cmd = compose_command()
+
+    def run(self, *args: str, timeout: float = 300.0, check: bool = True
+            ) -> subprocess.CompletedProcess:  # fmt: skip
+        r = subprocess.run([*self.cmd, *args], cwd=ROOT, env=self.env, capture_output=True,
+                           text=True, timeout=timeout)  # fmt: skip
+        if check and r.returncode != 0:
+            raise AssertionError(f"{' '.join(self.cmd)} {' '.join(args)}: {r.stderr[-3000:]}")
+        return r
+
+    def container(self, service: str) -> str:
+        """The id of the service's (first) container."""
+        ids = self.run("ps", "-q", service).stdout.split()
+        assert ids, f"no container for {service}"
+        return ids[0]
+
+    def inspect(self, service: str) -> dict:
+        out = subprocess.run(["docker", "inspect", self.container(service)], check=True,
+                             capture_output=True, text=True).stdout  # fmt: skip
+        return json.loads(out)[0]
+
+    def wait_healthy(self, services: tuple[str, ...], timeout_s: float = 180.0) -> float:
+        """Seconds until every service that has a health check says healthy (and the others
+        run)."""
+        t0 = time.monotonic()
+        while True:
+            states = {}
+            for s in services:
+                st = self.inspect(s)["State"]
+                states[s] = st.get("Health", {}).get("Status", st["Status"])
+            if all(v in ("healthy", "running") for v in states.values()):
+                return time.monotonic() - t0
+            if time.monotonic() - t0 > timeout_s:
+                logs = self.run("logs", "--tail", "30", check=False).stdout
+                raise AssertionError(f"not healthy after {timeout_s} s: {states}\n{logs}")
+            time.sleep(1.0)
+
+    def logs(self, service: str) -> str:
+        return self.run("logs", "--no-color", service, check=False).stdout
+
+    def leftovers(self) -> tuple[list[str], list[str]]:
+        """The project's containers and networks that still exist."""
+        label = f"label=com.docker.compose.project={PROJECT}"
+        ps = subprocess.run(["docker", "ps", "-aq", "--filter", label], capture_output=True,
+                            text=True).stdout.split()  # fmt: skip
+        nets = subprocess.run(["docker", "network", "ls", "-q", "--filter", label],
+                              capture_output=True, text=True).stdout.split()  # fmt: skip
+        return ps, nets
+
+
+@pytest.fixture(scope="module")
+def stack():
+    made = subprocess.run([str(ROOT / "scripts/docker-images")], capture_output=True, text=True,
+                          timeout=3600)  # fmt: skip
+    assert made.returncode == 0, made.stderr[-3000:]
+    env = dict(os.environ)
+    env.update(kv.split("=", 1) for kv in made.stdout.split()[-2:])  # QUADLINK_BASE, ZENOH_IMAGE
+    s = Stack(env)
+    s.run("--profile", "monitor", "down", "--remove-orphans", "-t", "5", check=False)
+    t0 = time.monotonic()
+    s.run("up", "-d", "--build", *SERVICES_UP, timeout=1800)
+    s.healthy_after_s = s.wait_healthy(SERVICES_UP) + 0.0
+    s.up_s = time.monotonic() - t0
+    try:
+        yield s
+    finally:
+        s.run("--profile", "monitor", "down", "--remove-orphans", "-t", "5", check=False)
+
+
+def host_gcs(timeout_s: float = 30.0) -> Gcs:
+    """A ground station on the host's UDP 14550, where QGroundControl listens, seeing the
+    vehicle the bridge sends to host.docker.internal."""
+    gcs = Gcs(bind=("0.0.0.0", 14550))
+    gcs.next("HEARTBEAT", timeout_s, lambda m: m.get_srcSystem() == 1 and m.autopilot == 12)
+    return gcs
+
+
+def test_every_service_is_healthy_runs_as_non_root_and_writes_only_out(stack):
+    print(f"\nstack up in {stack.up_s:.1f} s (healthy {stack.healthy_after_s:.1f} s after up)")
+    for service in ("sitl", "bridge", "controller"):
+        info = stack.inspect(service)
+        assert info["State"]["Health"]["Status"] == "healthy", service
+        assert info["Config"]["User"] == "quadlink", service
+        uid = subprocess.run(["docker", "exec", info["Id"], "id", "-u"], capture_output=True,
+                             text=True, check=True).stdout.strip()  # fmt: skip
+        assert uid == "1000", service
+        diff = subprocess.run(["docker", "diff", info["Id"]], capture_output=True, text=True,
+                              check=True).stdout.split("\n")  # fmt: skip
+        changed = [line.split(" ", 1)[1] for line in diff if line.strip()]
+        assert all(p == "/out" or p.startswith("/out/") for p in changed), (service, changed)
+    assert "plant: compiled by numba" in stack.logs("sitl")  # from the image's cache
+    assert " * Starting: /zenohd" in stack.logs("zenoh")  # the official entrypoint's words
+
+
+def test_a_ground_station_on_udp_14550_sees_the_vehicle_and_reads_its_parameters(stack):
+    gcs = host_gcs()
+    try:
+        gcs.heartbeat()
+        gcs.send(gcs.mav.param_request_list_encode(1, 1))
+        first = gcs.next("PARAM_VALUE", 10.0)
+        names = {first.param_id}
+        while len(names) < first.param_count:
+            names.add(gcs.next("PARAM_VALUE", 5.0).param_id)
+        assert {"MIS_TAKEOFF_ALT", "MPC_XY_CRUISE", "COM_DISARM_PRFLT"} <= names
+    finally:
+        gcs.sock.close()
+
+
+def test_a_zenoh_client_on_7447_gets_the_vehicles_state(stack):
+    import zenoh
+
+    c = zenoh.Config()
+    c.insert_json5("mode", '"client"')
+    c.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+    c.insert_json5("scouting/multicast/enabled", "false")
+    with zenoh.open(c) as z:
+        sub = z.declare_subscriber("quadlink/vehicle0/telemetry/state")
+        sample = sub.recv() if hasattr(sub, "recv") else next(iter(sub))
+        state = json.loads(sample.payload.to_bytes())
+        assert len(state["position_ned"]) == 3
+
+
+def test_mavsdk_on_14540_sees_the_vehicle(stack):
+    run = subprocess.run([sys.executable, str(ROOT / "tests/clients/mavsdk_sees.py"), "14540"],
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert run.returncode == 0, run.stdout + run.stderr[-2000:]
+    seen = json.loads(run.stdout.splitlines()[-1])
+    assert seen["step"] == "seen" and abs(seen["latitude_deg"] - 47.397742) < 1e-3
+
+
+def test_monitors_resume_after_the_router_restarts(stack):
+    import zenoh
+
+    c = zenoh.Config()
+    c.insert_json5("mode", '"client"')
+    c.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
+    c.insert_json5("scouting/multicast/enabled", "false")
+    got: list[float] = []
+    with zenoh.open(c) as z:
+        z.declare_subscriber("quadlink/vehicle0/telemetry/state",
+                             lambda s: got.append(time.monotonic()))  # fmt: skip
+        deadline = time.monotonic() + 20.0
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert got, "no telemetry/state before the restart"
+        stack.run("restart", "zenoh", timeout=120)
+        restarted = time.monotonic()
+        deadline = restarted + 60.0
+        while not (got and got[-1] > restarted + 1.0) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert got[-1] > restarted + 1.0, "telemetry/state did not come back"
+        print(f"\ntelemetry back {got[-1] - restarted:.1f} s after `restart zenoh` returned")
+
+
+def test_down_leaves_no_container_or_network_behind(stack):
+    stack.run("--profile", "monitor", "down", "--remove-orphans", "-t", "5", timeout=300)
+    assert stack.leftovers() == ([], [])
