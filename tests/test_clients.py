@@ -42,7 +42,9 @@ def run_client(tmp_path: Path, script: str, *vehicle_args: str, config: str = ""
         if line.startswith("{"):
             d = json.loads(line)
             steps[d["step"]] = d
-    assert run.returncode == 0, (steps, run.stderr[-2000:])
+    # The step it timed out on first: a repr of every step would be cut before it.
+    assert run.returncode == 0, (f"timed out: {steps.get('timeout')}; steps: {sorted(steps)}\n"
+                                 f"{run.stderr[-2000:]}")  # fmt: skip
     return steps
 
 

@@ -64,8 +64,11 @@ def main(port: int) -> None:
         tilt = max(tilt, abs(e.roll_deg), abs(e.pitch_deg))
         time.sleep(0.02)
     say("motor off", fell_from=top, rel_alt=tel.position().relative_altitude_m, tilt_deg=tilt)
-    failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 1)
+    # Disarmed where it fell, the motor still off: restored while still armed (lockstep runs at
+    # 25x, so the ground can be reached before this script's next poll), the vehicle holding
+    # its position would climb back instead.
     wait("disarmed on the ground", lambda: not tel.armed(), 30.0)
+    failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 1)
     say("done")
 
 
