@@ -47,7 +47,7 @@ def tree_of(rev: str, into: Path) -> Path:
     archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True,
                              capture_output=True).stdout  # fmt: skip
     subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
-    (stage / "quadlink").parent.mkdir(parents=True)
+    stage.mkdir(parents=True)
     subprocess.run(["cp", "-r", str(src / "quadlink"), str(stage / "quadlink")], check=True)
     for package in ("sitl", "controller", "bridge"):
         (stage / "quadlink" / package).symlink_to(src / package)

@@ -115,7 +115,7 @@ def stack():
     s.run("--profile", "monitor", "down", "--remove-orphans", "-t", "5", check=False)
     t0 = time.monotonic()
     s.run("up", "-d", "--build", *SERVICES_UP, timeout=1800)
-    s.healthy_after_s = s.wait_healthy(SERVICES_UP) + 0.0
+    s.healthy_after_s = s.wait_healthy(SERVICES_UP)
     s.up_s = time.monotonic() - t0
     try:
         yield s
