@@ -4,6 +4,10 @@ foxglove, mission, up, health. One parser; the process subcommands are each pack
 
 Every error a user can cause (an unknown scenario, a bad duration, a bad config file) ends in one
 line on stderr and exit status 2, never a traceback.
+
+`quadlink health` is parsed alone, without importing the roles: it is every container's health
+check (docker-compose.yml, every 5 s), and importing the roles (numpy, scipy) costs 0.7 s of
+CPU, which the real-time simulator and controller beside it felt as late steps.
 """
 
 from __future__ import annotations
@@ -12,17 +16,14 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from quadlink import health, up
-from quadlink.bridge import cli as bridge_cli
+from quadlink import health
 from quadlink.common.schema import ConfigError
 from quadlink.common.shell import OneLineParser, positive_seconds
-from quadlink.config import Config, load_config
-from quadlink.controller import cli as controller_cli
-from quadlink.controller.config import SCENARIOS
-from quadlink.controller.flight import CONTROLLERS
-from quadlink.sitl import cli as sitl_cli
-from quadlink.sitl.disturbances import KINDS
+
+if TYPE_CHECKING:
+    from quadlink.config import Config
 
 
 def cmd_simulate(args: argparse.Namespace, cfg: Config) -> int:
@@ -138,8 +139,15 @@ def add_mission_parser(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The `quadlink` argument parser."""
-    parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    from quadlink import up
+    from quadlink.bridge import cli as bridge_cli
+    from quadlink.controller import cli as controller_cli
+    from quadlink.controller.config import SCENARIOS
+    from quadlink.controller.flight import CONTROLLERS
+    from quadlink.sitl import cli as sitl_cli
+    from quadlink.sitl.disturbances import KINDS
+
+    parser, sub = _parser()
 
     sim = sub.add_parser("simulate", help="fly a paper scenario in process (plant + controller)")
     sim.add_argument("--scenario", choices=SCENARIOS, default="spiral")
@@ -186,12 +194,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _parser() -> tuple[argparse.ArgumentParser, argparse._SubParsersAction]:
+    parser = OneLineParser(prog="quadlink", description=__doc__.splitlines()[0])
+    return parser, parser.add_subparsers(dest="command", required=True,
+                                         parser_class=OneLineParser)  # fmt: skip
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the `quadlink` command."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["health"]:  # the health check alone (module docstring)
+        parser, sub = _parser()
+        health.add_parser(sub)
+    else:
+        parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        cfg = load_config(args.config) if "config" in vars(args) else None
+        if "config" in vars(args):
+            from quadlink.config import load_config
+
+            cfg = load_config(args.config)
+        else:
+            cfg = None
         return int(args.func(args, cfg))
     except ConfigError as e:
         print(f"quadlink {args.command}: error: {e}", file=sys.stderr)

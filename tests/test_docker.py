@@ -46,6 +46,13 @@ def test_every_service_runs_a_real_quadlink_command(name):
     if hc is not None:
         assert hc["test"][:3] == ["CMD", "quadlink", "health"]
         build_parser().parse_args(hc["test"][2:])
+        # Run every 5 s beside a real-time loop: it must not import the roles (numpy, scipy:
+        # 0.7 s of CPU that the simulator felt as late steps).
+        probe = ("import sys; from quadlink.cli import main; main(sys.argv[1:]); "
+                 "print(sorted({'numpy', 'scipy'} & set(sys.modules)))")  # fmt: skip
+        run = subprocess.run([sys.executable, "-c", probe, *hc["test"][2:]],
+                             capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert run.stdout.splitlines()[-1] == "[]", run.stdout + run.stderr
 
 
 def test_ports_and_key_expressions_agree_with_the_code():
