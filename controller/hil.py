@@ -109,6 +109,10 @@ class HilLink:
         came for 2 s; ConnectionError when the simulator closed."""
         if not self.poller.wait([self.sock], 2.0):
             return None
+        return self.read()
+
+    def read(self) -> list:
+        """recv() once the socket is known to be readable (a caller's own poll said so)."""
         data = self.sock.recv(65536)
         if not data:
             raise ConnectionError("the simulator closed the connection")

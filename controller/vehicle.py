@@ -110,6 +110,9 @@ ORBIT_RADIUS_M = 5.0  # DO_ORBIT with a NaN radius
 # Where each table PX4's parameters live in is held ([failsafe], [vehicle], [battery]).
 TABLE_ATTRS = {"failsafe": "failsafe", "vehicle": "vehicle_cfg", "battery": "battery_cfg"}
 SIM_ALIVE_S = 0.5  # the simulator link counts as alive this long after a HIL_SENSOR
+# A connected simulator that sends nothing for this long is gone: a network cut or a frozen host
+# closes no socket, and a simulator, lockstep or not, never waits on a vehicle that has answered.
+SIM_SILENT_S = 3.0
 # Only what is served is claimed (QGroundControl shows its Plan view's fence and rally tabs
 # by the MISSION_FENCE and MISSION_RALLY bits).
 CAPABILITIES = (
@@ -262,6 +265,10 @@ class VehicleProcess:
         self.offsets = calibration.NONE  # what PREFLIGHT_CALIBRATION found; applied to
         self.cal: calibration.Run | None = None  # HIL_SENSOR as it comes; a calibration under way
         self.last_sensor_wall = -math.inf
+        self.heard_sim_wall = time.monotonic()  # the simulator's last bytes
+        # Whether this link has carried sensors, and whether an earlier one was lost: a
+        # connection is not the simulator back (a frozen host's kernel still accepts it).
+        self.sim_heard = self.sim_lost = False
         self.poller = Poller(cfg.sitl.spin_us * 1e-6)  # a lockstep simulator's sensors
         self.intervals = {mid: iv for mid, (_, iv) in STREAMS.items()}
         self.next_due = {mid: 0.0 for mid in STREAMS}
@@ -319,6 +326,11 @@ class VehicleProcess:
                     self.answer(self.sensor_t, self.last_u, self.v.armed)  # hold the command
                 self.sensor_t = m.time_usec
                 self.last_sensor_wall = time.monotonic()
+                if not self.sim_heard:  # sensors: the simulator itself (not a busy one's words)
+                    self.sim_heard = True
+                    if self.sim_lost:
+                        self.sim_lost = False
+                        self.statustext(mavlink2.MAV_SEVERITY_INFO, "simulator link back")
             if self.sensor_t is not None:
                 self.control()
 
@@ -1422,23 +1434,26 @@ class VehicleProcess:
                 self.on_gcs(self.vlink.recv())
             if self.hil is not None and self.hil.sock in ready:
                 try:
-                    msgs = self.hil.recv()
+                    msgs = self.hil.read()
+                    self.heard_sim_wall = time.monotonic()
                     if msgs:
                         self.on_hil(msgs)
                 except (ConnectionError, OSError) as e:
                     self.simulator_lost(str(e))
+            elif self.hil is not None and time.monotonic() - self.heard_sim_wall > SIM_SILENT_S:
+                self.simulator_lost(f"nothing from the simulator for {SIM_SILENT_S:g} s")
             if self.hil is None and reconnect is not None and time.monotonic() >= next_try:
                 next_try = time.monotonic() + 1.0
                 link = reconnect()
                 if link is not None:
                     self.hil = link
-                    self.statustext(mavlink2.MAV_SEVERITY_INFO, "simulator link back")
                     self.greet_simulator()
 
     def greet_simulator(self) -> None:
         """What PX4 sends a simulator on connecting: one HEARTBEAT, the state it wants."""
         if self.hil is None:
             return
+        self.heard_sim_wall, self.sim_heard = time.monotonic(), False
         self.hil.send(mavlink2.MAVLink_heartbeat_message(
             mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
             mavlink2.MAV_STATE_STANDBY, 3))  # fmt: skip
@@ -1446,11 +1461,16 @@ class VehicleProcess:
             self.hil.send(msg)
 
     def simulator_lost(self, why: str) -> None:
-        """The motors can do nothing useful without the simulator: disarm, tell everyone."""
-        log.error("simulator link lost: %s", why)
+        """The motors can do nothing useful without the simulator: disarm, tell everyone (once
+        an outage: a new connection that never carried sensors is dropped quietly)."""
         if self.hil is not None:
             self.hil.close()
         self.hil = None
+        if not self.sim_heard:
+            log.info("simulator connection dropped before it carried sensors: %s", why)
+            return
+        self.sim_heard, self.sim_lost = False, True
+        log.error("simulator link lost: %s", why)
         self.sensor_t, self.s, self.c = None, None, None
         self.v = modes.Vehicle()  # the simulator starts a fresh flight when it returns
         self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, "simulator link lost: disarmed, waiting")

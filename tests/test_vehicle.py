@@ -3,7 +3,9 @@ UDP on 127.0.0.1; heartbeat, arm, take-off, modes, land, unsupported commands.""
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
 import socket
 import time
 
@@ -120,6 +122,35 @@ def test_simulator_loss_is_reported_and_the_vehicle_reconnects(tmp_path):
         gcs.next("STATUSTEXT", 15.0, lambda m: "simulator link back" in m.text)
         gcs.next("LOCAL_POSITION_NED")
     finally:
+        ctl.terminate()
+        ctl.wait(5.0)
+        sitl.close()
+        gcs.sock.close()
+
+
+def test_a_simulator_gone_silent_in_flight_is_lost_and_found_again(tmp_path):
+    # SIGSTOP freezes the simulator with its socket open, as a network cut or a frozen host
+    # does: nothing says it is gone but its silence.
+    sitl = SitlProcess(tmp_path, "", ("--realtime",))
+    gcs = Gcs()
+    ctl = start_vehicle(tmp_path, sitl.port, gcs)
+    try:
+        gcs.next("LOCAL_POSITION_NED")
+        assert gcs.command(400, 1.0).result == 0  # ARM
+        assert gcs.command(22).result == 0  # NAV_TAKEOFF
+        gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -1.5)
+        sitl.proc.send_signal(signal.SIGSTOP)
+        frozen = time.monotonic()
+        gcs.next("STATUSTEXT", 10.0, lambda m: "simulator link lost" in m.text)
+        assert 2.5 < time.monotonic() - frozen < 6.0  # SIM_SILENT_S, 3 s
+        gcs.next("HEARTBEAT", 3.0, lambda m: not m.base_mode & 128)  # disarmed, still talking
+        sitl.proc.send_signal(signal.SIGCONT)  # it finds its peer gone and listens again
+        gcs.next("STATUSTEXT", 15.0, lambda m: "simulator link back" in m.text)
+        pos = gcs.next("LOCAL_POSITION_NED")  # a fresh flight, on the ground
+        assert abs(pos.z) < 0.05
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            sitl.proc.send_signal(signal.SIGCONT)
         ctl.terminate()
         ctl.wait(5.0)
         sitl.close()
