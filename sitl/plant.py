@@ -4,7 +4,10 @@ Composition only; each equation lives in its own module (dynamics, mixing, integ
 Ground model (not in the paper, whose runs start in the air at z = 0): a plane at z = 0 with
 inelastic, high-friction contact. A vehicle on the ground (z <= 0, z_dot <= 0) rests, every
 rate zero, while its vertical thrust acceleration U1/m cos(phi) cos(theta) + d3 does not exceed
-g; when a step would take it below z = 0 it touches down: z = 0 and every rate zero.
+g; when a step would take it below z = 0 it touches down: z = 0 and every rate zero. Resting, it
+stands level on its legs (phi = theta = 0, psi kept). Without that, the laws' torques between
+touchdown and disarming tilted a resting vehicle step by step (17 deg of pitch after one square
+mission, seen under docker compose), and the next take-off thrust sideways along the ground.
 """
 
 from __future__ import annotations
@@ -51,8 +54,8 @@ def rests(s: Sequence[float], U1: float, d3: float, p: Table1) -> bool:
 
 
 def _stopped(s: Sequence[float]) -> State:
-    """s on the ground plane with every rate zero."""
-    return State(s[0], s[1], 0.0, s[3], s[4], s[5])
+    """s on the ground plane, standing level, every rate zero."""
+    return State(s[0], s[1], 0.0, 0.0, 0.0, s[5])
 
 
 def plant_step(

@@ -76,6 +76,20 @@ def test_a_falling_vehicle_stops_on_the_ground_and_never_passes_through(table1):
     assert s.z == 0.0 and s[6:] == (0.0,) * 6  # touched down: every rate zero
 
 
+def test_a_vehicle_touching_down_tilted_stands_level_and_lifts_off_straight_up(table1, rotors):
+    s = State(x=1.0, y=2.0, z=0.05, phi=0.3, theta=-0.2, psi=0.7, z_dot=-1.0)
+    w, w_act = (0.0,) * 4, (0.0,) * 4
+    for k in range(50):
+        s, w_act = plant_advance(s, w_act, w, k * 4000, 1000, 4, table1, rotors, no_disturbance)
+    assert s == State(x=s.x, y=s.y, psi=0.7)  # on its legs, heading kept
+    landed = s
+    w = tuple(v * sqrt(1.05) for v in hover_speeds(table1))
+    for k in range(50, 300):
+        s, w_act = plant_advance(s, w_act, w, k * 4000, 1000, 4, table1, rotors, no_disturbance)
+    assert s.z > 0.2 and (s.x, s.y, s.phi, s.theta) == pytest.approx(
+        (landed.x, landed.y, 0.0, 0.0), abs=1e-9)  # fmt: skip
+
+
 @pytest.mark.parametrize("thrust_ratio", [0.0, 0.5, 0.999])
 def test_resting_on_the_ground_while_thrust_does_not_exceed_weight(table1, rotors, thrust_ratio):
     w = tuple(v * sqrt(thrust_ratio) for v in hover_speeds(table1))
