@@ -4,16 +4,17 @@ Composition only; each equation lives in its own module (dynamics, mixing, integ
 Ground model (not in the paper, whose runs start in the air at z = 0): a plane at z = 0 with
 inelastic, high-friction contact. A vehicle on the ground (z <= 0, z_dot <= 0) rests, every
 rate zero, while its vertical thrust acceleration U1/m cos(phi) cos(theta) + d3 does not exceed
-g; when a step would take it below z = 0 it touches down: z = 0 and every rate zero. Resting, it
-stands level on its legs (phi = theta = 0, psi kept). Without that, the laws' torques between
-touchdown and disarming tilted a resting vehicle step by step (17 deg of pitch after one square
-mission, seen under docker compose), and the next take-off thrust sideways along the ground.
+g; when a step would take it below z = 0 it touches down: z = 0 and every rate zero. Tilted less
+than TIP_OVER from upright (phi, theta) it stands level on its legs (psi kept); beyond, it lies as
+it fell (a crash, a rotor lost). Without the legs, a hover's sign() chatter at touchdown left a
+resting vehicle pitched 17 deg (seen under docker compose), and the next take-off thrust
+sideways along the ground into the geofence.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from math import cos, exp
+from math import cos, exp, radians
 
 import numpy as np
 
@@ -53,9 +54,16 @@ def rests(s: Sequence[float], U1: float, d3: float, p: Table1) -> bool:
     return on_ground(s) and U1 / p.m * cos(s[3]) * cos(s[4]) + d3 <= p.g
 
 
+TIP_OVER = radians(30.0)  # the tilt from upright beyond which the legs no longer right it
+_COS_TIP_OVER = cos(TIP_OVER)
+
+
 def _stopped(s: Sequence[float]) -> State:
-    """s on the ground plane, standing level, every rate zero."""
-    return State(s[0], s[1], 0.0, 0.0, 0.0, s[5])
+    """s on the ground plane, every rate zero: level on its legs, or as it fell beyond
+    TIP_OVER."""
+    if cos(s[3]) * cos(s[4]) >= _COS_TIP_OVER:  # cos of the tilt of the body z axis
+        return State(s[0], s[1], 0.0, 0.0, 0.0, s[5])
+    return State(s[0], s[1], 0.0, s[3], s[4], s[5])
 
 
 def plant_step(

@@ -90,6 +90,15 @@ def test_a_vehicle_touching_down_tilted_stands_level_and_lifts_off_straight_up(t
         (landed.x, landed.y, 0.0, 0.0), abs=1e-9)  # fmt: skip
 
 
+def test_a_vehicle_falling_on_its_side_lies_as_it_fell(table1, rotors):
+    from quadlink.sitl.plant import TIP_OVER
+
+    s = State(z=0.05, phi=TIP_OVER + 0.3, theta=0.1, z_dot=-1.0)
+    w = (0.0,) * 4
+    s, _ = plant_advance(s, w, w, 0, 1000, 100, table1, rotors, no_disturbance)
+    assert s == State(x=s.x, y=s.y, phi=TIP_OVER + 0.3, theta=0.1)
+
+
 @pytest.mark.parametrize("thrust_ratio", [0.0, 0.5, 0.999])
 def test_resting_on_the_ground_while_thrust_does_not_exceed_weight(table1, rotors, thrust_ratio):
     w = tuple(v * sqrt(thrust_ratio) for v in hover_speeds(table1))
