@@ -11,6 +11,10 @@ from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signa
 from quadlink.controller.config import SCENARIOS, ControllerSettings
 from quadlink.controller.flight import CONTROLLERS, STATE_SOURCES, make_laws
 
+# A vehicle hovers and lands: with sign() a hover 3 cm off its point is flown bang-bang (theta_d
+# +-0.32 rad), and it touches down tilted. The boundary layer, as `quadlink up` flies it.
+VEHICLE_LAWS = "hybrid-bl"
+
 
 def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
     """Fly a scenario through the HIL link to a running simulator, or with --vehicle serve
@@ -23,6 +27,8 @@ def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
     changes = {k: v for k, v in (("instance", args.instance), ("port_base", args.port_base))
                if v is not None}  # fmt: skip
     sc = with_overrides(cfg, sitl=changes).sitl  # validated like the file
+    if args.controller is None:
+        args.controller = VEHICLE_LAWS if args.vehicle else "hybrid"
     laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
     stopped = stop_on_signals()
     try:
@@ -98,7 +104,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     ctl.add_argument("--host", default="127.0.0.1", help="the simulator's address")
     ctl.add_argument("--port-base", type=int, default=None, help="default 4560")
     ctl.add_argument("--scenario", choices=SCENARIOS, default="spiral")
-    ctl.add_argument("--controller", choices=CONTROLLERS, default="hybrid")
+    ctl.add_argument("--controller", choices=CONTROLLERS, default=None,
+                     help="default: hybrid (the paper's sign()) for a scenario, "
+                     f"{VEHICLE_LAWS} with --vehicle")  # fmt: skip
     ctl.add_argument("--duration", type=positive_seconds, default=None)
     ctl.add_argument(
         "--state-source",
