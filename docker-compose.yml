@@ -33,6 +33,7 @@ services:
   sitl:
     <<: *quadlink
     command: ["sitl", "--realtime"]
+    networks: [hil]  # the HIL link alone: ground stations and Zenoh never reach the simulator
     healthcheck:
       test: ["CMD", "quadlink", "health", "--tcp-listen", "4560"]
       interval: 5s
@@ -57,6 +58,7 @@ services:
   controller:
     <<: *quadlink
     command: ["controller", "--vehicle", "--host", "sitl", "--gcs", "bridge:14590"]
+    networks: [default, hil]
     depends_on:
       sitl:
         condition: service_healthy
@@ -76,6 +78,11 @@ services:
       - zenoh
     ports:
       - "8765:8765"
+    healthcheck:  # until it listens, Docker's proxy accepts a client on 8765 and drops it
+      test: ["CMD", "quadlink", "health", "--tcp-listen", "8765"]
+      interval: 5s
+      timeout: 3s
+      retries: 5
 
   monitor:
     <<: *quadlink
@@ -85,3 +92,9 @@ services:
       - zenoh
     tty: true
     restart: "no"
+
+networks:
+  default: {}
+  # The simulator and the controller: cut it (docker network disconnect quadlink_hil ...) and
+  # the vehicle still tells ground stations that its simulator is gone.
+  hil: {}

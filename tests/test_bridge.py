@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from quadlink.bridge.params import ZenohConfig
 from quadlink.bridge.zsession import open_session
 from quadlink.up import stop
-from tests.vehicle_stack import Gcs, bridged_stack, free_tcp_port
+from tests.vehicle_stack import Gcs, bridged_stack, foxglove_state, free_tcp_port
 
 CLIENTS = Path(__file__).parent / "clients"
 
@@ -320,10 +320,6 @@ def test_the_monitor_and_foxglove_show_a_flight_from_zenoh_alone(tmp_path, zport
     """`quadlink monitor --plain` prints the armed vehicle's position, its links and rates;
     `quadlink foxglove` advertises the telemetry and the poses to a WebSocket client speaking
     Foxglove's protocol, and streams /state to it."""
-    import struct
-
-    from websockets.sync.client import connect
-
     gcs = Gcs()
     with bridged_stack(tmp_path, [gcs], zenoh_config(zport)):
         gcs.next("LOCAL_POSITION_NED")
@@ -355,26 +351,9 @@ def test_the_monitor_and_foxglove_show_a_flight_from_zenoh_alone(tmp_path, zport
         )
         try:
             assert "foxglove: ws://" in fox.stdout.readline()
-            with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"],
-                         open_timeout=10) as ws:  # fmt: skip
-                channels: dict[str, int] = {}
-                deadline = time.monotonic() + 10.0
-                want = {"/state", "/pose", "/links"}
-                while not want <= set(channels) and time.monotonic() < deadline:
-                    msg = ws.recv(timeout=5.0)
-                    if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
-                        channels.update({c["topic"]: c["id"]
-                                         for c in json.loads(msg)["channels"]})  # fmt: skip
-                assert want <= set(channels), channels
-                ws.send(json.dumps({"op": "subscribe", "subscriptions": [
-                    {"id": 7, "channelId": channels["/state"]}]}))  # fmt: skip
-                while True:
-                    msg = ws.recv(timeout=5.0)
-                    if isinstance(msg, bytes) and msg[0] == 1:  # MessageData
-                        sub_id, _ = struct.unpack_from("<IQ", msg, 1)
-                        state = json.loads(msg[13:])
-                        break
-                assert sub_id == 7 and len(state["position_ned"]) == 3
+            topics, state = foxglove_state(f"ws://127.0.0.1:{port}")
+            assert {"/state", "/pose", "/links"} <= topics, topics
+            assert len(state["position_ned"]) == 3
         finally:
             fox.terminate()
             fox.wait(10.0)

@@ -1,8 +1,9 @@
 """`docker compose up`, really run: the images made here without a registry
 (scripts/docker-images: a Debian 12 base by debootstrap, zenohd built from crates.io), the stack
 started and used from the host as a user would (a ground station on UDP 14550 reading the
-parameters, a Zenoh client on 7447, MAVSDK on 14540), the router restarted under a monitor, and
-nothing left behind by `down`. (Issue 12's flights, Foxglove and fault cases are not here yet.)
+parameters, flying missions/square.plan, a Zenoh client on 7447, MAVSDK on 14540, Foxglove on
+8765), faults across containers (the controller crashed and killed, the HIL network cut, the
+router restarted), and nothing left behind by `down`.
 
 Docker Compose v2 (`docker compose`) where the machine has it, else v1 (`docker-compose`, all
 Debian 12 packages); v1 has no `--wait`, so health is polled with `docker inspect` for both.
@@ -13,8 +14,10 @@ machine: scripts/docker-images caches it); skipped, saying why, only where `dock
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -162,14 +165,19 @@ def test_a_ground_station_on_udp_14550_sees_the_vehicle_and_reads_its_parameters
         gcs.sock.close()
 
 
-def test_a_zenoh_client_on_7447_gets_the_vehicles_state(stack):
+def zenoh_client():
+    """A Zenoh session as a monitor on the host opens it: a client of the published router."""
     import zenoh
 
     c = zenoh.Config()
     c.insert_json5("mode", '"client"')
     c.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
     c.insert_json5("scouting/multicast/enabled", "false")
-    with zenoh.open(c) as z:
+    return zenoh.open(c)
+
+
+def test_a_zenoh_client_on_7447_gets_the_vehicles_state(stack):
+    with zenoh_client() as z:
         sub = z.declare_subscriber("quadlink/vehicle0/telemetry/state")
         sample = sub.recv() if hasattr(sub, "recv") else next(iter(sub))
         state = json.loads(sample.payload.to_bytes())
@@ -184,15 +192,164 @@ def test_mavsdk_on_14540_sees_the_vehicle(stack):
     assert seen["step"] == "seen" and abs(seen["latitude_deg"] - 47.397742) < 1e-3
 
 
-def test_monitors_resume_after_the_router_restarts(stack):
-    import zenoh
+class Track:
+    """Where the vehicle was, as a Zenoh monitor on the host sees it (telemetry/state: the
+    vehicle's LOCAL_POSITION_NED through the bridge) [m, NED from home]."""
 
-    c = zenoh.Config()
-    c.insert_json5("mode", '"client"')
-    c.insert_json5("connect/endpoints", '["tcp/127.0.0.1:7447"]')
-    c.insert_json5("scouting/multicast/enabled", "false")
+    def __init__(self) -> None:
+        self.points: list[tuple[float, float, float]] = []
+        self.z = zenoh_client()
+        self.z.declare_subscriber("quadlink/vehicle0/telemetry/state", self._on)
+
+    def _on(self, sample) -> None:
+        self.points.append(tuple(json.loads(sample.payload.to_bytes())["position_ned"]))
+
+    def closest(self, ned: tuple[float, float, float]) -> float:
+        """The track's closest approach to a point [m]."""
+        return min(math.dist(p, ned) for p in self.points)
+
+    def close(self) -> None:
+        self.z.close()
+
+
+def square_corners() -> list[tuple[float, float, float]]:
+    """missions/square.plan's waypoints, NED from the vehicle's home [m]."""
+    from quadlink.common.frames import Home, enu_to_ned
+    from quadlink.controller.mission import position
+    from quadlink.missions import read_lists
+
+    items = read_lists(ROOT / "missions/square.plan").mission
+    return [enu_to_ned(p) for it in items if (p := position(it, Home())) is not None]
+
+
+def flies_the_square(run: list[str], env: dict | None = None) -> str:
+    """Runs a `mission run` command line of missions/square.plan while a Zenoh monitor watches;
+    its output, once it passed and the vehicle went through every corner and landed."""
+    track = Track()
+    try:
+        r = subprocess.run(run, capture_output=True, text=True, timeout=300, env=env, cwd=ROOT)
+    finally:
+        track.close()
+    assert r.returncode == 0, r.stdout + r.stderr[-2000:]
+    assert "PASS: 6 items" in r.stdout, r.stdout
+    for corner in square_corners():
+        assert track.closest(corner) < 0.3, (corner, r.stdout)
+    assert abs(track.points[-1][2]) < 0.1, track.points[-1]  # on the ground at the end
+    return r.stdout
+
+
+def test_the_square_is_flown_from_the_host_over_udp_14550_then_tcp_5760(stack):
+    # Back to back, as a user flies it twice: the second flight starts where the first landed.
+    for url in ("udpin:0.0.0.0:14550", "tcp:127.0.0.1:5760"):
+        run = [sys.executable, "-m", "quadlink", "mission", "run", "missions/square.plan"]
+        out = flies_the_square([*run, "--connect", url, "--tolerance", "0.5"])  # the plan's
+        print(f"\n{url}: {out.strip().splitlines()[-1]}")
+
+
+def test_the_readmes_compose_run_line_flies_the_square(stack):
+    line = next(ln for ln in (ROOT / "README.md").read_text().splitlines()
+                if ln.startswith("docker compose run "))  # fmt: skip
+    run = [*stack.cmd, *line.split("#")[0].split()[2:]]
+    print("\n" + flies_the_square(run, stack.env).strip().splitlines()[-1])
+
+
+def test_foxglove_answers_a_websocket_client_on_8765(stack):
+    from tests.vehicle_stack import foxglove_state
+
+    stack.run("--profile", "monitor", "up", "-d", "foxglove", timeout=300)
+    stack.wait_healthy(("foxglove",), 60.0)  # listening on 8765
+    topics, state = foxglove_state("ws://127.0.0.1:8765")
+    assert {"/state", "/pose", "/links"} <= topics, topics
+    assert len(state["position_ned"]) == 3
+
+
+def take_off(gcs: Gcs, alt_m: float = 1.5) -> None:
+    """Armed and NAV_TAKEOFF from the host's ground station, until above alt_m."""
+    gcs.next("LOCAL_POSITION_NED", 20.0)
+    assert gcs.command(400, 1.0).result == 0, gcs.text(lambda m: True, 0)
+    assert gcs.command(22).result == 0
+    gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -alt_m)
+
+
+def land(gcs: Gcs) -> None:
+    assert gcs.command(21).result == 0  # NAV_LAND
+    gcs.next("HEARTBEAT", 60.0, lambda m: m.get_srcSystem() == 1 and not m.base_mode & 128)
+
+
+def new_process_position(gcs: Gcs, boot_ms: int):
+    """The first LOCAL_POSITION_NED of a vehicle process started after one whose clock read
+    boot_ms (what the socket still holds of the old one is passed over)."""
+    return gcs.next("LOCAL_POSITION_NED", 60.0, lambda m: m.time_boot_ms < boot_ms)
+
+
+def test_a_controller_crashed_in_flight_is_restarted_and_flies_again(stack):
+    gcs = host_gcs()
+    try:
+        gcs.heartbeat()
+        take_off(gcs)
+        boot_ms = gcs.next("LOCAL_POSITION_NED").time_boot_ms
+        before = stack.inspect("controller")
+        # A crash, as the kernel's OOM killer or a segfault ends it. (`docker kill` is a manual
+        # stop to Docker, which no restart policy undoes: tested below.)
+        os.kill(before["State"]["Pid"], signal.SIGKILL)
+        killed = time.monotonic()
+        deadline = time.monotonic() + 60.0
+        while stack.inspect("controller")["RestartCount"] == before["RestartCount"]:
+            assert time.monotonic() < deadline, "not restarted"
+            time.sleep(0.5)
+        stack.wait_healthy(("controller",), 60.0)
+        # The simulator dropped the dead peer (the vehicle fell, motors off) and started a
+        # fresh flight for the new one: on the ground, and it flies again.
+        first = new_process_position(gcs, boot_ms)
+        print(f"\nthe vehicle back on the ground {time.monotonic() - killed:.1f} s after the crash")
+        assert abs(first.z) < 0.1, first.z
+        take_off(gcs)
+        land(gcs)
+        boot_ms = gcs.next("LOCAL_POSITION_NED").time_boot_ms
+        stack.run("kill", "controller")  # Docker's own kill: a manual stop, not restarted
+        time.sleep(3.0)
+        assert stack.inspect("controller")["State"]["Status"] == "exited"
+        stack.run("start", "controller")
+        stack.wait_healthy(("controller",), 60.0)
+        new_process_position(gcs, boot_ms)
+    finally:
+        gcs.sock.close()
+
+
+def test_the_hil_network_cut_in_flight_is_reported_and_recovered(stack):
+    ctl = stack.container("controller")
+    net = f"{PROJECT}_hil"
+    gcs = host_gcs()
+    try:
+        gcs.heartbeat()
+        take_off(gcs)
+        subprocess.run(["docker", "network", "disconnect", net, ctl], check=True, timeout=60)
+        cut = time.monotonic()
+        # The vehicle: no sensors for SIM_SILENT_S, so the simulator is gone: disarmed, said so,
+        # ground stations still served.
+        gcs.next("STATUSTEXT", 15.0, lambda m: "simulator link lost" in m.text)
+        print(f"\nsimulator link lost {time.monotonic() - cut:.1f} s after the cut")
+        gcs.next("HEARTBEAT", 5.0, lambda m: m.get_srcSystem() == 1 and not m.base_mode & 128)
+        # The simulator: no answers for actuator_timeout_s, motors off.
+        deadline = time.monotonic() + 15.0
+        while "actuator timeout" not in stack.logs("sitl"):
+            assert time.monotonic() < deadline, stack.logs("sitl")[-2000:]
+            time.sleep(0.5)
+        subprocess.run(["docker", "network", "connect", net, ctl], check=True, timeout=60)
+        joined = time.monotonic()
+        gcs.next("STATUSTEXT", 60.0, lambda m: "simulator link back" in m.text)
+        print(f"simulator link back {time.monotonic() - joined:.1f} s after the network was")
+        take_off(gcs)
+        land(gcs)
+    finally:
+        subprocess.run(["docker", "network", "connect", net, ctl], capture_output=True,
+                       timeout=60)  # fmt: skip
+        gcs.sock.close()
+
+
+def test_monitors_resume_after_the_router_restarts(stack):
     got: list[float] = []
-    with zenoh.open(c) as z:
+    with zenoh_client() as z:
         z.declare_subscriber("quadlink/vehicle0/telemetry/state",
                              lambda s: got.append(time.monotonic()))  # fmt: skip
         deadline = time.monotonic() + 20.0

@@ -212,3 +212,30 @@ def bridged_stack(tmp_path: Path, gcs: list[Gcs], config: str = "", *args: str,
         if bridge is not None:
             bridge.close()
         sitl.close()
+
+
+def foxglove_state(url: str, timeout_s: float = 10.0) -> tuple[set[str], dict]:
+    """As a Foxglove client (ws-protocol, subprotocol foxglove.sdk.v1): the topics the server
+    advertises, and the first /state message after subscribing to it."""
+    import json
+    import struct
+
+    from websockets.sync.client import connect
+
+    with connect(url, subprotocols=["foxglove.sdk.v1"], open_timeout=timeout_s) as ws:
+        channels: dict[str, int] = {}
+        deadline = time.monotonic() + timeout_s
+        while not {"/state", "/pose", "/links"} <= set(channels) and time.monotonic() < deadline:
+            msg = ws.recv(timeout=timeout_s)
+            if isinstance(msg, str) and json.loads(msg)["op"] == "advertise":
+                channels.update({c["topic"]: c["id"] for c in json.loads(msg)["channels"]})
+        if "/state" not in channels:
+            return set(channels), {}
+        ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": 7, "channelId": channels["/state"]}]}))  # fmt: skip
+        while True:
+            msg = ws.recv(timeout=timeout_s)
+            if isinstance(msg, bytes) and msg[0] == 1:  # MessageData: op, subscription, time
+                sub_id, _ = struct.unpack_from("<IQ", msg, 1)
+                assert sub_id == 7
+                return set(channels), json.loads(msg[13:])
