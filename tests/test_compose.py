@@ -238,6 +238,7 @@ def flies_the_square(run: list[str], env: dict | None = None) -> str:
     return r.stdout
 
 
+@pytest.mark.slow  # real time: 47 s a flight
 def test_the_square_is_flown_from_the_host_over_udp_14550_then_tcp_5760(stack):
     # Back to back, as a user flies it twice: the second flight starts where the first landed.
     for url in ("udpin:0.0.0.0:14550", "tcp:127.0.0.1:5760"):
@@ -246,6 +247,7 @@ def test_the_square_is_flown_from_the_host_over_udp_14550_then_tcp_5760(stack):
         print(f"\n{url}: {out.strip().splitlines()[-1]}")
 
 
+@pytest.mark.slow  # real time: 47 s a flight
 def test_the_readmes_compose_run_line_flies_the_square(stack):
     line = next(ln for ln in (ROOT / "README.md").read_text().splitlines()
                 if ln.startswith("docker compose run "))  # fmt: skip
