@@ -216,7 +216,9 @@ def test_leaving_the_papers_spiral_at_speed_keeps_the_vehicle_upright(tmp_path, 
             still = gcs.next("LOCAL_POSITION_NED")
         tilts = [math.degrees(math.hypot(m.roll, m.pitch)) for m in gcs.seen[start:]
                  if m.get_type() == "ATTITUDE"]  # fmt: skip
-        assert len(tilts) > 50 and max(tilts) < 75.0, max(tilts)
+        # 250 Hz of wall time against lockstep at 15-25x is 10-17 samples a simulated second:
+        # 20 covers the braking's first seconds, where the tilt peaks (41 seen in CI, 60 deg).
+        assert len(tilts) > 20 and max(tilts) < 75.0, max(tilts)
         if how == "return":
             assert math.hypot(still.x, still.y) < 0.3 and abs(still.z) < 0.05
             return
