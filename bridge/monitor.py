@@ -57,6 +57,7 @@ def render(latest: Mapping[str, Mapping[str, Any]], rates: Mapping[str, float],
         lines.append(
             f"  {name:<28} rx {c['rx_frames']:>7} tx {c['tx_frames']:>7}  crc "
             f"{c['crc_errors']}  gaps {c['seq_gaps']}  flood {c['flood_dropped']}"
+            f"  dropped {c.get('tx_dropped', 0)}"
         )
     if rates:
         top = sorted(rates.items(), key=lambda kv: -kv[1])[:8]

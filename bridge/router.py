@@ -31,6 +31,10 @@ from quadlink.common.wire import dialect, header, is_bad, receiver
 log = logging.getLogger("quadlink.bridge")
 
 FLOOD_BURST = 500  # frames a client may send at once before max_rx_rate applies
+# A TCP client that reads slower than it is sent to: whole frames wait up to this many bytes for
+# it (a few seconds of telemetry), then whole frames are dropped and counted. Never a frame cut
+# short: the stream stays parseable (mavlink-router keeps a bounded queue the same way).
+TCP_QUEUE_BYTES = 1 << 18
 
 
 @dataclass(eq=False)
@@ -48,19 +52,35 @@ class Link:
     mav: dialect.MAVLink = field(default_factory=receiver)
     bucket: TokenBucket | None = None
     last_rx: float = field(default_factory=time.monotonic)
+    queued: bytearray = field(default_factory=bytearray)  # TCP: what the kernel did not take
 
     def send(self, data: bytes) -> bool:
         """Send one frame; False when it could not go (counted by the caller)."""
         try:
-            if self.sock is not None:
-                self.sock.sendall(data)
-            else:
+            if self.sock is None:
                 self.endpoint.sock.sendto(data, self.addr)
-        except (BlockingIOError, InterruptedError, OSError):
+            elif self.queued:
+                if len(self.queued) + len(data) > TCP_QUEUE_BYTES:
+                    return False
+                self.queued += data
+                self.flush()
+            else:
+                sent = self.sock.send(data)
+                self.queued += data[sent:]
+        except (BlockingIOError, InterruptedError):
+            if self.sock is None:
+                return False
+            self.queued += data  # nothing of it went
+        except OSError:
             return False
         self.stats.tx_frames += 1
         self.stats.tx_bytes += len(data)
         return True
+
+    def flush(self) -> None:
+        """Hand the kernel what it will take of the queue (TCP)."""
+        with contextlib.suppress(BlockingIOError, InterruptedError):
+            del self.queued[: self.sock.send(self.queued)]
 
 
 @dataclass(eq=False)
@@ -149,14 +169,19 @@ class Router:
     # ------------------------------------------------------------ receiving
     def poll(self, timeout_s: float, wake: socket.socket | None = None) -> bool:
         """Serve whatever is ready within timeout_s; True when `wake` became readable."""
-        socks: list = [*self.endpoints, *(k.sock for e in self.endpoints for k in e.links.values()
-                                          if k.sock is not None)]  # fmt: skip
+        tcp = [k for e in self.endpoints for k in e.links.values() if k.sock is not None]
+        socks: list = [*self.endpoints, *(k.sock for k in tcp)]
         if wake is not None:
             socks.append(wake)
+        waiting = [k.sock for k in tcp if k.queued]
         try:
-            ready, _, _ = select.select(socks, [], [], timeout_s)
+            ready, writable, _ = select.select(socks, waiting, [], timeout_s)
         except (OSError, ValueError):  # a socket closed under us: the next pass rebuilds
             return False
+        for k in tcp:
+            if k.sock in writable:
+                with contextlib.suppress(OSError):  # a reset: its read says gone
+                    k.flush()
         woken = False
         for r in ready:
             if r is wake:
@@ -267,6 +292,7 @@ class Router:
                                       f"{source.name}: no link has seen it")  # fmt: skip
         for k in out:
             if not k.send(frame):
+                k.stats.tx_dropped += 1
                 self.faults("send failed", f"to {k.name}")
             elif self.tap_tx is not None:
                 self.tap_tx(k.endpoint.name, frame)

@@ -35,7 +35,8 @@ def destinations(source: Link, links: Iterable[Link],
 @dataclass
 class LinkStats:
     """What crossed one link: frames and bytes each way, and what was wrong with what came in
-    (CRC errors, frames cut short, sequence gaps per sender, frames dropped as a flood)."""
+    (CRC errors, frames cut short, sequence gaps per sender, frames dropped as a flood) and what
+    could not go out."""
 
     rx_frames: int = 0
     rx_bytes: int = 0
@@ -46,6 +47,7 @@ class LinkStats:
     seq_gaps: int = 0  # frames missing, by each sender's sequence numbers
     flood_dropped: int = 0
     unroutable: int = 0  # targeted at a system no link has seen
+    tx_dropped: int = 0  # frames that could not go to this link (a full TCP queue, a socket error)
     last_seq: dict[tuple[int, int], int] = field(default_factory=dict)
 
     def received(self, sysid: int, compid: int, seq: int, size: int) -> int:
