@@ -9,11 +9,7 @@ import logging
 from quadlink.common.schema import ConfigError, with_overrides
 from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signals
 from quadlink.controller.config import SCENARIOS, ControllerSettings
-from quadlink.controller.flight import CONTROLLERS, STATE_SOURCES, make_laws
-
-# A vehicle hovers and lands: with sign() a hover 3 cm off its point is flown bang-bang (theta_d
-# +-0.32 rad), and it touches down tilted. The boundary layer, as `quadlink up` flies it.
-VEHICLE_LAWS = "hybrid-bl"
+from quadlink.controller.flight import CONTROLLERS, STATE_SOURCES, VEHICLE_LAWS, make_laws
 
 
 def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:

@@ -19,6 +19,10 @@ from quadlink.sitl.mixing import AIRFRAMES, w_r_of
 from quadlink.sitl.params import Rotors, Table1
 
 CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
+# What a vehicle flies unless told otherwise (`quadlink controller --vehicle`, `quadlink up`): it
+# hovers and lands, and with sign() a hover 3 cm off its point is flown bang-bang (theta_d
+# +-0.32 rad) and touches down tilted. The boundary layer does neither.
+VEHICLE_LAWS = "hybrid-bl"
 # Where the controller process takes its state from (controller.hil): ground truth or estimate.
 STATE_SOURCES = ("odometry", "hil_state_quaternion", "estimator")
 

@@ -26,7 +26,7 @@ from quadlink.common.schema import ConfigError
 from quadlink.common.shell import stop_on_signals
 from quadlink.config import Config
 from quadlink.controller import mission as ms
-from quadlink.controller.flight import CONTROLLERS
+from quadlink.controller.flight import CONTROLLERS, VEHICLE_LAWS
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 READY_TIMEOUT_S = 30.0
@@ -248,9 +248,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="lockstep as fast as it goes (default: real time, for people)",
     )
-    up.add_argument("--controller", default="hybrid-bl", choices=CONTROLLERS,
-                    help="default hybrid-bl: the paper's laws with the boundary layer (with sign() "
-                    "the spiral saturates the rotors 38 %% of the time)")  # fmt: skip
+    up.add_argument("--controller", default=VEHICLE_LAWS, choices=CONTROLLERS,
+                    help=f"default {VEHICLE_LAWS}: the paper's laws with the boundary layer (with "
+                    "sign() the spiral saturates the rotors 38 %% of the time)")  # fmt: skip
     up.add_argument("--config", default=None, help="TOML file for every process")
     up.add_argument("--instance", type=int, default=None)
     up.add_argument("--out", default="out/up", help="record, figures and logs go here")
