@@ -12,31 +12,33 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
-    QUADLINK_CONFIG=/config/quadlink.toml
-
-WORKDIR /app
-COPY pyproject.toml README.md constraints.txt ./
-COPY quadlink ./quadlink
-COPY sitl ./sitl
-COPY controller ./controller
-COPY bridge ./bridge
-COPY missions ./missions
-COPY config ./config
-# The project and its runtime dependencies at the versions the tests ran (no dev extra here).
-# The plant's compiled kernel (sitl.kernel) is compiled here, once, into numba's cache: a
-# simulator container then starts in a fraction of a second instead of compiling for four.
-ENV NUMBA_CACHE_DIR=/var/cache/quadlink-numba
-RUN python -m pip install -c constraints.txt . \
-    && (cd / && python -c "from quadlink.sitl import kernel; print('plant:', kernel.warm())") \
-    && useradd --create-home --uid 1000 quadlink \
-    && mkdir -p /config /out \
-    && cp config/compose.toml /config/quadlink.toml \
-    && chown -R quadlink /out /config "$NUMBA_CACHE_DIR"
-USER quadlink
-WORKDIR /out
-
+    QUADLINK_CONFIG=/config/quadlink.toml \
+    NUMBA_CACHE_DIR=/var/cache/quadlink-numba
 # Each service overrides this with its own role's check (docker-compose.yml).
 HEALTHCHECK --interval=5s --timeout=3s --start-period=10s --retries=3 \
     CMD ["quadlink", "health", "--process"]
 ENTRYPOINT ["quadlink"]
 CMD ["--help"]
+WORKDIR /out
+
+# The runtime dependencies first, on their own layer, read from pyproject.toml: a change to the
+# sources then rebuilds in seconds instead of reinstalling numpy, scipy, numba and the rest.
+# setuptools comes here too, so that the project's own install below needs no network.
+COPY pyproject.toml constraints.txt /app/
+RUN cd /app && python -c "import tomllib; print(*tomllib.load(open('pyproject.toml', 'rb'))\
+['project']['dependencies'], sep='\\n')" > /tmp/requirements.txt \
+    && python -m pip install -c constraints.txt -r /tmp/requirements.txt "setuptools>=77" wheel \
+    && rm /tmp/requirements.txt \
+    && useradd --create-home --uid 1000 quadlink \
+    && mkdir -p /config && chown quadlink /out /config
+
+# Then the project (no dev extra here): what .dockerignore lets in, in one step, since every step
+# costs seconds on the classic builder. The plant's compiled kernel (sitl.kernel) is compiled
+# here, once, into numba's cache: a simulator container then starts in a fraction of a second
+# instead of compiling for four.
+COPY . /app/
+RUN cd /app && python -m pip install --no-deps --no-build-isolation . \
+    && (cd / && python -c "from quadlink.sitl import kernel; print('plant:', kernel.warm())") \
+    && cp config/compose.toml /config/quadlink.toml \
+    && chown -R quadlink /config "$NUMBA_CACHE_DIR"
+USER quadlink

@@ -148,6 +148,14 @@ def test_every_service_is_healthy_runs_as_non_root_and_writes_only_out(stack):
         changed = [line.split(" ", 1)[1] for line in diff if line.strip()]
         assert all(p == "/out" or p.startswith("/out/") for p in changed), (service, changed)
     assert "plant: compiled by numba" in stack.logs("sitl")  # from the image's cache
+    # The image runs what the tests ran: every package it has at constraints.txt's version.
+    freeze = subprocess.run(["docker", "exec", stack.container("sitl"), "python", "-m", "pip",
+                             "freeze", "--exclude", "quadlink"], capture_output=True, text=True,
+                            check=True).stdout.split()  # fmt: skip
+    pins = {ln for ln in (ROOT / "constraints.txt").read_text().splitlines() if "==" in ln}
+    tools = ("setuptools==", "wheel==", "pip==")  # the image's build tools, not the project's
+    assert "numba==" in " ".join(freeze)
+    assert {p for p in freeze if not p.startswith(tools)} <= pins
     assert " * Starting: /zenohd" in stack.logs("zenoh")  # the official entrypoint's words
 
 
@@ -231,8 +239,9 @@ def flies_the_square(stack: Stack, run: list[str], env: dict | None = None) -> s
                            timeout=300, env=env, cwd=ROOT)  # fmt: skip
     finally:
         track.close()
-    logs = "".join(stack.logs(s)[-3000:] for s in ("controller", "sitl", "bridge"))
-    assert r.returncode == 0, r.stdout + r.stderr[-2000:] + logs
+    if r.returncode != 0:
+        logs = "".join(stack.logs(s)[-3000:] for s in ("controller", "sitl", "bridge"))
+        raise AssertionError(r.stdout + r.stderr[-2000:] + logs)
     assert "PASS: 6 items" in r.stdout, r.stdout
     for corner in square_corners():
         assert track.closest(corner) < 0.3, (corner, r.stdout)
@@ -241,11 +250,11 @@ def flies_the_square(stack: Stack, run: list[str], env: dict | None = None) -> s
 
 
 @pytest.mark.slow  # real time: 47 s a flight
-def test_the_square_is_flown_from_the_host_over_udp_14550(stack):
-    # (Over the host's TCP 5760 too it passed 4 times of 5 here; once, in CI, it stopped after
-    # item 0 for 300 s, cause unknown: not in the suite until that is found.)
+@pytest.mark.parametrize("url", ["udpin:0.0.0.0:14550", "tcp:127.0.0.1:5760"])
+def test_the_square_is_flown_from_the_host(stack, url):
+    # One after the other, as a user flies it twice: the second starts where the first landed.
     run = [sys.executable, "-m", "quadlink", "mission", "run", "missions/square.plan"]
-    out = flies_the_square(stack, [*run, "--connect", "udpin:0.0.0.0:14550", "--tolerance", "0.5"])
+    out = flies_the_square(stack, [*run, "--connect", url, "--tolerance", "0.5"])  # the plan's
     print("\n" + out.strip().splitlines()[-1])
 
 
@@ -254,7 +263,7 @@ def test_the_readmes_compose_run_line_flies_the_square(stack):
     line = next(ln for ln in (ROOT / "README.md").read_text().splitlines()
                 if ln.startswith("docker compose run "))  # fmt: skip
     run = [*stack.cmd, *line.split("#")[0].split()[2:]]
-    # The second flight in a row: it starts where the first landed.
+    # The third flight in a row.
     print("\n" + flies_the_square(stack, run, stack.env).strip().splitlines()[-1])
 
 

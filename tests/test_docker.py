@@ -93,10 +93,14 @@ def test_the_image_installs_what_the_tests_install():
     assert re.search(r"^FROM \$\{BASE\}$", docker, re.M)
     assert "suite=bookworm  # the Debian release whose python3 is 3.11" in (
         ROOT / "scripts/docker-images").read_text() and py == "3.11"  # fmt: skip
-    assert "pip install -c constraints.txt ." in docker  # the runtime part of ...
+    # The runtime part of ... (test_compose checks the built image's pip freeze against it)
+    assert "pip install -c constraints.txt -r /tmp/requirements.txt" in docker
+    assert "pip install --no-deps --no-build-isolation ." in docker
     assert '-m pip install --quiet -c "$root/constraints.txt" -e "$root[dev]"' in venv  # this
+    assert "COPY . /app/" in docker  # what .dockerignore lets in: every package's folder
+    allowed = (ROOT / ".dockerignore").read_text().splitlines()
     for folder in project["tool"]["setuptools"]["package-dir"].values():
-        assert f"COPY {folder} ./{folder}" in docker
+        assert f"!{folder}" in allowed
     user = re.findall(r"^USER (\S+)$", docker, re.M)
     assert user and user[-1] not in ("root", "0")
     assert "HEALTHCHECK" in docker and 'ENTRYPOINT ["quadlink"]' in docker
