@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import logging
 import os
+import select
 import socket
 import statistics
 import sys
@@ -128,8 +129,9 @@ def simulator_parts(cfg: Config, n: int) -> dict[str, float]:
     return parts
 
 
-def controller_parts(cfg: Config, n: int) -> dict[str, float]:
-    """The controller's work per period, part by part [us]."""
+def controller_parts(cfg: Config, n: int) -> tuple[dict[str, float], dict[str, float]]:
+    """The controller's work per period, part by part, and the parts run in sequence as one
+    period, back to back and after a pause [us]."""
     sim_end, ctl_end = tcp_pair()
     s = Session(TcpLink(sim_end), Flight(s=State(0.0, 0.0, 5.0)), cfg,
                 FaultLog(log=logging.getLogger("bench")), lambda: False)  # fmt: skip
@@ -173,9 +175,36 @@ def controller_parts(cfg: Config, n: int) -> dict[str, float]:
         ),
         "answer framed and sent": mean_us(send, n),
     }
+
+    def period() -> None:
+        for m in rx.parse(burst):
+            source.on_message(m)
+        control_step(laws, source.state_for(msgs[0].time_usec), traj.r(1.0), c, 0.004)
+        send()
+
+    def after(pause: Callable[[], object]) -> float:
+        """period() timed alone, each after pause() (what the loop does between periods)."""
+        total = 0.0
+        for _ in range(n // 5):
+            pause()
+            t0 = time.perf_counter()
+            period()
+            total += time.perf_counter() - t0
+        return total / (n // 5) * 1e6
+
+    def poll_200us() -> None:
+        end = time.perf_counter() + 200e-6
+        while time.perf_counter() < end:
+            select.select([ctl_end], [], [], 0.0)
+
+    whole = {
+        "in sequence, back to back": mean_us(period, n),
+        "after 200 us of polling (select, zero timeout)": after(poll_200us),
+        "after a 200 us sleep": after(lambda: time.sleep(200e-6)),
+    }
     sim_end.close()
     ctl_end.close()
-    return parts
+    return parts, whole
 
 
 def hop_round_trip(spin_s: float, n: int) -> tuple[float, float]:
@@ -219,8 +248,9 @@ def budget(cfg: Config, n: int, repeat: int) -> dict[str, float]:
     """Every part's median over `repeat` rounds [us], and each process's sum."""
     rounds: dict[str, list[float]] = {}
     for _ in range(repeat):
-        for group, parts in (("simulator", simulator_parts(cfg, n)),
-                             ("controller", controller_parts(cfg, n))):  # fmt: skip
+        ctl, whole = controller_parts(cfg, n)
+        for group, parts in (("simulator", simulator_parts(cfg, n)), ("controller", ctl),
+                             ("controller period", whole)):  # fmt: skip
             for k, v in parts.items():
                 rounds.setdefault(f"{group}: {k}", []).append(v)
     med = {k: statistics.median(v) for k, v in rounds.items()}
@@ -262,9 +292,9 @@ def main() -> None:
         hops[f"hop round trip, {name}, p99"] = statistics.median(p99s)
     print(f"{'[us]':<58} {'idle':>8} {'busy':>8}   (the other CPU)")
     for k, v in idle.items():
-        print(f"{k:<58} {v:8.1f} {busy.get(k, float('nan')):8.1f}")
+        print(f"{k:<66} {v:8.1f} {busy.get(k, float('nan')):8.1f}")
     for k, v in hops.items():
-        print(f"{k:<58} {v:8.1f}")
+        print(f"{k:<66} {v:8.1f}")
     hop = hops[f"hop round trip, spin {cfg.sitl.spin_us:g} us, p50"]
     for name, med in (("idle", idle), ("busy", busy)):
         if med:
