@@ -290,7 +290,7 @@ def main() -> None:
         p50s, p99s = zip(*(hop_round_trip(s, args.n) for _ in range(args.repeat)), strict=True)
         hops[f"hop round trip, {name}, p50"] = statistics.median(p50s)
         hops[f"hop round trip, {name}, p99"] = statistics.median(p99s)
-    print(f"{'[us]':<58} {'idle':>8} {'busy':>8}   (the other CPU)")
+    print(f"{'[us]':<66} {'idle':>8} {'busy':>8}   (the other CPU)")
     for k, v in idle.items():
         print(f"{k:<66} {v:8.1f} {busy.get(k, float('nan')):8.1f}")
     for k, v in hops.items():
