@@ -13,6 +13,7 @@ machine: scripts/docker-images caches it); skipped, saying why, only where `dock
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -97,6 +98,20 @@ class Stack:
     def logs(self, service: str) -> str:
         return self.run("logs", "--no-color", service, check=False).stdout
 
+    def recent_logs(self) -> str:
+        """The ends of the controller's, simulator's and bridge's logs (for a failure)."""
+        return "".join(f"\n--- {s}\n" + self.logs(s)[-3000:] for s in ("controller", "sitl",
+                                                                       "bridge"))  # fmt: skip
+
+    @contextlib.contextmanager
+    def explained(self, gcs: Gcs | None = None):
+        """A failure inside says what the vehicle said and what the containers logged."""
+        try:
+            yield
+        except (AssertionError, TimeoutError) as e:
+            texts = [m.text for m in gcs.seen if m.get_type() == "STATUSTEXT"] if gcs else []
+            raise AssertionError(f"{e}\nvehicle said: {texts[-15:]}{self.recent_logs()}") from e
+
     def leftovers(self) -> tuple[list[str], list[str]]:
         """The project's containers and networks that still exist."""
         label = f"label=com.docker.compose.project={PROJECT}"
@@ -128,8 +143,9 @@ def stack():
 
 def host_gcs(timeout_s: float = 30.0) -> Gcs:
     """A ground station on the host's UDP 14550, where QGroundControl listens, seeing the
-    vehicle the bridge sends to host.docker.internal."""
-    gcs = Gcs(bind=("0.0.0.0", 14550))
+    vehicle the bridge sends to host.docker.internal; like QGroundControl it sends a HEARTBEAT
+    every second (a fault test once outlived COM_DL_LOSS_T on the one it had sent)."""
+    gcs = Gcs(bind=("0.0.0.0", 14550), keep_alive=True)
     gcs.next("HEARTBEAT", timeout_s, lambda m: m.get_srcSystem() == 1 and m.autopilot == 12)
     return gcs
 
@@ -240,8 +256,7 @@ def flies_the_square(stack: Stack, run: list[str], env: dict | None = None) -> s
     finally:
         track.close()
     if r.returncode != 0:
-        logs = "".join(stack.logs(s)[-3000:] for s in ("controller", "sitl", "bridge"))
-        raise AssertionError(r.stdout + r.stderr[-2000:] + logs)
+        raise AssertionError(r.stdout + r.stderr[-2000:] + stack.recent_logs())
     assert "PASS: 6 items" in r.stdout, r.stdout
     for corner in square_corners():
         assert track.closest(corner) < 0.3, (corner, r.stdout)
@@ -351,10 +366,11 @@ def test_the_hil_network_cut_in_flight_is_reported_and_recovered(stack):
             time.sleep(0.5)
         subprocess.run(["docker", "network", "connect", net, ctl], check=True, timeout=60)
         joined = time.monotonic()
-        gcs.next("STATUSTEXT", 60.0, lambda m: "simulator link back" in m.text)
-        print(f"simulator link back {time.monotonic() - joined:.1f} s after the network was")
-        take_off(gcs)
-        land(gcs)
+        with stack.explained(gcs):
+            gcs.next("STATUSTEXT", 60.0, lambda m: "simulator link back" in m.text)
+            print(f"simulator link back {time.monotonic() - joined:.1f} s after the network was")
+            take_off(gcs)
+            land(gcs)
     finally:
         subprocess.run(["docker", "network", "connect", net, ctl], capture_output=True,
                        timeout=60)  # fmt: skip

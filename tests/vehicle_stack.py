@@ -21,9 +21,13 @@ from tests.sitl.px4_client import SitlProcess
 
 
 class Gcs:
-    """A ground station: binds a UDP port, the vehicle sends there; sysid 255, compid 190."""
+    """A ground station: binds a UDP port, the vehicle sends there; sysid 255, compid 190.
+    keep_alive: a HEARTBEAT every second while it waits, as QGroundControl sends them (without
+    it the vehicle hears only the heartbeats a test sends, and an armed vehicle returns home
+    COM_DL_LOSS_T after the last one)."""
 
-    def __init__(self, sysid: int = 255, bind: tuple[str, int] = ("127.0.0.1", 0)) -> None:
+    def __init__(self, sysid: int = 255, bind: tuple[str, int] = ("127.0.0.1", 0),
+                 keep_alive: bool = False) -> None:  # fmt: skip
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         # Room for a second of 250 Hz streams unread: each datagram costs about 1 kB of buffer.
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
@@ -37,12 +41,16 @@ class Gcs:
         self.vehicle: tuple[str, int] | None = None
         self.raw_first: bytes | None = None
         self.seen: list = []  # every message received, in order
+        self.keep_alive = keep_alive
+        self.last_heartbeat = -math.inf
 
     def next(self, name: str | tuple[str, ...], timeout_s: float = 10.0, where=lambda m: True):
         """The next message of type `name` (or any of several) for which where(m) holds."""
         names = (name,) if isinstance(name, str) else name
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
+            if self.keep_alive and self.vehicle and time.monotonic() - self.last_heartbeat >= 1.0:
+                self.heartbeat()
             try:
                 data, addr = self.sock.recvfrom(65536)
             except TimeoutError:
@@ -105,6 +113,7 @@ class Gcs:
         return self.next("PARAM_VALUE", 5.0, lambda m: m.param_id == name)
 
     def heartbeat(self) -> None:
+        self.last_heartbeat = time.monotonic()
         self.send(mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # MAV_TYPE_GCS
 
 
