@@ -33,12 +33,13 @@ RUN cd /app && python -c "import tomllib; print(*tomllib.load(open('pyproject.to
     && mkdir -p /config && chown quadlink /out /config
 
 # Then the project (no dev extra here): what .dockerignore lets in, in one step, since every step
-# costs seconds on the classic builder. The plant's compiled kernel (sitl.kernel) is compiled
-# here, once, into numba's cache: a simulator container then starts in a fraction of a second
-# instead of compiling for four.
+# costs seconds on the classic builder. The compiled kernels (the plant's, sitl.kernel, and the
+# hybrid laws', controller.kernel) are compiled here, once, into numba's cache: a simulator or
+# controller container then starts in a fraction of a second instead of compiling for seconds.
 COPY . /app/
 RUN cd /app && python -m pip install --no-deps --no-build-isolation . \
-    && (cd / && python -c "from quadlink.sitl import kernel; print('plant:', kernel.warm())") \
+    && (cd / && python -c "from quadlink.sitl import kernel; print('plant:', kernel.warm())" \
+        && python -c "from quadlink.controller import kernel; print('laws:', kernel.warm())") \
     && cp config/compose.toml /config/quadlink.toml \
     && chown -R quadlink /config "$NUMBA_CACHE_DIR"
 USER quadlink

@@ -21,7 +21,7 @@ from __future__ import annotations
 from math import sqrt
 from typing import NamedTuple
 
-from quadlink.sitl.mixing import AIRFRAMES, split_inverse
+from quadlink.sitl.mixing import AIRFRAMES, Airframe, Rotor4, split_inverse
 from quadlink.sitl.params import Rotors, Table1
 
 
@@ -39,10 +39,11 @@ class Allocation(NamedTuple):
         return self.thrust_scale != 1.0 or self.rp_scale != 1.0 or self.yaw_scale != 1.0
 
 
-def _max_scale(base: tuple[float, ...], part: tuple[float, ...], lo: float, hi: float) -> float:
+def _max_scale(base: Rotor4, part: Rotor4, lo: float, hi: float) -> float:
     """Largest s in [0, 1] with lo <= base_i + s part_i <= hi for all i (base itself feasible)."""
     s = 1.0
-    for b, q in zip(base, part, strict=True):
+    for i in range(4):
+        b, q = base[i], part[i]
         if q > 0.0 and b + q > hi:
             s = min(s, (hi - b) / q)
         elif q < 0.0 and b + q < lo:
@@ -52,8 +53,15 @@ def _max_scale(base: tuple[float, ...], part: tuple[float, ...], lo: float, hi: 
 
 def allocate(U1: float, U2: float, U3: float, U4: float, p: Table1, r: Rotors) -> Allocation:
     """Rotor speeds for (U1 [N], U2 [N], U3 [N], U4 [N m]) under the policy of the module."""
-    lo, hi = r.omega_min**2, r.omega_max**2
-    T_asked, rp, yaw = split_inverse(U1, U2, U3, U4, p, AIRFRAMES[r.airframe])
+    return allocate_squared(U1, U2, U3, U4, p, AIRFRAMES[r.airframe], r.omega_min**2,
+                            r.omega_max**2)  # fmt: skip
+
+
+def allocate_squared(U1: float, U2: float, U3: float, U4: float, p: Table1, af: Airframe,
+                     lo: float, hi: float) -> Allocation:  # fmt: skip
+    """allocate for airframe af with each w_i^2 in [lo, hi] [(rad/s)^2] (controller.kernel
+    compiles this)."""
+    T_asked, rp, yaw = split_inverse(U1, U2, U3, U4, p, af)
     rp_max, rp_min = max(rp), min(rp)
     spread = rp_max - rp_min
     rp_scale = 1.0 if spread <= hi - lo else (hi - lo) / spread

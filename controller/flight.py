@@ -10,6 +10,7 @@ from dataclasses import replace
 from math import cos
 from typing import NamedTuple
 
+from quadlink.controller import kernel
 from quadlink.controller.allocation import Allocation, allocate
 from quadlink.controller.laws import HybridState, Jet, attitude_laws, hybrid_init, hybrid_step
 from quadlink.controller.params import PidGains, Table2
@@ -69,14 +70,16 @@ def control_step(laws: Laws, s: tuple[float, ...], ref: Ref, c: HybridState | Pi
     if laws.kind == "pid":
         out, c_next = pid_step(s, ref, c, dt, laws.p, laws.pid)  # type: ignore[arg-type]
         internals = (0.0, 0.0, 0.0, 0.0, 0.0)
+        a = allocate(out.U1, out.U2, out.U3, out.U4, laws.p, laws.rotors)
+    elif kernel.KERNEL is not None:  # the same laws compiled (controller.kernel)
+        out, c_next, a = kernel.hybrid(s, ref, c, dt, laws.p, laws.gains, laws.rotors)  # type: ignore[arg-type]
+        internals = (out.sigma1, out.sigma2, out.sigma3, out.xi1, out.xi2)
     else:
         out, c_next = hybrid_step(s, ref, c, dt, laws.p, laws.gains)  # type: ignore[arg-type]
         internals = (out.sigma1, out.sigma2, out.sigma3, out.xi1, out.xi2)
-    a = allocate(out.U1, out.U2, out.U3, out.U4, laws.p, laws.rotors)
-    if laws.kind != "pid":
+        a = allocate(out.U1, out.U2, out.U3, out.U4, laws.p, laws.rotors)
         # The gyroscopic cancellation of the next period uses these speeds (laws.HybridState).
-        h = c_next
-        c_next = HybridState(h[0], h[1], h[2], h[3], w_r_of(a.w, AIRFRAMES[laws.rotors.airframe]))
+        c_next = c_next._replace(w_r=w_r_of(a.w, AIRFRAMES[laws.rotors.airframe]))
     return ControlOutput(a.w, a, (out.U1, out.U2, out.U3, out.U4),
                          (out.phi_d, out.theta_d, out.psi_d), internals), c_next  # fmt: skip
 

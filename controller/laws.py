@@ -27,7 +27,7 @@ attitude_feedforward off, phi_ff = 0 and the filter carries all of phi_c.
 from __future__ import annotations
 
 from functools import lru_cache
-from math import atan2, cos, exp, hypot, radians, sin, tan
+from math import atan2, cos, exp, radians, sin, sqrt, tan
 from typing import NamedTuple
 
 import numpy as np
@@ -135,7 +135,8 @@ def V1_dot(sigma: float, xi: float, d: float, M: float, gamma: float, k: Table2)
 # ---------------------------------------------------------------- paper-notes 7: attitude refs
 def limit_tilt(a_x: float, a_y: float, a_z: float, tilt_max: float) -> tuple[float, float]:
     """Scale the horizontal demand so atan(|a_h| / a_z) <= tilt_max, keeping its direction."""
-    a_h = hypot(a_x, a_y)
+    # Not math.hypot: CPython's and the C library's (controller.kernel's) differ in the last bit.
+    a_h = sqrt(a_x * a_x + a_y * a_y)
     a_h_max = a_z * tan(tilt_max)
     if a_h > a_h_max:
         s = a_h_max / a_h
@@ -216,9 +217,17 @@ def command_filter(wn: float, dt: float) -> tuple[tuple[tuple[float, ...], ...],
     return tuple(map(tuple, E[:3, :3].tolist())), tuple(E[:3, 3].tolist())
 
 
+Filter = tuple[tuple[tuple[float, ...], ...], tuple[float, ...]]  # command_filter's (Ad, Bd)
+
+
 def filter_step(x: Jet, u: float, wn: float, dt: float) -> Jet:
     """The command filter's state after dt with input u held."""
-    (a, b, c), B = command_filter(wn, dt)
+    return filter_apply(x, u, command_filter(wn, dt))
+
+
+def filter_apply(x: Jet, u: float, F: Filter) -> Jet:
+    """x' = Ad x + Bd u with F = (Ad, Bd) of command_filter."""
+    (a, b, c), B = F
     return (
         a[0] * x[0] + a[1] * x[1] + a[2] * x[2] + B[0] * u,
         b[0] * x[0] + b[1] * x[1] + b[2] * x[2] + B[1] * u,
@@ -355,6 +364,14 @@ def hybrid_step(
     p is the controller's nominal model (it may differ from the plant's). dt [s] is the control
     period over which the inputs are held (zero-order hold).
     """
+    return hybrid_filtered(s, ref, c, dt, p, k, command_filter(k.attitude_filter_wn, dt))
+
+
+def hybrid_filtered(
+    s: tuple[float, ...], ref: Ref, c: HybridState, dt: float, p: Table1, k: Table2, F: Filter
+) -> tuple[HybridOutput, HybridState]:
+    """hybrid_step with the command filter's discretisation F = command_filter(wn, dt) given
+    (controller.kernel compiles this: the discretisation is scipy's, computed once)."""
     x1, y1, z1, phi, theta, psi, x2, y2, z2 = s[:9]
     U1, sigma3, a_z = altitude_law(z1, z2, ref.z, phi, theta, p, k)
     v1, sigma1, xi1 = position_law(
@@ -371,11 +388,10 @@ def hybrid_step(
     f_phi, f_theta = c.f_phi, c.f_theta
     phi_d, theta_d = _add(phi_ff, f_phi), _add(theta_ff, f_theta)
     U2, U3, U4, _, _, _ = attitude_laws(s, phi_d, theta_d, psi_d, c.w_r, p, k)
-    wn = k.attitude_filter_wn
     c_next = HybridState(
         xi1, xi2,
-        filter_step(f_phi, phi_c - phi_ff[0], wn, dt),
-        filter_step(f_theta, theta_c - theta_ff[0], wn, dt),
+        filter_apply(f_phi, phi_c - phi_ff[0], F),
+        filter_apply(f_theta, theta_c - theta_ff[0], F),
         c.w_r,
     )  # fmt: skip
     out = HybridOutput(

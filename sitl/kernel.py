@@ -10,7 +10,8 @@ which the vehicle touches the ground to the pure-Python path.
 Why compiled: at 12 states each Python float operation costs tens of nanoseconds boxed, and
 the four RK4 steps of a control period took 55 us of the lockstep loop's 250 (bench/); compiled
 they take about 2 us. Without numba, or with numba's own NUMBA_DISABLE_JIT=1 (the benchmarks'
-baseline), KERNEL is None and the plant runs in Python alone.
+baseline), KERNEL is None and the plant runs in Python alone. quadlink.common.compiled keeps
+numba's cache in step with every source compiled here, eq1_rhs's included.
 """
 
 from __future__ import annotations
@@ -21,13 +22,9 @@ from dataclasses import astuple, fields
 
 import numpy as np
 
+from quadlink.common import compiled
 from quadlink.sitl.dynamics import eq1_rhs
 from quadlink.sitl.params import Table1
-
-try:
-    import numba
-except ImportError:  # the pure-Python path serves
-    numba = None
 
 # Table 1 as a namedtuple: the attribute access eq1_rhs does (p.m, p.Ix, ...) compiles on it.
 Table1Tuple = namedtuple("Table1Tuple", [f.name for f in fields(Table1)])  # type: ignore[misc]
@@ -38,17 +35,13 @@ def as_array(p: Table1) -> np.ndarray:
     return np.array(astuple(p), dtype=np.float64)
 
 
-def _table1(a: np.ndarray) -> tuple:
+def table1_of(a: np.ndarray) -> tuple:
     """Table1Tuple of as_array's array, written out as compiled code needs it."""
     return Table1Tuple(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11],
                        a[12], a[13], a[14], a[15])  # fmt: skip
 
 
-assert len(Table1Tuple._fields) == 16, "_table1 lists every field of Table 1"
-
-JIT = numba is not None and not numba.config.DISABLE_JIT
-_eq1 = numba.njit(cache=True)(eq1_rhs) if JIT else eq1_rhs
-_table1_of = numba.njit(cache=True)(_table1) if JIT else _table1
+assert len(Table1Tuple._fields) == 16, "table1_of lists every field of Table 1"
 
 
 def rk4_steps(x: np.ndarray, U1: float, U2: float, U3: float, U4: float, w_r: float, h: float,
@@ -57,7 +50,7 @@ def rk4_steps(x: np.ndarray, U1: float, U2: float, U3: float, U4: float, w_r: fl
     the disturbance at step j's start, midpoint and end (3 each); pa is Table 1 (as_array). The
     state after each step: an (n, 12) array (plant._steps reads the heights for ground contact).
     """
-    p = _table1_of(pa)
+    p = table1_of(pa)
     out = np.empty((n, 12))
     y = x[:12].copy()
     h2 = 0.5 * h
@@ -65,22 +58,21 @@ def rk4_steps(x: np.ndarray, U1: float, U2: float, U3: float, U4: float, w_r: fl
     for j in range(n):
         b = 12 + 9 * j
         d_start, d_mid, d_end = x[b : b + 3], x[b + 3 : b + 6], x[b + 6 : b + 9]
-        k1 = np.array(_eq1(y, U1, U2, U3, U4, w_r, d_start, p))
-        k2 = np.array(_eq1(y + h2 * k1, U1, U2, U3, U4, w_r, d_mid, p))
-        k3 = np.array(_eq1(y + h2 * k2, U1, U2, U3, U4, w_r, d_mid, p))
-        k4 = np.array(_eq1(y + h * k3, U1, U2, U3, U4, w_r, d_end, p))
+        k1 = np.array(eq1_rhs(y, U1, U2, U3, U4, w_r, d_start, p))
+        k2 = np.array(eq1_rhs(y + h2 * k1, U1, U2, U3, U4, w_r, d_mid, p))
+        k3 = np.array(eq1_rhs(y + h2 * k2, U1, U2, U3, U4, w_r, d_mid, p))
+        k4 = np.array(eq1_rhs(y + h * k3, U1, U2, U3, U4, w_r, d_end, p))
         y = y + h6 * (k1 + 2.0 * (k2 + k3) + k4)
         out[j] = y
     return out
 
 
-KERNEL: Callable | None = numba.njit(cache=True)(rk4_steps) if JIT else None
+KERNEL: Callable | None = compiled.njit(rk4_steps, eq1_rhs, table1_of)
 
 
 def warm() -> str:
     """Compile the kernel now (or load it from numba's cache), not at the first step; says
     which plant runs."""
-    if KERNEL is None:
-        return "Python (numba " + ("absent)" if numba is None else "off: NUMBA_DISABLE_JIT)")
-    KERNEL(np.zeros(21), 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 1, as_array(Table1()))
-    return f"compiled by numba {numba.__version__}"
+    if KERNEL is not None:
+        KERNEL(np.zeros(21), 0.0, 0.0, 0.0, 0.0, 0.0, 1e-3, 1, as_array(Table1()))
+    return compiled.describe(KERNEL)

@@ -164,6 +164,7 @@ def test_every_service_is_healthy_runs_as_non_root_and_writes_only_out(stack):
         changed = [line.split(" ", 1)[1] for line in diff if line.strip()]
         assert all(p == "/out" or p.startswith("/out/") for p in changed), (service, changed)
     assert "plant: compiled by numba" in stack.logs("sitl")  # from the image's cache
+    assert "hybrid laws: compiled by numba" in stack.logs("controller")
     # The image runs what the tests ran: every package it has at constraints.txt's version.
     freeze = subprocess.run(["docker", "exec", stack.container("sitl"), "python", "-m", "pip",
                              "freeze", "--exclude", "quadlink"], capture_output=True, text=True,

@@ -80,3 +80,35 @@ def test_a_hover_flight_of_a_minute_is_the_same_bit_for_bit(monkeypatch):
         python = fly()
     assert compiled == python
     assert compiled.z > 2.0  # it climbed: the flight was in the air, not resting
+
+
+def test_an_edit_of_any_compiled_source_moves_the_cache(tmp_path):
+    """numba's own cache checks only the compiled function's file; quadlink.common.compiled's
+    directory follows every source (an edit of Eq. 1 in dynamics.py must not leave the cached
+    RK4 flying the old one)."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    stage = tmp_path / "quadlink"
+    shutil.copytree(root / "quadlink", stage)
+    for package in ("sitl", "controller", "bridge"):
+        shutil.copytree(root / package, stage / package)
+
+    def cache_dir() -> str:
+        code = "from quadlink.common import compiled; print(compiled.cache_dir())"
+        env = {"PYTHONPATH": str(tmp_path), "NUMBA_CACHE_DIR": str(tmp_path / "cache"),
+               "PATH": "/usr/bin:/bin"}  # fmt: skip
+        out = subprocess.run([sys.executable, "-c", code], env=env, cwd=tmp_path,
+                             capture_output=True, text=True, check=True,
+                             timeout=60).stdout.strip()  # fmt: skip
+        assert out.startswith(str(tmp_path / "cache")), out
+        return out
+
+    before = cache_dir()
+    assert cache_dir() == before  # the same sources, the same cache
+    with (stage / "sitl" / "dynamics.py").open("a") as f:
+        f.write("\n# an edit\n")
+    assert cache_dir() != before
