@@ -21,7 +21,7 @@ from math import cos, sin
 import numpy as np
 
 from quadlink.config import Config
-from quadlink.controller.laws import hybrid_init, hybrid_step
+from quadlink.controller.flight import control_init, control_step, make_laws
 from quadlink.simulate import simulate
 from quadlink.sitl.disturbances import no_disturbance
 from quadlink.sitl.dynamics import State
@@ -76,14 +76,18 @@ def numpy_plant(cfg: Config, seconds: float) -> None:
 
 
 def controller_percentiles(cfg: Config, n: int = 5000) -> tuple[float, float]:
+    """One control period of the hybrid laws and allocation (control_step, compiled where
+    controller.kernel can), p50 / p99 [us]."""
     traj, _, _ = cfg.scenario("spiral")
     s = State(z=1.0, phi=0.1, theta=-0.05, phi_dot=0.2)
-    c = hybrid_init(s, traj.r(0.0), cfg.plant, cfg.gains)
+    laws = make_laws("hybrid", cfg.plant, cfg.gains, cfg.pid, cfg.rotor)
+    c = control_init(laws, s, traj.r(0.0))
+    control_step(laws, s, traj.r(0.0), c, 0.004)  # compiled (or loaded) before the timing
     dts = np.empty(n)
     for i in range(n):
         ref = traj.r(i * 0.004)
         t0 = time.perf_counter_ns()
-        _, c = hybrid_step(s, ref, c, 0.004, cfg.plant, cfg.gains)
+        _, c = control_step(laws, s, ref, c, 0.004)
         dts[i] = time.perf_counter_ns() - t0
     return float(np.percentile(dts, 50) / 1e3), float(np.percentile(dts, 99) / 1e3)
 
@@ -113,7 +117,7 @@ def main() -> None:
         )
     p50, p99 = controller_percentiles(cfg)
     print(
-        f"hybrid controller compute per period:  p50 {p50:.1f} us, p99 {p99:.1f} us "
+        f"hybrid laws + allocation per period:   p50 {p50:.1f} us, p99 {p99:.1f} us "
         f"(target p99 <= 50 us)"
     )
 
