@@ -29,6 +29,7 @@ from quadlink.common import mavlink_codec as codec
 from quadlink.common.frames import Home
 from quadlink.common.poll import Poller
 from quadlink.common.wire import pack
+from quadlink.controller import kernel
 from quadlink.controller.estimator import (
     Estimate,
     EstimatorGains,
@@ -153,8 +154,8 @@ class GroundTruth:
         """Keep the states the messages carry."""
         name = m.get_type()
         if name == "ODOMETRY" and self.msg_id == MSG_ODOMETRY:
-            self.states[m.time_usec] = codec.state_from_odometry(
-                m.x, m.y, m.z, tuple(m.q), (m.vx, m.vy, m.vz),
+            self.states[m.time_usec] = kernel.state_from_odometry(
+                m.x, m.y, m.z, m.q, (m.vx, m.vy, m.vz),
                 (m.rollspeed, m.pitchspeed, m.yawspeed))  # fmt: skip
         elif name == "HIL_STATE_QUATERNION" and self.msg_id == MSG_HIL_STATE_QUATERNION:
             self.states[m.time_usec] = codec.state_from_hil_state_quaternion(

@@ -1,4 +1,5 @@
-"""The hybrid laws' control period compiled by numba: hybrid_step, allocation, Eq. 3. Pure.
+"""The controller's work of every period compiled by numba: the hybrid laws' control period
+(hybrid_step, allocation, Eq. 3) and the state from ODOMETRY. Pure.
 
 Nothing here is a new law. hybrid_period runs the hybrid branch of controller.flight's
 control_step on the very functions of controller.laws, controller.allocation and sitl.mixing,
@@ -10,19 +11,21 @@ the commands are the pure-Python path's bit for bit (tests/controller/test_kerne
 command filter's discretisation (scipy's expm) stays in Python, computed once per (wn, dt).
 
 Why compiled: the hybrid-bl laws and allocation took 47-69 us of each lockstep period
-(bench/budget_period.py), the largest part of the controller's work; compiled they take a few.
-Without numba, or with NUMBA_DISABLE_JIT=1, KERNEL is None and control_step runs in Python.
+(bench/budget_period.py), the largest part of the controller's work, and the state from
+ODOMETRY 13 us more; compiled they take a few. Without numba, or with NUMBA_DISABLE_JIT=1,
+KERNEL and STATE_FROM_ODOMETRY are None and the Python code runs.
 """
 
 from __future__ import annotations
 
 from collections import namedtuple
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import astuple, fields
 
 import numpy as np
 
-from quadlink.common import compiled
+from quadlink.common import compiled, frames
+from quadlink.common import mavlink_codec as codec
 from quadlink.controller import allocation, laws
 from quadlink.controller.params import Table2
 from quadlink.controller.references import Ref
@@ -93,6 +96,39 @@ KERNEL: Callable | None = compiled.njit(
 )  # fmt: skip
 
 
+def _state_from_odometry(x: float, y: float, z: float, qw: float, qx: float, qy: float,
+                         qz: float, vx: float, vy: float, vz: float, rollspeed: float,
+                         pitchspeed: float, yawspeed: float) -> tuple[float, ...]:  # fmt: skip
+    return codec.state_from_odometry(x, y, z, (qw, qx, qy, qz), (vx, vy, vz),
+                                     (rollspeed, pitchspeed, yawspeed))  # fmt: skip
+
+
+# mavlink_codec.state_from_odometry compiled: the controller's state from ODOMETRY every period
+# (13 us in Python; floats are the cheapest arguments to pass in).
+STATE_FROM_ODOMETRY: Callable | None = compiled.njit(
+    _state_from_odometry,
+    codec.state_from_odometry, frames.euler_from_quaternion, frames.rotate_to_world,
+    frames.from_wire, frames.ned_to_enu, frames.euler_from_frd_ned, frames.flu_to_frd,
+    frames.euler_rates,
+)  # fmt: skip
+
+
+def state_from_odometry(x: float, y: float, z: float, q: Sequence[float],
+                        v_body_frd: Sequence[float], omega_frd: Sequence[float]
+                        ) -> tuple[float, ...]:  # fmt: skip
+    """mavlink_codec.state_from_odometry, by STATE_FROM_ODOMETRY where it is compiled."""
+    if STATE_FROM_ODOMETRY is None:
+        return codec.state_from_odometry(
+            x,
+            y,
+            z,
+            tuple(q),
+            tuple(v_body_frd),  # type: ignore[arg-type]
+            tuple(omega_frd),
+        )  # type: ignore[arg-type]
+    return STATE_FROM_ODOMETRY(x, y, z, q[0], q[1], q[2], q[3], *v_body_frd, *omega_frd)
+
+
 def constants(p: Table1, k: Table2, r: Rotors, dt: float) -> np.ndarray:
     """hybrid_period's k for the nominal model p, gains k, rotors r and period dt [s]."""
     af = mixing.AIRFRAMES[r.airframe]
@@ -128,4 +164,6 @@ def warm() -> str:
     which laws run."""
     if KERNEL is not None:
         KERNEL(np.zeros(X_LEN), constants(Table1(), Table2(), Rotors(), 0.004))
+    if STATE_FROM_ODOMETRY is not None:
+        STATE_FROM_ODOMETRY(*(0.0,) * 3, 1.0, *(0.0,) * 9)
     return compiled.describe(KERNEL)

@@ -1,11 +1,12 @@
 """The plant's inner loop compiled by numba: n RK4 steps of Eq. 1 with the inputs held. Pure.
 
 Nothing here is new physics. Eq. 1 is sitl.dynamics.eq1_rhs, the same source compiled; the RK4
-step is sitl.integrate's tableau, written over arrays. The operations and their order are
+step is sitl.integrate's tableau, written element by element into one reused array (array
+expressions would allocate a temporary for each operation). The operations and their order are
 those of the pure-Python path (plant._steps over integrate.rk4_step), without fast-math and so
-without fused multiply-adds: the results are the same bit for bit
-(tests/sitl/test_kernel.py). Ground contact stays in plant._steps, which gives a period in
-which the vehicle touches the ground to the pure-Python path.
+without fused multiply-adds: the results are the same bit for bit (tests/sitl/test_kernel.py).
+Ground contact stays in plant._steps, which gives a period in which the vehicle touches the
+ground to the pure-Python path.
 
 Why compiled: at 12 states each Python float operation costs tens of nanoseconds boxed, and
 the four RK4 steps of a control period took 55 us of the lockstep loop's 250 (bench/); compiled
@@ -53,16 +54,24 @@ def rk4_steps(x: np.ndarray, U1: float, U2: float, U3: float, U4: float, w_r: fl
     p = table1_of(pa)
     out = np.empty((n, 12))
     y = x[:12].copy()
+    yk = np.empty(12)  # the stage's argument: the only other array, reused (no temporaries)
     h2 = 0.5 * h
     h6 = h / 6.0
     for j in range(n):
         b = 12 + 9 * j
         d_start, d_mid, d_end = x[b : b + 3], x[b + 3 : b + 6], x[b + 6 : b + 9]
-        k1 = np.array(eq1_rhs(y, U1, U2, U3, U4, w_r, d_start, p))
-        k2 = np.array(eq1_rhs(y + h2 * k1, U1, U2, U3, U4, w_r, d_mid, p))
-        k3 = np.array(eq1_rhs(y + h2 * k2, U1, U2, U3, U4, w_r, d_mid, p))
-        k4 = np.array(eq1_rhs(y + h * k3, U1, U2, U3, U4, w_r, d_end, p))
-        y = y + h6 * (k1 + 2.0 * (k2 + k3) + k4)
+        k1 = eq1_rhs(y, U1, U2, U3, U4, w_r, d_start, p)
+        for i in range(12):
+            yk[i] = y[i] + h2 * k1[i]
+        k2 = eq1_rhs(yk, U1, U2, U3, U4, w_r, d_mid, p)
+        for i in range(12):
+            yk[i] = y[i] + h2 * k2[i]
+        k3 = eq1_rhs(yk, U1, U2, U3, U4, w_r, d_mid, p)
+        for i in range(12):
+            yk[i] = y[i] + h * k3[i]
+        k4 = eq1_rhs(yk, U1, U2, U3, U4, w_r, d_end, p)
+        for i in range(12):
+            y[i] = y[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
         out[j] = y
     return out
 

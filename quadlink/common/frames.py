@@ -184,8 +184,9 @@ def from_wire(p_ned: Vec3, v_ned: Vec3, q_frd_to_ned: Quat, omega_frd: Vec3) -> 
     ODOMETRY."""
     x, y, z = ned_to_enu(p_ned)
     x_dot, y_dot, z_dot = ned_to_enu(v_ned)
-    n = sqrt(sum(c * c for c in q_frd_to_ned))
-    roll, pitch, yaw = euler_from_quaternion(tuple(c / n for c in q_frd_to_ned))  # type: ignore[arg-type]
+    qw, qx, qy, qz = q_frd_to_ned
+    n = sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    roll, pitch, yaw = euler_from_quaternion((qw / n, qx / n, qy / n, qz / n))
     phi, theta, psi = euler_from_frd_ned(roll, pitch, yaw)
     p, q, r = flu_to_frd(omega_frd)  # FRD -> FLU is the same map
     phi_dot, theta_dot, psi_dot = euler_rates(phi, theta, p, q, r)

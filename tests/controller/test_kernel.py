@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadlink.common import mavlink_codec as codec
 from quadlink.config import Config
 from quadlink.controller import flight, kernel
 from quadlink.controller.laws import HybridState
@@ -98,3 +99,19 @@ def test_a_paper_scenario_flown_compiled_is_flown_in_python_row_for_row(scenario
     python = simulate(CFG, scenario, "hybrid-bl", "table3", duration_s=10.0)
     assert compiled.log.tobytes() == python.log.tobytes()
     assert abs(compiled["x"][-1] - compiled["x_d"][-1]) < 1.0  # it flew the scenario
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    p=st.tuples(floats(1e4), floats(1e4), floats(1e3)),
+    q=st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda q: sum(c * c for c in q) > 1e-6),
+    v=st.tuples(*[floats(50)] * 3),
+    omega=st.tuples(*[floats(20)] * 3),
+)
+def test_the_compiled_state_from_odometry_is_the_python_one_bit_for_bit(p, q, v, omega):
+    """The controller's state from each ODOMETRY (any attitude, the quaternion as the float32s
+    of the wire leave it, not quite unit)."""
+    compiled = kernel.state_from_odometry(*p, list(q), v, omega)
+    python = codec.state_from_odometry(*p, q, v, omega)
+    assert compiled == python
+    assert all(type(c) is float for c in compiled)
