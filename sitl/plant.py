@@ -168,10 +168,15 @@ def acceleration(
 ) -> tuple[float, float, float]:
     """Inertial acceleration (x_ddot, y_ddot, z_ddot) [m/s^2] at s under rotor speeds w: what
     an accelerometer integrates; zero while the vehicle rests on the ground (if there is one)."""
-    af = AIRFRAMES[r.airframe]
+    return acceleration_at(s, w, d(t), p, r.ground, AIRFRAMES[r.airframe])
+
+
+def acceleration_at(s: Sequence[float], w: Rotor4, dt: Sequence[float], p: Table1, ground: bool,
+                    af: Airframe) -> tuple[float, float, float]:  # fmt: skip
+    """acceleration with the disturbance dt = d(t) given and a ground plane or none (sitl.kernel
+    compiles this)."""
     U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p, af)
-    dt = d(t)
-    if r.ground and rests(s, U1, dt[2], p):
+    if ground and rests(s, U1, dt[2], p):
         return (0.0, 0.0, 0.0)
     a = eq1_rhs(s, U1, U2, U3, U4, w_r_of(w, af), dt, p)
     return (a[6], a[7], a[8])

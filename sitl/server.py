@@ -58,15 +58,16 @@ from pymavlink.dialects.v20 import common as mavlink2
 from quadlink.common import fastpath
 from quadlink.common import mavlink_codec as codec
 from quadlink.common.faults import FaultLog
-from quadlink.common.frames import WireState, to_wire
+from quadlink.common.frames import WireState
 from quadlink.common.poll import Poller
 from quadlink.common.wire import pack
-from quadlink.sitl import kernel
+from quadlink.sitl import kernel, truth
 from quadlink.sitl.config import SimulatorSettings
 from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
-from quadlink.sitl.plant import acceleration, plant_advance
+from quadlink.sitl.plant import plant_advance
 from quadlink.sitl.sensors import gps_reading, imu_readings
+from quadlink.sitl.truth import Truth
 
 log = logging.getLogger("quadlink.sitl")
 
@@ -171,6 +172,7 @@ class Session:
         self.home = sc.home
         self.dt_us = cfg.sim.control_dt_us
         self.d = make_disturbance(cfg.disturbance, cfg.plant)
+        self.truth_of = Truth(cfg.plant, cfg.rotor)
         self.peer_autopilot: int | None = None
         self.intervals_us = self.default_intervals()
         self.next_us: dict[int, int] = {}
@@ -449,9 +451,8 @@ class Session:
 
     def truth(self) -> WireState:
         """The current state as the wire carries it (ground truth, before sensor noise)."""
-        f, c = self.flight, self.cfg
-        a = acceleration(f.s, f.w, f.t_us * 1e-6, c.plant, self.d, c.rotor)
-        return to_wire(f.s, a, c.plant.g)
+        f = self.flight
+        return self.truth_of(f.s, f.w, self.d(f.t_us * 1e-6))
 
     def send_state(self, msg_id: int, w: WireState) -> None:
         """HIL_STATE_QUATERNION or ODOMETRY of the current time."""
@@ -634,7 +635,14 @@ class Simulator:
     def __init__(self, cfg: SimulatorSettings) -> None:
         self.cfg = cfg
         t0 = time.perf_counter()
-        log.info("plant: %s (%.2f s)", kernel.warm(), time.perf_counter() - t0)
+        plant_code, truth_code = kernel.warm(), truth.warm()
+        log.info(
+            "plant: %s (%.2f s)",
+            plant_code
+            if plant_code == truth_code
+            else f"{plant_code}, its ground truth {truth_code}",
+            time.perf_counter() - t0,
+        )
         self.faults = FaultLog(log=log)
         self.flight = Flight()
         self.sessions = 0

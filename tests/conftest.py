@@ -13,6 +13,17 @@ from quadlink.sitl.params import Rotors, Table1
 from tests.vehicle_stack import vehicle_stack
 
 
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Compile the kernels once (16 s from cold, then loaded from numba's cache in 0.4 s),
+    before any test starts a process: each sitl or controller process then loads them instead
+    of compiling inside a test's time limits."""
+    from quadlink.controller import kernel as laws
+    from quadlink.sitl import kernel, truth
+
+    for warm in (kernel.warm, truth.warm, laws.warm):
+        warm()
+
+
 @pytest.fixture
 def table1() -> Table1:
     return Table1()

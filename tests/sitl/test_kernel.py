@@ -10,10 +10,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from quadlink.common.frames import to_wire
 from quadlink.config import Config
-from quadlink.sitl import kernel, plant
+from quadlink.sitl import kernel, plant, truth
 from quadlink.sitl.disturbances import KINDS, make_disturbance
 from quadlink.sitl.dynamics import State
+from quadlink.sitl.mixing import AIRFRAMES
 
 pytestmark = pytest.mark.skipif(kernel.KERNEL is None, reason=kernel.warm())
 
@@ -112,3 +114,26 @@ def test_an_edit_of_any_compiled_source_moves_the_cache(tmp_path):
     with (stage / "sitl" / "dynamics.py").open("a") as f:
         f.write("\n# an edit\n")
     assert cache_dir() != before
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    s=STATES,
+    u=st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4),
+    d_t=st.tuples(*[st.floats(-5.0, 5.0)] * 3),
+    airframe=st.sampled_from(["plus", "quad-x"]),
+    ground=st.booleans(),
+)
+def test_the_compiled_ground_truth_is_the_python_one_bit_for_bit(s, u, d_t, airframe, ground):
+    """What the simulator sends of each period's state (sitl.truth: acceleration, to_wire),
+    resting on the ground or in the air."""
+    rotor = replace(CFG.rotor, airframe=airframe, ground=ground)
+    w = tuple(ui * rotor.omega_max for ui in u)
+    t = truth.Truth(CFG.plant, rotor)
+    compiled = t(s, w, d_t)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(truth, "KERNEL", None)
+        python = t(s, w, d_t)
+    assert compiled == python
+    a = plant.acceleration_at(s, w, d_t, CFG.plant, ground, AIRFRAMES[airframe])
+    assert python == to_wire(s, a, CFG.plant.g)

@@ -1,0 +1,86 @@
+"""The simulator's ground truth of every period compiled by numba: the acceleration (Eq. 1 at the
+state, plant.acceleration_at) and the wire frames (frames.to_wire). Pure.
+
+The same functions compiled as they are, without fast-math, their results the pure-Python
+path's bit for bit (tests/sitl/test_kernel.py). Why: the truth took 16 us of the simulator's
+period in Python (bench/budget_period.py); compiled it takes a few. Without numba, or with
+NUMBA_DISABLE_JIT=1, KERNEL is None and plant.acceleration and frames.to_wire run in Python.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import astuple
+
+import numpy as np
+
+from quadlink.common import compiled, frames
+from quadlink.common.frames import WireState
+from quadlink.sitl import dynamics, mixing, plant
+from quadlink.sitl.kernel import table1_of
+from quadlink.sitl.mixing import Airframe
+from quadlink.sitl.params import Rotors, Table1
+
+X_LEN = 19  # x: the state (12), the rotor speeds (4), the disturbance d(t) (3)
+K_LEN = 29  # k: Table 1 (16), the airframe's roll, pitch and yaw rows (12), the ground (1 or 0)
+
+
+def truth_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """to_wire of the state and its acceleration, flat: p_ned, v_ned, a_ned (3 each), the
+    quaternion (4), roll, pitch, yaw, omega_frd, specific force (3 each): 22 floats."""
+    p = table1_of(k)
+    a = k[16:28]
+    af = Airframe("", (a[0], a[1], a[2], a[3]), (a[4], a[5], a[6], a[7]),
+                  (a[8], a[9], a[10], a[11]))  # fmt: skip
+    s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
+    acc = plant.acceleration_at(s, (x[12], x[13], x[14], x[15]), (x[16], x[17], x[18]), p,
+                                k[28] == 1.0, af)  # fmt: skip
+    w = frames.to_wire(s, acc, p.g)
+    out = np.empty(22)
+    for i in range(3):
+        out[i], out[3 + i], out[6 + i] = w.p_ned[i], w.v_ned[i], w.a_ned[i]
+        out[13 + i], out[16 + i], out[19 + i] = (
+            w.euler_frd_ned[i], w.omega_frd[i], w.specific_force_frd[i])  # fmt: skip
+    for i in range(4):
+        out[9 + i] = w.q_frd_to_ned[i]
+    return out
+
+
+KERNEL: Callable | None = compiled.njit(
+    truth_of,
+    table1_of, plant.acceleration_at, plant.rests, plant.on_ground, dynamics.eq1_rhs,
+    mixing.inputs_from_rotor_speeds, mixing.w_r_of, frames.to_wire, frames.euler_to_frd_ned,
+    frames.enu_to_ned, frames.quaternion_from_euler, frames.flu_to_frd, frames.body_rates,
+    frames.rotate_to_body,
+)  # fmt: skip
+
+
+def constants(p: Table1, r: Rotors) -> np.ndarray:
+    """truth_of's k for Table 1 p and rotors r."""
+    af = mixing.AIRFRAMES[r.airframe]
+    return np.array([*astuple(p), *af.roll, *af.pitch, *af.yaw, float(r.ground)])
+
+
+class Truth:
+    """The wire state of (s, w, d(t)) for one plant: compiled where KERNEL is, else Python."""
+
+    def __init__(self, p: Table1, r: Rotors) -> None:
+        self.p, self.r, self.k = p, r, constants(p, r)
+
+    def __call__(self, s: Sequence[float], w: Sequence[float], d_t: Sequence[float]
+                 ) -> WireState:  # fmt: skip
+        if KERNEL is None:
+            a = plant.acceleration_at(s, w, d_t, self.p, self.r.ground,  # type: ignore[arg-type]
+                                      mixing.AIRFRAMES[self.r.airframe])  # fmt: skip
+            return frames.to_wire(s, a, self.p.g)
+        v = KERNEL(np.array((*s, *w, *d_t)), self.k).tolist()
+        return WireState((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
+                         (v[9], v[10], v[11], v[12]), (v[13], v[14], v[15]),
+                         (v[16], v[17], v[18]), (v[19], v[20], v[21]))  # fmt: skip
+
+
+def warm() -> str:
+    """Compile the kernel now (or load it from numba's cache), not at the first sensors."""
+    if KERNEL is not None:
+        KERNEL(np.zeros(X_LEN), constants(Table1(), Rotors()))
+    return compiled.describe(KERNEL)
