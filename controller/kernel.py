@@ -148,9 +148,9 @@ def hybrid(s: tuple[float, ...], ref: Ref, c: laws.HybridState, dt: float, p: Ta
     """hybrid_step, allocate and the next state's w_r by KERNEL: what control_step's Python
     path computes, bit for bit. The constants are made once for the (p, k, r, dt) in use."""
     global _cached
-    key = (p, k, r, dt)
-    if _cached[0] is None or any(a is not b for a, b in zip(_cached[0], key, strict=True)):
-        _cached = (key, constants(p, k, r, dt))
+    key = _cached[0]
+    if key is None or key[0] is not p or key[1] is not k or key[2] is not r or key[3] != dt:
+        _cached = ((p, k, r, dt), constants(p, k, r, dt))
     x = np.array((*s, *ref.x, *ref.y, *ref.z, *ref.psi, c.xi1, c.xi2, *c.f_phi, *c.f_theta,
                   c.w_r))  # fmt: skip
     v = KERNEL(x, _cached[1]).tolist()  # type: ignore[misc]
