@@ -118,14 +118,8 @@ def state_from_odometry(x: float, y: float, z: float, q: Sequence[float],
                         ) -> tuple[float, ...]:  # fmt: skip
     """mavlink_codec.state_from_odometry, by STATE_FROM_ODOMETRY where it is compiled."""
     if STATE_FROM_ODOMETRY is None:
-        return codec.state_from_odometry(
-            x,
-            y,
-            z,
-            tuple(q),
-            tuple(v_body_frd),  # type: ignore[arg-type]
-            tuple(omega_frd),
-        )  # type: ignore[arg-type]
+        qt, vt, wt = tuple(q), tuple(v_body_frd), tuple(omega_frd)
+        return codec.state_from_odometry(x, y, z, qt, vt, wt)  # type: ignore[arg-type]
     return STATE_FROM_ODOMETRY(x, y, z, q[0], q[1], q[2], q[3], *v_body_frd, *omega_frd)
 
 

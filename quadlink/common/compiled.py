@@ -1,14 +1,15 @@
-"""numba for the compiled kernels (quadlink.sitl.kernel, quadlink.controller.kernel), with a
-cache that follows every source it compiles.
+"""numba for the compiled kernels (quadlink.sitl.kernel and .truth, quadlink.controller.kernel),
+with a cache that follows every source it compiles.
 
 numba's own cache (cache=True) checks only the compiled function's file, not the files of the
-functions it calls and inlines: with it, an edit of Eq. 1 in sitl/dynamics.py left
-sitl/kernel.py's cached RK4 flying the old Eq. 1 while the pure-Python path flew the new one.
-So each compile here is cached under a directory named by a hash of every module of
-quadlink.common, quadlink.sitl and quadlink.controller: an edit of any of them compiles afresh
-once (a few seconds), and the cache can never hold code the sources no longer say. The base
-directory is numba's own NUMBA_CACHE_DIR where one is set (the Docker image sets it), else
-~/.cache/quadlink/numba.
+functions it calls and inlines (numba's "Notes on Caching", its limitations: "changes in
+symbols defined in a different file" are not recognised): with it alone, an edit of Eq. 1 in
+sitl/dynamics.py would leave sitl/kernel.py's cached RK4 flying the old Eq. 1 while the
+pure-Python path flew the new one. So each compile here is cached under a directory named by
+a hash of every module of quadlink.common, quadlink.sitl and quadlink.controller: an edit of
+any of them compiles afresh once (a few seconds), and the cache can never hold code the
+sources no longer say. The base directory is numba's own NUMBA_CACHE_DIR where one is set (the
+Docker image sets it), else ~/.cache/quadlink/numba.
 
 Without numba, or with numba's NUMBA_DISABLE_JIT=1 (the benchmarks' baseline), JIT is False
 and the kernels are None: the pure-Python code runs alone.
