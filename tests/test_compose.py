@@ -233,6 +233,17 @@ class Track:
         """The track's closest approach to a point [m]."""
         return min(math.dist(p, ned) for p in self.points)
 
+    def describe(self) -> str:
+        """The track's end and its farthest point from home, for a failure's message."""
+        if not self.points:
+            return "\n--- track: no position seen\n"
+        far = max(self.points, key=lambda p: math.hypot(p[0], p[1]))
+        end = " ".join(f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f})" for p in self.points[-60::5])
+        return (
+            f"\n--- track: {len(self.points)} positions [m, NED]; farthest from home "
+            f"({far[0]:.2f}, {far[1]:.2f}, {far[2]:.2f}); the last, every fifth: {end}\n"
+        )
+
     def close(self) -> None:
         self.z.close()
 
@@ -256,8 +267,8 @@ def flies_the_square(stack: Stack, run: list[str], env: dict | None = None) -> s
                            timeout=300, env=env, cwd=ROOT)  # fmt: skip
     finally:
         track.close()
-    if r.returncode != 0:
-        raise AssertionError(r.stdout + r.stderr[-2000:] + stack.recent_logs())
+    if r.returncode != 0:  # where the vehicle went, with what each process said
+        raise AssertionError(r.stdout + r.stderr[-2000:] + track.describe() + stack.recent_logs())
     assert "PASS: 6 items" in r.stdout, r.stdout
     for corner in square_corners():
         assert track.closest(corner) < 0.3, (corner, r.stdout)
