@@ -173,7 +173,7 @@ def acceleration(
 
 def acceleration_at(s: Sequence[float], w: Rotor4, dt: Sequence[float], p: Table1, ground: bool,
                     af: Airframe) -> tuple[float, float, float]:  # fmt: skip
-    """acceleration with the disturbance dt = d(t) given and a ground plane or none (sitl.kernel
+    """acceleration with the disturbance dt = d(t) given and a ground plane or none (sitl.truth
     compiles this)."""
     U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p, af)
     if ground and rests(s, U1, dt[2], p):
