@@ -30,8 +30,7 @@ from quadlink.controller import allocation, laws
 from quadlink.controller.params import Table2
 from quadlink.controller.references import Ref
 from quadlink.sitl import mixing
-from quadlink.sitl.kernel import table1_of
-from quadlink.sitl.mixing import Airframe
+from quadlink.sitl.kernel import airframe_array, airframe_of, as_array, table1_of
 from quadlink.sitl.params import Rotors, Table1
 
 # Table 2 as a namedtuple: the attribute access the laws do (k.M1, k.switching) compiles on it.
@@ -63,10 +62,9 @@ def hybrid_period(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     gains = Table2Tuple(g[0], g[1], g[2], g[3], g[4], g[5], g[6],
                         "sat" if g[7] == 1.0 else "sign", g[8], g[9], g[10], g[11], g[12],
                         g[13], g[14], g[15], g[16], g[17], g[18] == 1.0)  # fmt: skip
-    f, a = k[35:47], k[47:59]
+    f = k[35:47]
     F = ((f[0], f[1], f[2]), (f[3], f[4], f[5]), (f[6], f[7], f[8])), (f[9], f[10], f[11])
-    af = Airframe("", (a[0], a[1], a[2], a[3]), (a[4], a[5], a[6], a[7]),
-                  (a[8], a[9], a[10], a[11]))  # fmt: skip
+    af = airframe_of(k[47:59])
     s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
     ref = Ref((x[12], x[13], x[14], x[15], x[16]), (x[17], x[18], x[19], x[20], x[21]),
               (x[22], x[23], x[24], x[25], x[26]), (x[27], x[28], x[29]))  # fmt: skip
@@ -88,7 +86,7 @@ def hybrid_period(x: np.ndarray, k: np.ndarray) -> np.ndarray:
 
 KERNEL: Callable | None = compiled.njit(
     hybrid_period,
-    table1_of, laws.hybrid_filtered, laws.switch, laws.altitude_law, laws.thrust,
+    table1_of, airframe_of, laws.hybrid_filtered, laws.switch, laws.altitude_law, laws.thrust,
     laws.position_law, laws.limit_tilt, laws.attitude_from_acceleration, laws._add, laws._atan2,
     laws.attitude_feedforward, laws._feedforward, laws.filter_apply, laws.wrap_pi,
     laws.attitude_laws, allocation.allocate_squared, allocation._max_scale,
@@ -125,10 +123,10 @@ def state_from_odometry(x: float, y: float, z: float, q: Sequence[float],
 
 def constants(p: Table1, k: Table2, r: Rotors, dt: float) -> np.ndarray:
     """hybrid_period's k for the nominal model p, gains k, rotors r and period dt [s]."""
-    af = mixing.AIRFRAMES[r.airframe]
     (a, b, c), B = laws.command_filter(k.attitude_filter_wn, dt)
-    out = np.array([*astuple(p), *gains_array(k), *a, *b, *c, *B, *af.roll, *af.pitch,
-                    *af.yaw, r.omega_min**2, r.omega_max**2, dt])  # fmt: skip
+    out = np.array([*as_array(p), *gains_array(k), *a, *b, *c, *B,
+                    *airframe_array(mixing.AIRFRAMES[r.airframe]), r.omega_min**2,
+                    r.omega_max**2, dt])  # fmt: skip
     assert out.shape == (K_LEN,)
     return out
 

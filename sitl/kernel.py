@@ -25,6 +25,7 @@ import numpy as np
 
 from quadlink.common import compiled
 from quadlink.sitl.dynamics import eq1_rhs
+from quadlink.sitl.mixing import Airframe
 from quadlink.sitl.params import Table1
 
 # Table 1 as a namedtuple: the attribute access eq1_rhs does (p.m, p.Ix, ...) compiles on it.
@@ -43,6 +44,17 @@ def table1_of(a: np.ndarray) -> tuple:
 
 
 assert len(Table1Tuple._fields) == 16, "table1_of lists every field of Table 1"
+
+
+def airframe_array(af: Airframe) -> tuple[float, ...]:
+    """An airframe's roll, pitch and yaw rows, 12 floats, as the kernels take them."""
+    return (*af.roll, *af.pitch, *af.yaw)
+
+
+def airframe_of(a: np.ndarray) -> Airframe:
+    """The Airframe of airframe_array's floats (its name is not needed in compiled code)."""
+    return Airframe("", (a[0], a[1], a[2], a[3]), (a[4], a[5], a[6], a[7]),
+                    (a[8], a[9], a[10], a[11]))  # fmt: skip
 
 
 def rk4_steps(x: np.ndarray, U1: float, U2: float, U3: float, U4: float, w_r: float, h: float,

@@ -31,7 +31,9 @@ Rotor4 = tuple[float, float, float, float]
 def clip_rotors(w_cmd: Sequence[float], r: Rotors) -> Rotor4:
     """The command clipped to [omega_min, omega_max]: a rotor cannot do more."""
     lo, hi = r.omega_min, r.omega_max
-    return tuple(min(hi, max(lo, wc)) for wc in w_cmd)  # type: ignore[return-value]
+    # Written out: a generator over four rotors cost 1.7 us of every lockstep period.
+    return (min(hi, max(lo, w_cmd[0])), min(hi, max(lo, w_cmd[1])), min(hi, max(lo, w_cmd[2])),
+            min(hi, max(lo, w_cmd[3])))  # fmt: skip
 
 
 def rotor_step(w: Rotor4, w_cmd: Rotor4, h: float, r: Rotors) -> Rotor4:

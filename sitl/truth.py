@@ -10,15 +10,13 @@ NUMBA_DISABLE_JIT=1, KERNEL is None and plant.acceleration and frames.to_wire ru
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import astuple
 
 import numpy as np
 
 from quadlink.common import compiled, frames
 from quadlink.common.frames import WireState
 from quadlink.sitl import dynamics, mixing, plant
-from quadlink.sitl.kernel import table1_of
-from quadlink.sitl.mixing import Airframe
+from quadlink.sitl.kernel import airframe_array, airframe_of, as_array, table1_of
 from quadlink.sitl.params import Rotors, Table1
 
 X_LEN = 19  # x: the state (12), the rotor speeds (4), the disturbance d(t) (3)
@@ -29,9 +27,7 @@ def truth_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     """to_wire of the state and its acceleration, flat: p_ned, v_ned, a_ned (3 each), the
     quaternion (4), roll, pitch, yaw, omega_frd, specific force (3 each): 22 floats."""
     p = table1_of(k)
-    a = k[16:28]
-    af = Airframe("", (a[0], a[1], a[2], a[3]), (a[4], a[5], a[6], a[7]),
-                  (a[8], a[9], a[10], a[11]))  # fmt: skip
+    af = airframe_of(k[16:28])
     s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
     acc = plant.acceleration_at(s, (x[12], x[13], x[14], x[15]), (x[16], x[17], x[18]), p,
                                 k[28] == 1.0, af)  # fmt: skip
@@ -48,7 +44,7 @@ def truth_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
 
 KERNEL: Callable | None = compiled.njit(
     truth_of,
-    table1_of, plant.acceleration_at, plant.rests, plant.on_ground, dynamics.eq1_rhs,
+    table1_of, airframe_of, plant.acceleration_at, plant.rests, plant.on_ground, dynamics.eq1_rhs,
     mixing.inputs_from_rotor_speeds, mixing.w_r_of, frames.to_wire, frames.euler_to_frd_ned,
     frames.enu_to_ned, frames.quaternion_from_euler, frames.flu_to_frd, frames.body_rates,
     frames.rotate_to_body,
@@ -57,8 +53,8 @@ KERNEL: Callable | None = compiled.njit(
 
 def constants(p: Table1, r: Rotors) -> np.ndarray:
     """truth_of's k for Table 1 p and rotors r."""
-    af = mixing.AIRFRAMES[r.airframe]
-    return np.array([*astuple(p), *af.roll, *af.pitch, *af.yaw, float(r.ground)])
+    return np.array([*as_array(p), *airframe_array(mixing.AIRFRAMES[r.airframe]),
+                     float(r.ground)])  # fmt: skip
 
 
 class Truth:

@@ -71,9 +71,7 @@ class Layout:
     def frame(self, fields: Mapping[str, Any], seq: int, sysid: int, compid: int) -> bytes:
         """The MAVLink 2 frame of `fields`, as pymavlink packs it."""
         p = self.payload(fields)
-        n = len(p)
-        while n > 1 and p[n - 1] == 0:
-            n -= 1
+        n = max(1, len(p.rstrip(b"\0")))
         body = _HEADER.pack(MAGIC_V2, n, 0, 0, seq, sysid, compid, self.id & 0xFFFF,
                             self.id >> 16)[1:] + p[:n]  # fmt: skip
         return b"\xfd" + body + _CRC.pack(_crc(body, self.extra))
