@@ -38,7 +38,7 @@ RUN cd /app && python -c "import tomllib; print(*tomllib.load(open('pyproject.to
 # controller container then starts in a fraction of a second instead of compiling for seconds.
 COPY . /app/
 RUN cd /app && python -m pip install --no-deps --no-build-isolation . \
-    && (cd / && python -c "from quadlink.sitl import kernel, truth; print('plant:', kernel.warm(), truth.warm())" \
+    && (cd / && python -c "from quadlink.sitl import kernel, period, truth; print('plant:', kernel.warm(), truth.warm(), period.warm())" \
         && python -c "from quadlink.controller import kernel; print('laws:', kernel.warm())") \
     && cp config/compose.toml /config/quadlink.toml \
     && chown -R quadlink /config "$NUMBA_CACHE_DIR"

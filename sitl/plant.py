@@ -30,10 +30,13 @@ Rotor4 = tuple[float, float, float, float]
 
 def clip_rotors(w_cmd: Sequence[float], r: Rotors) -> Rotor4:
     """The command clipped to [omega_min, omega_max]: a rotor cannot do more."""
-    lo, hi = r.omega_min, r.omega_max
-    # Written out: a generator over four rotors cost 1.7 us of every lockstep period.
-    return (min(hi, max(lo, w_cmd[0])), min(hi, max(lo, w_cmd[1])), min(hi, max(lo, w_cmd[2])),
-            min(hi, max(lo, w_cmd[3])))  # fmt: skip
+    return clip4(w_cmd, r.omega_min, r.omega_max)
+
+
+def clip4(w: Sequence[float], lo: float, hi: float) -> Rotor4:
+    """Four rotor speeds clipped to [lo, hi] (written out: a generator cost 1.7 us a period)."""
+    return (min(hi, max(lo, w[0])), min(hi, max(lo, w[1])), min(hi, max(lo, w[2])),
+            min(hi, max(lo, w[3])))  # fmt: skip
 
 
 def rotor_step(w: Rotor4, w_cmd: Rotor4, h: float, r: Rotors) -> Rotor4:
@@ -44,6 +47,16 @@ def rotor_step(w: Rotor4, w_cmd: Rotor4, h: float, r: Rotors) -> Rotor4:
         return c
     a = exp(-h / r.tau)
     return tuple(ci + (wi - ci) * a for wi, ci in zip(w, c, strict=True))  # type: ignore[return-value]
+
+
+def stays_aloft(z: Sequence[float]) -> bool:
+    """The heights after each step of a period that started in the air: z > 0 before the last
+    step and z >= 0 after it, so the ground never acted."""
+    n = len(z)
+    for j in range(n - 1):
+        if not z[j] > 0.0:
+            return False
+    return z[n - 1] >= 0.0
 
 
 def on_ground(s: Sequence[float]) -> bool:
@@ -105,9 +118,8 @@ def _steps(
             x += d(tj + h)
         out = KERNEL(np.array(x), U1, U2, U3, U4, w_r, h, n, _table1_array(p))
         # In the air throughout: the loop below would have done exactly this. A period that
-        # reaches the ground (z <= 0 before its last step, z < 0 after it) is flown below.
-        z = out[:, 2].tolist()
-        if not ground or ((n == 1 or min(z[:-1]) > 0.0) and z[-1] >= 0.0):
+        # reaches the ground is flown below.
+        if not ground or stays_aloft(out[:, 2].tolist()):
             return out[-1].tolist()
 
     def f(tau: float, y: Sequence[float]) -> tuple[float, ...]:

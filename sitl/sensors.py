@@ -76,18 +76,34 @@ def noisy(v: Vec3, std: float, bias: Vec3, rng: np.random.Generator | None) -> V
             v[2] + bias[2] + float(n[2]))  # fmt: skip
 
 
+def true_readings(w: WireState, field_ned_gauss: Vec3, home_alt_m: float) -> Readings:
+    """What perfect sensors read of the true state w (sitl.period compiles this)."""
+    alt = home_alt_m - w.p_ned[2]
+    e = w.euler_frd_ned
+    return Readings(w.specific_force_frd, w.omega_frd,
+                    magnetometer(field_ned_gauss, e[0], e[1], e[2]), isa_pressure_hpa(alt), alt,
+                    isa_temperature_c(alt))  # fmt: skip
+
+
+def with_noise(r: Readings, n: SensorNoise, rng: np.random.Generator | None) -> Readings:
+    """r with n's noise and bias drawn from rng (in a fixed order: accel, gyro, mag, baro); r
+    itself without rng."""
+    if rng is None:
+        return r
+    baro = r.abs_pressure_hpa
+    f = noisy(r.specific_force_frd, n.accel_std, n.accel_bias, rng)
+    o = noisy(r.omega_frd, n.gyro_std, n.gyro_bias, rng)
+    mag = noisy(r.mag_frd_gauss, n.mag_std, n.mag_bias, rng)
+    if n.baro_std > 0.0:
+        baro += float(rng.standard_normal()) * n.baro_std
+    return Readings(f, o, mag, baro, r.pressure_alt_m, r.temperature_c)
+
+
 def imu_readings(w: WireState, field_ned_gauss: Vec3, home_alt_m: float, n: SensorNoise,
                  rng: np.random.Generator | None) -> Readings:  # fmt: skip
-    """The sensors' readings of the true state w, with n's noise and bias drawn from rng (in a
-    fixed order: accel, gyro, mag, baro) when rng is given."""
-    alt = home_alt_m - w.p_ned[2]
-    f = noisy(w.specific_force_frd, n.accel_std, n.accel_bias, rng)
-    o = noisy(w.omega_frd, n.gyro_std, n.gyro_bias, rng)
-    mag = noisy(magnetometer(field_ned_gauss, *w.euler_frd_ned), n.mag_std, n.mag_bias, rng)
-    baro = isa_pressure_hpa(alt)
-    if rng is not None and n.baro_std > 0.0:
-        baro += float(rng.standard_normal()) * n.baro_std
-    return Readings(f, o, mag, baro, alt, isa_temperature_c(alt))
+    """The sensors' readings of the true state w, with n's noise and bias drawn from rng when
+    rng is given."""
+    return with_noise(true_readings(w, field_ned_gauss, home_alt_m), n, rng)
 
 
 def gps_reading(w: WireState, n: SensorNoise, rng: np.random.Generator | None

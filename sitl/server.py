@@ -61,12 +61,13 @@ from quadlink.common.faults import FaultLog
 from quadlink.common.frames import WireState
 from quadlink.common.poll import Poller
 from quadlink.common.wire import pack
-from quadlink.sitl import kernel, truth
+from quadlink.sitl import kernel, period, truth
 from quadlink.sitl.config import SimulatorSettings
 from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
+from quadlink.sitl.period import Period, Sensed
 from quadlink.sitl.plant import plant_advance
-from quadlink.sitl.sensors import gps_reading, imu_readings
+from quadlink.sitl.sensors import gps_reading, true_readings, with_noise
 from quadlink.sitl.truth import Truth
 
 log = logging.getLogger("quadlink.sitl")
@@ -173,6 +174,9 @@ class Session:
         self.dt_us = cfg.sim.control_dt_us
         self.d = make_disturbance(cfg.disturbance, cfg.plant)
         self.truth_of = Truth(cfg.plant, cfg.rotor)
+        self.period = Period(cfg.plant, cfg.rotor, cfg.sim.physics_dt_us, cfg.sim.substeps,
+                             sc.mag_field_ned_gauss, sc.home.alt_m)  # fmt: skip
+        self.sensed: Sensed | None = None  # what the last step's period gave, at flight.t_us
         self.peer_autopilot: int | None = None
         self.intervals_us = self.default_intervals()
         self.next_us: dict[int, int] = {}
@@ -407,11 +411,15 @@ class Session:
         """Advance the plant one control period under the held command (ZOH)."""
         f, c = self.flight, self.cfg
         w_max = c.rotor.omega_max
-        w_cmd = tuple(ui * w_max for ui in f.u)
-        f.s, f.w = plant_advance(
-            f.s, f.w, w_cmd, f.t_us, c.sim.physics_dt_us, c.sim.substeps, c.plant, c.rotor, self.d
-        )  # type: ignore[arg-type]
-        f.t_us += self.dt_us
+        w_cmd = tuple([ui * w_max for ui in f.u])
+        t_end = f.t_us + self.dt_us
+        self.sensed = self.period(f.s, w_cmd, f.t_us, t_end, self.d)
+        if self.sensed is None:
+            f.s, f.w = plant_advance(f.s, f.w, w_cmd, f.t_us, c.sim.physics_dt_us,  # type: ignore[arg-type]
+                                     c.sim.substeps, c.plant, c.rotor, self.d)  # fmt: skip
+        else:
+            f.s, f.w = self.sensed[0], self.sensed[1]
+        f.t_us = t_end
         self.lost_frame = False
 
     def due(self, msg_id: int) -> bool:
@@ -429,9 +437,12 @@ class Session:
         """HIL_SENSOR first (as Gazebo sends it: PX4 stamps what follows with the time it sets),
         then HIL_GPS, HIL_STATE_QUATERNION, ODOMETRY and SYSTEM_TIME when due."""
         f, c = self.flight, self.cfg
-        w = self.truth()  # the sensors read it with their noise
-        readings = imu_readings(w, c.sitl.mag_field_ned_gauss, self.home.alt_m, self.noise,
-                                self.rng)  # fmt: skip
+        if self.sensed is not None and self.sensed[0] is f.s:  # the last step's, of this state
+            _, _, w, perfect = self.sensed
+        else:
+            w = self.truth()
+            perfect = true_readings(w, c.sitl.mag_field_ned_gauss, self.home.alt_m)
+        readings = with_noise(perfect, self.noise, self.rng)  # the sensors read w with noise
         self.send("hil_sensor", codec.hil_sensor(f.t_us, readings))
         if self.due(MSG_HIL_GPS):
             p_ned, v_ned = gps_reading(w, self.noise, self.rng)
@@ -635,14 +646,8 @@ class Simulator:
     def __init__(self, cfg: SimulatorSettings) -> None:
         self.cfg = cfg
         t0 = time.perf_counter()
-        plant_code, truth_code = kernel.warm(), truth.warm()
-        log.info(
-            "plant: %s (%.2f s)",
-            plant_code
-            if plant_code == truth_code
-            else f"{plant_code}, its ground truth {truth_code}",
-            time.perf_counter() - t0,
-        )
+        codes = {kernel.warm(), truth.warm(), period.warm()}  # one, unless a compile failed
+        log.info("plant: %s (%.2f s)", ", ".join(sorted(codes)), time.perf_counter() - t0)
         self.faults = FaultLog(log=log)
         self.flight = Flight()
         self.sessions = 0

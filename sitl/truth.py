@@ -24,31 +24,46 @@ K_LEN = 29  # k: Table 1 (16), the airframe's roll, pitch and yaw rows (12), the
 
 
 def truth_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
-    """to_wire of the state and its acceleration, flat: p_ned, v_ned, a_ned (3 each), the
-    quaternion (4), roll, pitch, yaw, omega_frd, specific force (3 each): 22 floats."""
+    """to_wire of the state and its acceleration, flat (put_wire)."""
     p = table1_of(k)
     af = airframe_of(k[16:28])
     s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
     acc = plant.acceleration_at(s, (x[12], x[13], x[14], x[15]), (x[16], x[17], x[18]), p,
                                 k[28] == 1.0, af)  # fmt: skip
-    w = frames.to_wire(s, acc, p.g)
-    out = np.empty(22)
-    for i in range(3):
-        out[i], out[3 + i], out[6 + i] = w.p_ned[i], w.v_ned[i], w.a_ned[i]
-        out[13 + i], out[16 + i], out[19 + i] = (
-            w.euler_frd_ned[i], w.omega_frd[i], w.specific_force_frd[i])  # fmt: skip
-    for i in range(4):
-        out[9 + i] = w.q_frd_to_ned[i]
+    out = np.empty(W_LEN)
+    put_wire(out, 0, frames.to_wire(s, acc, p.g))
     return out
 
 
-KERNEL: Callable | None = compiled.njit(
-    truth_of,
+W_LEN = 22  # a WireState, flat: p_ned, v_ned, a_ned (3 each), q (4), euler, omega, force (3 each)
+
+
+def put_wire(out: np.ndarray, i: int, w: WireState) -> None:
+    """w written flat into out[i : i + W_LEN]."""
+    for j in range(3):
+        out[i + j], out[i + 3 + j], out[i + 6 + j] = w.p_ned[j], w.v_ned[j], w.a_ned[j]
+        out[i + 13 + j], out[i + 16 + j], out[i + 19 + j] = (
+            w.euler_frd_ned[j], w.omega_frd[j], w.specific_force_frd[j])  # fmt: skip
+    for j in range(4):
+        out[i + 9 + j] = w.q_frd_to_ned[j]
+
+
+def wire_at(v: Sequence[float], i: int) -> WireState:
+    """The WireState put_wire wrote at v[i:] (v a list of its floats)."""
+    return WireState((v[i], v[i + 1], v[i + 2]), (v[i + 3], v[i + 4], v[i + 5]),
+                     (v[i + 6], v[i + 7], v[i + 8]), (v[i + 9], v[i + 10], v[i + 11], v[i + 12]),
+                     (v[i + 13], v[i + 14], v[i + 15]), (v[i + 16], v[i + 17], v[i + 18]),
+                     (v[i + 19], v[i + 20], v[i + 21]))  # fmt: skip
+
+
+# What truth_of calls, made callable from compiled code (sitl.period compiles them too).
+CALLEES = (
     table1_of, airframe_of, plant.acceleration_at, plant.rests, plant.on_ground, dynamics.eq1_rhs,
     mixing.inputs_from_rotor_speeds, mixing.w_r_of, frames.to_wire, frames.euler_to_frd_ned,
     frames.enu_to_ned, frames.quaternion_from_euler, frames.flu_to_frd, frames.body_rates,
-    frames.rotate_to_body,
+    frames.rotate_to_body, put_wire,
 )  # fmt: skip
+KERNEL: Callable | None = compiled.njit(truth_of, *CALLEES)
 
 
 def constants(p: Table1, r: Rotors) -> np.ndarray:
@@ -69,10 +84,7 @@ class Truth:
             a = plant.acceleration_at(s, w, d_t, self.p, self.r.ground,  # type: ignore[arg-type]
                                       mixing.AIRFRAMES[self.r.airframe])  # fmt: skip
             return frames.to_wire(s, a, self.p.g)
-        v = KERNEL(np.array((*s, *w, *d_t)), self.k).tolist()
-        return WireState((v[0], v[1], v[2]), (v[3], v[4], v[5]), (v[6], v[7], v[8]),
-                         (v[9], v[10], v[11], v[12]), (v[13], v[14], v[15]),
-                         (v[16], v[17], v[18]), (v[19], v[20], v[21]))  # fmt: skip
+        return wire_at(KERNEL(np.array((*s, *w, *d_t)), self.k).tolist(), 0)
 
 
 def warm() -> str:

@@ -18,9 +18,9 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     before any test starts a process: each sitl or controller process then loads them instead
     of compiling inside a test's time limits."""
     from quadlink.controller import kernel as laws
-    from quadlink.sitl import kernel, truth
+    from quadlink.sitl import kernel, period, truth
 
-    for warm in (kernel.warm, truth.warm, laws.warm):
+    for warm in (kernel.warm, truth.warm, period.warm, laws.warm):
         warm()
 
 

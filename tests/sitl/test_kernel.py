@@ -1,6 +1,7 @@
-"""The compiled plant (sitl.kernel) flies exactly as the pure-Python plant: the same state and
-rotor speeds bit for bit, over random states in the air and on the ground, random rotor
-commands, every disturbance kind, motor lag or none, one to eight physics steps a period."""
+"""The compiled plant (sitl.kernel), ground truth (sitl.truth) and period (sitl.period) give
+exactly what the pure-Python code gives: the same state, rotor speeds, wire state and readings
+bit for bit, over random states in the air and on the ground, random rotor commands, every
+disturbance kind, motor lag or none, one to eight physics steps a period."""
 
 from __future__ import annotations
 
@@ -12,10 +13,11 @@ from hypothesis import strategies as st
 
 from quadlink.common.frames import to_wire
 from quadlink.config import Config
-from quadlink.sitl import kernel, plant, truth
+from quadlink.sitl import kernel, period, plant, truth
 from quadlink.sitl.disturbances import KINDS, make_disturbance
 from quadlink.sitl.dynamics import State
 from quadlink.sitl.mixing import AIRFRAMES
+from quadlink.sitl.sensors import true_readings
 
 pytestmark = pytest.mark.skipif(kernel.KERNEL is None, reason=kernel.warm())
 
@@ -45,15 +47,18 @@ def both(*args):
     return compiled, python
 
 
-@settings(max_examples=300, deadline=None)
-@given(
+# One control period: a state, the motor commands, the disturbance, the time, the steps.
+PERIODS = dict(
     s=STATES,
     u=st.lists(st.floats(0.0, 1.0), min_size=4, max_size=4),
     kind=st.sampled_from(KINDS),
     t_us=st.integers(0, 60_000_000),
     n=st.integers(1, 8),
-    tau=st.sampled_from([0.0, 0.02]),
 )
+
+
+@settings(max_examples=300, deadline=None)
+@given(**PERIODS, tau=st.sampled_from([0.0, 0.02]))
 def test_the_compiled_plant_is_the_python_plant_bit_for_bit(s, u, kind, t_us, n, tau):
     rotor = replace(CFG.rotor, tau=tau)
     w_cmd = tuple(ui * rotor.omega_max for ui in u)
@@ -137,3 +142,39 @@ def test_the_compiled_ground_truth_is_the_python_one_bit_for_bit(s, u, d_t, airf
     assert compiled == python
     a = plant.acceleration_at(s, w, d_t, CFG.plant, ground, AIRFRAMES[airframe])
     assert python == to_wire(s, a, CFG.plant.g)
+
+
+@settings(max_examples=300, deadline=None)
+@given(**PERIODS, airframe=st.sampled_from(["plus", "quad-x"]), ground=st.booleans(),
+       home_alt=st.floats(-100.0, 3000.0))  # fmt: skip
+def test_the_compiled_period_is_the_python_period_bit_for_bit(s, u, kind, t_us, n, airframe,
+                                                              ground, home_alt):  # fmt: skip
+    """sitl.period's one call: plant_advance, then the truth and the perfect readings of the
+    period's end, as the simulator computes them in Python; a period it gives back (None) is
+    one in which the ground may act."""
+    rotor = replace(CFG.rotor, airframe=airframe, ground=ground)
+    w_cmd = tuple(ui * rotor.omega_max for ui in u)
+    d, field, t_end = DISTURBANCES[kind], CFG.sitl.mag_field_ned_gauss, t_us + 1000 * n
+    compiled = period.Period(CFG.plant, rotor, 1000, n, field, home_alt)(s, w_cmd, t_us, t_end, d)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(plant, "KERNEL", None)
+        m.setattr(truth, "KERNEL", None)
+        s_end, w_end = plant.plant_advance(s, (0.0,) * 4, w_cmd, t_us, 1000, n, CFG.plant, rotor, d)
+        wire = truth.Truth(CFG.plant, rotor)(s_end, w_end, d(t_end * 1e-6))
+        python = (s_end, w_end, wire, true_readings(wire, field, home_alt))
+    if compiled is None:
+        assert ground  # without a ground plane every period is flown compiled
+        return
+    assert compiled == python
+    assert all(type(v) is float for v in compiled[0])
+
+
+def test_a_period_in_the_air_is_flown_compiled_and_a_motor_lag_is_left_to_python():
+    p, field = CFG.plant, CFG.sitl.mag_field_ned_gauss
+    hover = (p.m * p.g / (4 * p.kt)) ** 0.5
+    args = (State(z=5.0), (hover,) * 4, 4000, 8000, DISTURBANCES["none"])
+    assert period.Period(p, CFG.rotor, 1000, 4, field, 0.0)(*args) is not None
+    lag = replace(CFG.rotor, tau=0.02)
+    assert period.Period(p, lag, 1000, 4, field, 0.0)(*args) is None
+    on_ground = (State(z=0.0), (0.0,) * 4, 4000, 8000, DISTURBANCES["none"])
+    assert period.Period(p, CFG.rotor, 1000, 4, field, 0.0)(*on_ground) is None

@@ -139,6 +139,34 @@ def test_two_lockstep_runs_are_identical_bit_for_bit_whatever_the_timing(sitl):
     assert calm[-1][3] < -1.0  # it climbed
 
 
+def test_the_compiled_simulator_sends_the_pure_python_simulators_frames(tmp_path):
+    """Byte for byte, HIL_SENSOR and ODOMETRY of a climbing, turning flight: the simulator with
+    its kernels (sitl.period, .kernel, .truth) and with numba off, its Python alone."""
+    import os
+
+    def frames(env: dict) -> list[bytes]:
+        proc = SitlProcess(tmp_path, env=env)
+        try:
+            c = generic_client(proc.port)
+            out: list[bytes] = []
+
+            def policy(sensor, latest):
+                o = latest["ODOMETRY"]
+                out.extend((bytes(sensor.get_msgbuf()), bytes(o.get_msgbuf())))
+                u = U_HOVER * (1.0 + 0.2 * (2.0 + o.z) + 0.3 * o.vz)
+                return (u - 0.005, u + 0.005, u - 0.005, u + 0.005)
+
+            c.fly(500, policy, trigger="ODOMETRY")
+            c.close()
+            return out
+        finally:
+            proc.close()
+
+    compiled = frames(dict(os.environ, NUMBA_DISABLE_JIT="0"))
+    python = frames(dict(os.environ, NUMBA_DISABLE_JIT="1"))
+    assert len(compiled) == 1000 and compiled == python
+
+
 def test_a_climb_and_a_positive_roll_on_the_wire(sitl):
     proc = sitl()
     c = Px4LikeClient(proc.port, state_interval_us=4000)
