@@ -5,8 +5,8 @@ about their sum (the two processes take turns); bench_sitl.py measures that loop
 
 - simulator: a real sitl Session (default config, ODOMETRY every period as `quadlink
   controller` asks, the vehicle in the air) on a TCP loopback connection: the answer parsed and
-  applied, the plant stepped, and the next sensors (ground truth, IMU readings, message fields,
-  frames, the send).
+  applied, the plant stepped with the truth and readings of its end (sitl.period), and the next
+  sensors (message fields, frames, the send).
 - controller: the sensors that Session sends, parsed as quadlink.controller.hil does, the state
   taken from ODOMETRY, the spiral's reference, the hybrid-bl laws and allocation, the answer's
   frame and its send.
@@ -45,7 +45,6 @@ from quadlink.controller.flight import VEHICLE_LAWS, control_init, control_step,
 from quadlink.controller.hil import GroundTruth
 from quadlink.sitl import kernel
 from quadlink.sitl.dynamics import State
-from quadlink.sitl.sensors import imu_readings
 from quadlink.sitl.server import MSG_HIL_STATE_QUATERNION, MSG_ODOMETRY, Flight, Session, TcpLink
 
 
@@ -79,25 +78,22 @@ def simulator_parts(cfg: Config, n: int) -> dict[str, float]:
     u = (min(1.0, hover),) * 4
     answer = fastpath.encode("hil_actuator_controls", codec.actuator_controls(0, u, True), mav)
 
-    def drain() -> None:
+    def drain() -> None:  # what one send put there is there once sendall returns
         with contextlib.suppress(BlockingIOError):
-            while ctl_end.recv(1 << 16):
-                pass
+            ctl_end.recv(1 << 16)
 
     def answer_in() -> None:
         for m in s.rx.parse(answer):
             s.apply(m)
 
     def sensors() -> None:
+        s.next_us.pop(MSG_ODOMETRY, None)  # due again at the same time: every period's burst
         s.send_sensors()
         drain()
 
-    w = s.truth()
-
-    def imu():
-        return imu_readings(w, cfg.sitl.mag_field_ned_gauss, s.home.alt_m, s.noise, s.rng)
-
-    readings = imu()
+    s.step()
+    assert s.sensed is not None, "the period in the air is flown by sitl.period"
+    _, _, w, readings = s.sensed
     fields = (codec.hil_sensor(0, readings), codec.odometry(0, w))
     frames = fastpath.encode("hil_sensor", fields[0], s.mav) + fastpath.encode(
         "odometry", fields[1], s.mav
@@ -114,10 +110,8 @@ def simulator_parts(cfg: Config, n: int) -> dict[str, float]:
 
     parts = {
         "answer parsed and applied": mean_us(answer_in, n),
-        "plant stepped (Eq. 1, RK4 x4)": mean_us(s.step, n),
+        "plant stepped, its end's truth and readings (sitl.period)": mean_us(s.step, n),
         "sensors out, in all": mean_us(sensors, n),
-        "  ground truth (to_wire, acceleration)": mean_us(s.truth, n),
-        "  IMU readings": mean_us(imu, n),
         "  message fields (HIL_SENSOR, ODOMETRY)": mean_us(
             lambda: (codec.hil_sensor(0, readings), codec.odometry(0, w)), n
         ),
