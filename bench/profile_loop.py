@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 # (group, pattern on "file:function"), first match wins; waiting is the blocking call itself.
+# Generated code (the fast path's per-message payload and fields_of) is in "<string>".
 GROUPS = (
     (
         "start-up (imports, numba's cache), not per period",
@@ -28,26 +29,28 @@ GROUPS = (
         r"<frozen|method 'read' of '_io|numba/|llvmlite/|/re/|inspect\.py|posix\.stat|"
         r"open_code",
     ),
-    # Polling for the peer's answer (quadlink.common.poll) is waiting too, awake.
+    # Polling for the peer's answer (quadlink.common.poll: select, the clock, a yield) is
+    # waiting too, awake.
     (
         "wait (select, poll, blocking recv)",
-        r"select\.select|method 'recv' of|poll\.py:\d+\(wait\)|sched_yield|\(fileno\)",
+        r"select\.select|method 'recv' of|poll\.py:wait$|sched_yield|:fileno$|perf_counter",
     ),
     ("syscalls (send)", r"method 'send(all|to)?' of"),
     (
         "plant (Eq. 1, RK4 compiled, rotors)",
-        r"sitl/(dynamics|integrate|plant|mixing|disturbances|kernel)\.py|numpy\.array",
+        r"sitl/(dynamics|integrate|plant|mixing|disturbances|kernel|period|truth)\.py|"
+        r"numpy\.array",
     ),
     ("sensors and wire state", r"sitl/sensors\.py|common/frames\.py"),
-    ("laws and allocation", r"controller/(laws|flight|allocation|pid|references)\.py"),
+    ("laws and allocation", r"controller/(laws|flight|allocation|pid|references|kernel)\.py"),
     (
         "encode (fast path, pymavlink pack)",
-        r"fastpath\.py:\d+\((frame|payload|encode|_crc)|_pack|"
-        r"\bpack\b|mavcrc|x25crc|mcrf4xx",
+        r"fastpath\.py:(frame|encode|_crc)$|<string>:payload$|_pack|\bpack\b|mavcrc|x25crc|"
+        r"mcrf4xx",
     ),
     (
         "decode (fast path, pymavlink parse)",
-        r"fastpath\.py|parse_char|parse_buffer|decode|"
+        r"fastpath\.py|<string>:fields_of$|'unpack' of|parse_char|parse_buffer|decode|"
         r"__parse|buf_len|MAVLink_header",
     ),
     ("codec (fields to and from SI)", r"mavlink_codec\.py"),
@@ -60,16 +63,25 @@ def group_of(key: tuple) -> str:
     for name, pattern in GROUPS:
         if re.search(pattern, where):
             return name
-    return "the rest (Python, bookkeeping)"
+    return REST
 
 
-def breakdown(path: Path, periods: int) -> list[tuple[str, float]]:
+REST = "the rest (Python, bookkeeping)"
+
+
+def breakdown(path: Path, periods: int) -> tuple[list[tuple[str, float]], list[tuple[str, float]]]:
+    """The groups' time per period [us], largest first, and the rest's five largest functions."""
     st = pstats.Stats(str(path))
     totals: dict[str, float] = {}
+    rest: list[tuple[str, float]] = []
     for key, (_, _, tottime, _, _) in st.stats.items():  # type: ignore[attr-defined]
         g = group_of(key)
         totals[g] = totals.get(g, 0.0) + tottime
-    return sorted(((g, t / periods * 1e6) for g, t in totals.items()), key=lambda x: -x[1])
+        if g == REST:
+            rest.append((f"{Path(key[0]).name}:{key[2]}", tottime / periods * 1e6))
+    rest.sort(key=lambda x: -x[1])
+    groups = sorted(((g, t / periods * 1e6) for g, t in totals.items()), key=lambda x: -x[1])
+    return groups, rest[:5]
 
 
 def main() -> None:
@@ -102,7 +114,7 @@ def main() -> None:
             sitl.wait(timeout=20)
             log.close()
         for name, prof in (("sitl", "sitl.prof"), ("controller", "ctl.prof")):
-            rows = breakdown(t / prof, periods)
+            rows, rest = breakdown(t / prof, periods)
             startup = dict(rows).get(GROUPS[0][0], 0.0) * periods * 1e-6
             rows = [r for r in rows if r[0] != GROUPS[0][0]]
             total = sum(us for _, us in rows)
@@ -110,6 +122,8 @@ def main() -> None:
                   "left out)")  # fmt: skip
             for g, us in rows:
                 print(f"  {g:38s} {us:7.1f} us  {100 * us / total:4.1f} %")
+            for f, us in rest:
+                print(f"    of the rest: {f:40s} {us:7.1f} us")
 
 
 if __name__ == "__main__":
