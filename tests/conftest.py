@@ -14,7 +14,7 @@ from tests.vehicle_stack import vehicle_stack
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:
-    """Compile the kernels once (16 s from cold, then loaded from numba's cache in 0.4 s),
+    """Compile the kernels once (13-16 s from cold, then loaded from numba's cache in under 1 s),
     before any test starts a process: each sitl or controller process then loads them instead
     of compiling inside a test's time limits."""
     from quadlink.controller import kernel as laws

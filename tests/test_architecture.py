@@ -36,7 +36,7 @@ PURE = {
     "quadlink.sitl.params", "quadlink.sitl.dynamics", "quadlink.sitl.mixing",
     "quadlink.sitl.integrate", "quadlink.sitl.plant", "quadlink.sitl.disturbances",
     "quadlink.sitl.sensors", "quadlink.sitl.config", "quadlink.sitl.kernel",
-    "quadlink.sitl.truth",
+    "quadlink.sitl.truth", "quadlink.sitl.period",
     "quadlink.controller.params", "quadlink.controller.laws", "quadlink.controller.allocation",
     "quadlink.controller.references", "quadlink.controller.pid", "quadlink.controller.metrics",
     "quadlink.controller.flight", "quadlink.controller.estimator", "quadlink.controller.modes",
