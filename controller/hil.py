@@ -165,7 +165,7 @@ class GroundTruth:
     def state_for(self, t_us: int) -> tuple[float, ...] | None:
         """The state at t_us once it has arrived (it follows HIL_SENSOR in each burst)."""
         s = self.states.pop(t_us, None)
-        if s is not None:
+        if s is not None and self.states:  # older states than these sensors' are never asked for
             self.states = {t: v for t, v in self.states.items() if t > t_us}
         return s
 
@@ -285,7 +285,8 @@ def fly(
             if c is None:
                 c = control_init(laws, s, ref)
             out, c = control_step(laws, s, ref, c, dt)
-            u = tuple(w / laws.rotors.omega_max for w in out.w) if flight.armed else (0.0,) * 4
+            w_max = laws.rotors.omega_max
+            u = tuple([w / w_max for w in out.w]) if flight.armed else (0.0,) * 4
             link.send_actuators(sensor_t, u, flight.armed)
             truth = (float("nan"),) * 6 if estimated else s[:6]  # an estimate's comes later
             flight.rows.append(

@@ -94,11 +94,15 @@ def test_encode_advances_the_sequence_and_decodes_back():
 
 
 def same(a, b) -> bool:
-    """Two pymavlink messages with the same type, header and fields (NaN equal to NaN)."""
-    return (a.get_type() == b.get_type() and str(a.to_dict()) == str(b.to_dict())
-            and (a.get_seq(), a.get_srcSystem(), a.get_srcComponent())
-            == (b.get_seq(), b.get_srcSystem(), b.get_srcComponent())
-            and bytes(a.get_msgbuf()) == bytes(b.get_msgbuf()))  # fmt: skip
+    """Two pymavlink messages with the same class, type, header, fields (NaN equal to NaN),
+    frame, payload and CRC, whatever their getters read."""
+
+    def seen(m):
+        return (type(m).__name__, m.get_type(), m.get_msgId(), vars(m.get_header()),
+                str(m.to_dict()), str(m), bytes(m.get_msgbuf()), bytes(m.get_payload()),
+                m.get_crc(), m.get_signed(), m.get_link_id(), m.get_fieldnames())  # fmt: skip
+
+    return isinstance(a, type(b)) and seen(a) == seen(b)
 
 
 @pytest.mark.parametrize("name", sorted(fastpath.LAYOUTS))

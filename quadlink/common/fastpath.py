@@ -13,6 +13,7 @@ import os
 import struct
 import sys
 from collections.abc import Callable, Mapping
+from functools import cached_property
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -45,28 +46,49 @@ class Layout:
         self.extra = cls.crc_extra
         self.struct = cls.unpacker
         self.fields = tuple(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))
-        # What the generated __init__ (and MAVLink_message's) set besides the fields.
-        self.base = {"_payload": None, "_msgbuf": bytearray(), "_crc": None,
-                     "_fieldnames": cls.fieldnames, "_type": cls.msgname, "_signed": False,
-                     "_link_id": None, "_instances": None, "_instance_field": cls.instance_field,
-                     "_instance_offset": cls.instance_offset}  # fmt: skip
+        msg_id = self.id
+
+        def header(m: Any) -> Any:
+            f = m._msgbuf
+            return mavlink2.MAVLink_header(msg_id, f[2], f[3], f[1], f[4], f[5], f[6])
+
+        # The decoded message's class: pymavlink's, with what its __init__ (and
+        # MAVLink_message's) set besides the fields as class attributes, and its header made
+        # from the frame when first asked for (get_srcSystem, get_seq, ...), so a decode sets
+        # only the fields, the frame, the payload and the CRC.
+        self.decoded = type(cls.__name__, (cls,), {
+            "__module__": cls.__module__, "_fieldnames": cls.fieldnames, "_type": cls.msgname,
+            "_signed": False, "_link_id": None, "_instances": None,
+            "_instance_field": cls.instance_field, "_instance_offset": cls.instance_offset,
+            "_header": cached_property(header)})  # fmt: skip
         # The per-field work of packing and unpacking, written out once for this message as
-        # pymavlink's generator writes its pack(): no loop over the fields per frame.
+        # pymavlink's generator writes its pack(): no loop over the fields per frame. _payload
+        # is what pymavlink's decode keeps, msgbuf[6:-2] (its MAVLink 1 header length, also
+        # for MAVLink 2 frames).
         packed, built, i = [], [], 0
         for name, n in self.fields:
             packed.append(f"*f[{name!r}]" if n else f"f[{name!r}]")
             built.append(f"{name!r}: " + (f"list(v[{i}:{i + n}])" if n else f"v[{i}]"))
             i += n or 1
-        ns: dict[str, Any] = {"_pack": self.struct.pack}
+        ns: dict[str, Any] = {"_pack": self.struct.pack, "_unpack": self.struct.unpack,
+                              "_size": self.struct.size, "_new": object.__new__,
+                              "_cls": self.decoded}  # fmt: skip
         source = (
             f"def payload(f):\n    return _pack({', '.join(packed)})\n"
-            f"def fields_of(v, base):\n    return {{**base, {', '.join(built)}}}\n"
+            "def decode(frame, crc):\n"
+            "    n = frame[1]\n"
+            "    p = frame[10 : 10 + n]\n"
+            "    v = _unpack(p if n == _size else p + bytes(_size - n))\n"
+            "    m = _new(_cls)\n"
+            "    m.__dict__ = {'_payload': frame[6:-2], '_msgbuf': bytearray(frame), '_crc': crc, "
+            f"{', '.join(built)}}}\n"
+            "    return m\n"
         )
         exec(source, ns)  # fmt: skip
         self.payload: Callable[[Mapping[str, Any]], bytes] = ns["payload"]
         """The full payload of a mapping of every field by name (arrays as sequences)."""
-        self.fields_of: Callable[[tuple, dict], dict] = ns["fields_of"]
-        """The message's attribute dict from the unpacked values and `base`."""
+        self.decode: Callable[[bytes, int], Any] = ns["decode"]
+        """The message of a whole, checked frame and its CRC, as pymavlink's decode gives it."""
 
     def frame(self, fields: Mapping[str, Any], seq: int, sysid: int, compid: int) -> bytes:
         """The MAVLink 2 frame of `fields`, as pymavlink packs it."""
@@ -92,20 +114,6 @@ def encode(name: str, fields: Mapping[str, Any], mav: Any) -> bytes:
     data = layout.frame(fields, mav.seq, mav.srcSystem, mav.srcComponent)
     mav.seq = (mav.seq + 1) % 256
     return data
-
-
-def _decode(layout: Layout, frame: bytes, crc: int) -> Any:
-    """The pymavlink message of a checked fast-path frame, as pymavlink's decode builds it."""
-    n = frame[1]
-    payload = frame[10 : 10 + n]
-    d = layout.fields_of(layout.struct.unpack(payload + bytes(layout.struct.size - n)),
-                         layout.base)  # fmt: skip
-    d["_msgbuf"], d["_payload"], d["_crc"] = bytearray(frame), payload, crc
-    d["_header"] = mavlink2.MAVLink_header(layout.id, frame[2], frame[3], n, frame[4], frame[5],
-                                           frame[6])  # fmt: skip
-    m = object.__new__(layout.cls)  # the generated __init__'s work, done once above
-    m.__dict__ = d
-    return m
 
 
 BY_ID = {layout.id: layout for layout in LAYOUTS.values()}
@@ -143,7 +151,7 @@ class Receiver:
                         del b[:total]
                         layout = BY_ID.get(msgid) if ENABLED else None
                         if layout is not None:
-                            out.append(_decode(layout, frame, crc))
+                            out.append(layout.decode(frame, crc))
                         else:
                             out += self.mav.parse_buffer(frame) or []
                         continue

@@ -157,6 +157,7 @@ def hil_state_quaternion(t_us: int, w: WireState, home: Home) -> tuple[dict[str,
     ), clips  # fmt: skip
 
 
+UNKNOWN_COVARIANCE = (float("nan"),) + (0.0,) * 20  # common.xml: NaN first, unknown
 MAV_FRAME_LOCAL_NED = 1
 MAV_FRAME_BODY_FRD = 12
 MAV_ESTIMATOR_TYPE_NAIVE = 1
@@ -211,7 +212,7 @@ def odometry(t_us: int, w: WireState) -> dict[str, Any]:
     child frame BODY_FRD, as Gazebo classic sends it; covariances unknown (NaN first element).
     """
     v_body = rotate_to_body(w.v_ned, *w.euler_frd_ned)
-    nan_cov = [float("nan")] + [0.0] * 20
+    nan_cov = UNKNOWN_COVARIANCE
     return dict(
         time_usec=t_us, frame_id=MAV_FRAME_LOCAL_NED, child_frame_id=MAV_FRAME_BODY_FRD,
         x=w.p_ned[0], y=w.p_ned[1], z=w.p_ned[2], q=list(w.q_frd_to_ned),
