@@ -215,6 +215,8 @@ class Session:
     def flush(self) -> None:
         """Send the buffered messages, then any STATUSTEXT, in one write; a failed or blocked
         send ends the session."""
+        if not (self.out or self.texts):
+            return  # every receive() ends here: most have nothing to send
         data = bytes(self.out + self.texts)
         self.out, self.texts = bytearray(), bytearray()
         if data and self.open:
