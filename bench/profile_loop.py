@@ -27,7 +27,7 @@ GROUPS = (
         "start-up (imports, numba's cache), not per period",
         r"importlib|marshal|builtins\.(compile|exec|eval|__build_class__)|_imp\.|"
         r"<frozen|method 'read' of '_io|numba/|llvmlite/|/re/|inspect\.py|posix\.stat|"
-        r"open_code",
+        r"open_code|_abc\._abc_",
     ),
     # Polling for the peer's answer (quadlink.common.poll: select, the clock, a yield) is
     # waiting too, awake.
