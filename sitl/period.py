@@ -86,7 +86,7 @@ class Period:
     def __init__(self, p: Table1, r: Rotors, h_us: int, n: int, field_ned_gauss: Vec3,
                  home_alt_m: float) -> None:  # fmt: skip
         self.on = KERNEL is not None and r.tau <= 0.0
-        self.h, self.n = h_us * 1e-6, n
+        self.h, self.n, self.ground = h_us * 1e-6, n, r.ground
         self.k = np.array([*as_array(p), *airframe_array(mixing.AIRFRAMES[r.airframe]),
                            r.omega_min, r.omega_max, self.h, float(n), float(r.ground),
                            *field_ned_gauss, home_alt_m])  # fmt: skip
@@ -95,16 +95,10 @@ class Period:
     def __call__(self, s: Sequence[float], w_cmd: Sequence[float], t_us: int, t_end_us: int,
                  d: plant.Disturbance) -> Sensed | None:  # fmt: skip
         """The period from t_us to t_end_us under w_cmd held, d the disturbance."""
-        if not self.on:
+        if not self.on or (self.ground and s[2] <= 0.0):  # on the ground: plant._steps flies it
             return None
-        t, h = t_us * 1e-6, self.h
-        h2, x = 0.5 * h, [*s, *w_cmd]
-        for j in range(self.n):  # the times plant._steps evaluates d at
-            tj = t + j * h
-            x += d(tj)
-            x += d(tj + h2)
-            x += d(tj + h)
-        x += d(t_end_us * 1e-6)  # the truth's: Session.truth's time
+        x = [*s, *w_cmd, *plant.disturbance_samples(d, t_us * 1e-6, self.h, self.n),
+             *d(t_end_us * 1e-6)]  # the last: the truth's, at Session.truth's time  # fmt: skip
         v = KERNEL(np.array(x), self.k).tolist()  # type: ignore[misc]
         if v[0] != 1.0:
             return None

@@ -49,6 +49,18 @@ def rotor_step(w: Rotor4, w_cmd: Rotor4, h: float, r: Rotors) -> Rotor4:
     return tuple(ci + (wi - ci) * a for wi, ci in zip(w, c, strict=True))  # type: ignore[return-value]
 
 
+def disturbance_samples(d: Disturbance, t: float, h: float, n: int) -> list[float]:
+    """d at the start, midpoint and end of each of n RK4 steps of h from t (the times rk4_step
+    evaluates it at), flat, as the compiled kernels take them."""
+    h2, x = 0.5 * h, []
+    for j in range(n):
+        tj = t + j * h
+        x += d(tj)
+        x += d(tj + h2)
+        x += d(tj + h)
+    return x
+
+
 def stays_aloft(z: Sequence[float]) -> bool:
     """The heights after each step of a period that started in the air: z > 0 before the last
     step and z >= 0 after it, so the ground never acted."""
@@ -111,11 +123,7 @@ def _steps(
     U1, U2, U3, U4 = inputs_from_rotor_speeds(w, p, af)
     w_r = w_r_of(w, af)
     if KERNEL is not None and not (ground and s[2] <= 0.0):
-        h2, x = 0.5 * h, list(s)
-        for tj in [t + j * h for j in range(n)]:  # the times rk4_step evaluates d at
-            x += d(tj)
-            x += d(tj + h2)
-            x += d(tj + h)
+        x = [*s, *disturbance_samples(d, t, h, n)]
         out = KERNEL(np.array(x), U1, U2, U3, U4, w_r, h, n, _table1_array(p))
         # In the air throughout: the loop below would have done exactly this. A period that
         # reaches the ground is flown below.
