@@ -12,7 +12,7 @@ import time
 
 from mavsdk.plugins.action import Action, OrbitYawBehavior
 from mavsdk.plugins.telemetry import FixType, FlightMode, Telemetry
-from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
+from steps import at_rest, autopilot, home_position, say, wait  # tests/clients/steps.py
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame (WGS-84 equatorial radius)
 
@@ -101,7 +101,7 @@ def main(port: int) -> None:
 
     action.land()
     wait("landed and disarmed", lambda: not tel.armed() and not tel.in_air(), 60.0)
-    p = tel.position()
+    p = at_rest(tel)
     d, _, _ = polar()
     say("landed", rel_alt=p.relative_altitude_m, off_centre_m=d)
 

@@ -13,7 +13,7 @@ import time
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
-from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
+from steps import at_rest, autopilot, home_position, say, wait  # tests/clients/steps.py
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 
@@ -52,10 +52,11 @@ def main(port: int) -> None:
         if not modes or modes[-1] != m:
             modes.append(m)
         time.sleep(0.02)
+    rest = at_rest(tel) if not tel.armed() else tel.position()
     bat = tel.battery()
     say("returned", modes=modes, north_m=north(), texts=texts,
-        rel_alt=tel.position().relative_altitude_m, armed=tel.armed(),
-        percent=bat.remaining_percent, voltage=bat.voltage_v)  # fmt: skip
+        rel_alt=rest.relative_altitude_m, armed=tel.armed(), percent=bat.remaining_percent,
+        voltage=bat.voltage_v)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.follow_me import Config, FollowMe, TargetLocation
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
-from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
+from steps import at_rest, autopilot, home_position, say, wait  # tests/clients/steps.py
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 WALK_M_S = 1.0  # the target's pace, north, by the script's clock
@@ -67,7 +67,7 @@ def main(port: int) -> None:
     wait("hold after follow-me", lambda: tel.flight_mode() == FlightMode.HOLD, 5.0)
     action.land()
     wait("landed and disarmed", lambda: not tel.armed() and not tel.in_air(), 60.0)
-    say("landed", rel_alt=tel.position().relative_altitude_m)
+    say("landed", rel_alt=at_rest(tel).relative_altitude_m)
 
 
 if __name__ == "__main__":

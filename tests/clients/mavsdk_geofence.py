@@ -17,7 +17,7 @@ from mavsdk.plugins.mission_raw import MissionItem as RawItem
 from mavsdk.plugins.mission_raw import MissionRaw
 from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
-from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
+from steps import at_rest, autopilot, home_position, say, wait  # tests/clients/steps.py
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 HALF_SIDE_M = 15.0  # the inclusion square: 30 m across, centred on home
@@ -91,8 +91,9 @@ def main(port: int) -> None:
     wait("return on the breach",
          lambda: track(lambda: tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH), 30.0)  # fmt: skip
     wait("landed and disarmed", lambda: track(lambda: not tel.armed() and not tel.in_air()), 60.0)
+    rest = at_rest(tel)
     east, north = local()
-    say("landed", east=east, north=north, rel_alt=tel.position().relative_altitude_m,
+    say("landed", east=east, north=north, rel_alt=rest.relative_altitude_m,
         furthest_east=furthest[0], modes=sorted(modes),
         off_rally_m=math.dist((east, north), RALLY_EN))  # fmt: skip
 

@@ -11,7 +11,7 @@ import sys
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mission import Mission, MissionItem, MissionPlan
 from mavsdk.plugins.telemetry import Telemetry
-from steps import autopilot, say, wait  # tests/clients/steps.py, beside this script
+from steps import at_rest, autopilot, say, wait  # tests/clients/steps.py
 
 R_EARTH = 6371000.0  # the flat-earth step only needs to be consistent to millimetres here
 
@@ -65,7 +65,7 @@ def main(port: int) -> None:
     say("finished", progress=sorted(seen))
     action.land()
     wait("landed and disarmed", lambda: not tel.armed() and not tel.in_air(), 60.0)
-    p = tel.position()
+    p = at_rest(tel)
     say("landed", rel_alt=p.relative_altitude_m)
 
 

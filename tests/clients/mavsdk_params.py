@@ -13,7 +13,7 @@ import time
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.param import Param, ParamError
 from mavsdk.plugins.telemetry import FlightMode, Telemetry
-from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
+from steps import at_rest, autopilot, home_position, say, wait  # tests/clients/steps.py
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 
@@ -79,7 +79,7 @@ def main(port: int) -> None:
         if climbed_first is None and d < north - 1.0:  # on the way home
             climbed_first = p.relative_altitude_m
         time.sleep(0.02)
-    p = tel.position()
+    p = at_rest(tel) if not tel.armed() else tel.position()
     off = math.radians(p.latitude_deg - home.latitude_deg) * R_EARTH
     say("returned", top=top, alt_leaving=climbed_first, off_home_m=abs(off),
         rel_alt=p.relative_altitude_m, armed=tel.armed())  # fmt: skip

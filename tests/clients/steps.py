@@ -38,6 +38,26 @@ def autopilot(port: int):
     return sdk, system
 
 
+def at_rest(tel, timeout_s: float = 10.0):
+    """MAVSDK's position once the vehicle rests (two samples 0.3 s apart, three of the
+    vehicle's 10 Hz GLOBAL_POSITION_INT, agree to a centimetre). The vehicle's telemetry runs
+    on wall time and the stack in lockstep faster than real time, so the sample MAVSDK holds
+    when it hears the disarm (a HEARTBEAT sent at once) can be a second of simulated time old,
+    taken on the way down."""
+    deadline = time.monotonic() + timeout_s
+    last = tel.position()
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        p = tel.position()
+        moved_m = 111_320.0 * max(abs(p.latitude_deg - last.latitude_deg),
+                                  abs(p.longitude_deg - last.longitude_deg))  # fmt: skip
+        if moved_m < 0.01 and abs(p.relative_altitude_m - last.relative_altitude_m) < 0.01:
+            return p
+        last = p
+    say("timeout", waiting_for="at rest")
+    sys.exit(1)
+
+
 def home_position(tel):
     """MAVSDK's position once global position and home are good and the position is real (as
     MAVSDK's takeoff_and_land example waits), taken as home: the vehicle is on the ground."""
