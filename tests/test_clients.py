@@ -156,8 +156,9 @@ def test_mavsdk_failure_injection_turns_the_gps_and_a_motor_off(tmp_path):
     gps = steps["gps off"]
     assert gps["satellites"] == 0 and gps["off_home_m"] < 0.3 and abs(gps["rel_alt"]) < 0.1
     assert gps["arm"] == "COMMAND_DENIED"
-    motor = steps["motor off"]  # three rotors cannot hold it: it tumbles and falls
-    assert motor["fell_from"] > 2.3 and motor["rel_alt"] < 0.2 and motor["tilt_deg"] > 30.0
+    motor = steps["motor off"]  # three rotors cannot hold it: it tumbles and falls, and lies
+    # beyond the tilt its legs right (sitl.plant.TIP_OVER, 30 deg) where it crashed.
+    assert motor["fell_from"] > 2.3 and abs(motor["rel_alt"]) < 0.1 and motor["lies_deg"] > 30.0
     assert "done" in steps
 
 

@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import math
 import sys
-import time
 
 from mavsdk.plugins.action import Action, ActionError
 from mavsdk.plugins.failure import Failure, FailureType, FailureUnit
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import FixType, FlightMode, Telemetry
-from steps import autopilot, home_position, say, wait  # tests/clients/steps.py, beside it
+from steps import at_rest, autopilot, home_position, say, wait  # tests/clients/steps.py
 
 R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 
@@ -57,17 +56,19 @@ def main(port: int) -> None:
 
     take_off()
     failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OFF, 1)
-    top, tilt = tel.position().relative_altitude_m, 0.0
-    deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline and tel.position().relative_altitude_m > 0.1:
-        e = tel.attitude_euler()
-        tilt = max(tilt, abs(e.roll_deg), abs(e.pitch_deg))
-        time.sleep(0.02)
-    say("motor off", fell_from=top, rel_alt=tel.position().relative_altitude_m, tilt_deg=tilt)
+    top = tel.position().relative_altitude_m
+    wait("the fall", lambda: tel.position().relative_altitude_m < 0.1, 30.0)
     # Disarmed where it fell, the motor still off: restored while still armed (lockstep runs at
     # 25x, so the ground can be reached before this script's next poll), the vehicle holding
     # its position would climb back instead.
     wait("disarmed on the ground", lambda: not tel.armed(), 30.0)
+    rest = at_rest(tel)
+    # How it lies, not how it fell: the fall spans a few of MAVSDK's 20 Hz ATTITUDE samples at
+    # most (lockstep), and once seen at 29 deg of a tilt that reached 71.
+    e = tel.attitude_euler()
+    say("motor off", fell_from=top, rel_alt=rest.relative_altitude_m,
+        lies_deg=math.degrees(math.acos(math.cos(math.radians(e.roll_deg))
+                                        * math.cos(math.radians(e.pitch_deg)))))  # fmt: skip
     failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.OK, 1)
     say("done")
 
