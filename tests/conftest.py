@@ -24,6 +24,16 @@ def pytest_sessionstart(session: pytest.Session) -> None:
         warm()
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Two groups for `-n 2 --dist loadgroup` (scripts/run-tests): the real-time flights and
+    the tests on the host's fixed ports (the compose stack's 14550, 5760, 7447; `quadlink up`'s
+    14550), which mostly wait on the wall clock, run one at a time in one worker; the CPU-bound
+    rest (lockstep flights, property tests) in the other."""
+    for item in items:
+        wall = item.get_closest_marker("wall") or item.get_closest_marker("docker")
+        item.add_marker(pytest.mark.xdist_group("wall" if wall else "cpu"))
+
+
 @pytest.fixture
 def table1() -> Table1:
     return Table1()

@@ -257,6 +257,7 @@ def test_a_zenoh_router_outage_does_not_disturb_routing_and_the_gateway_reconnec
 
 
 @pytest.mark.slow
+@pytest.mark.wall  # a minute of real time, mostly waiting
 def test_a_60_s_flight_at_250_hz_is_recorded_without_loss_and_replays(tmp_path, zport):
     """The spiral in real time for 60 s with ATTITUDE, LOCAL_POSITION_NED,
     POSITION_TARGET_LOCAL_NED and QL_LAWS at 250 Hz: `quadlink record` gets every frame the

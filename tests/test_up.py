@@ -19,6 +19,9 @@ from quadlink.up import port_free
 from tests.vehicle_stack import free_tcp_port
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+# `quadlink up` sends to the host's 127.0.0.1:14550, where the compose tests' ground stations
+# listen: one at a time with them (tests/conftest.py's groups).
+pytestmark = pytest.mark.wall
 
 
 def config(tmp_path) -> str:
