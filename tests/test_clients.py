@@ -182,11 +182,17 @@ def test_mavsdk_geofence_and_rally_points_refuse_a_mission_and_a_breach_lands_at
     assert land["off_rally_m"] < 0.3 and abs(land["rel_alt"]) < 0.1
 
 
+@pytest.mark.wall  # real time: about a minute, mostly waiting
 def test_mavsdk_follow_me_trails_a_walking_target_behind_it_and_up(tmp_path):
     """MAVSDK's FollowMe: set_config writes PX4's FLW_TGT_* (6 m behind, 8 m up), start() puts
     the vehicle in AUTO.FOLLOW_TARGET, set_target_location feeds FOLLOW_TARGET from a target
     walking north; once caught up the vehicle is 6 m south of it, 8 m up, nose north."""
-    steps = run_client(tmp_path, "mavsdk_follow.py", "--controller", "hybrid-bl")
+    # In real time, as a phone walks: the target's pace is the script's wall clock, and the
+    # vehicle extrapolates it between messages at the velocity it saw in simulated time; in
+    # lockstep a pace that changes between two messages (a load that comes and goes) made the
+    # vehicle come 4 m closer than 6 m under a cargo build, 1.3 m beside the second worker.
+    steps = run_client(tmp_path, "mavsdk_follow.py", "--controller", "hybrid-bl",
+                       config="[sitl]\nlockstep = false\n")  # fmt: skip
     cfg = steps["config"]
     assert (cfg["distance"], cfg["height"], cfg["angle"], cfg["altitude_mode"]) == (
         6.0, 8.0, 180.0, 0)  # fmt: skip
