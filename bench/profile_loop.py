@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 # (group, pattern on "file:function"), first match wins; waiting is the blocking call itself.
-# Generated code (the fast path's per-message payload and fields_of) is in "<string>".
+# Generated code (the fast path's per-message payload and decode) is in "<string>".
 GROUPS = (
     (
         "start-up (imports, numba's cache), not per period",
@@ -50,7 +50,7 @@ GROUPS = (
     ),
     (
         "decode (fast path, pymavlink parse)",
-        r"fastpath\.py|<string>:fields_of$|'unpack' of|parse_char|parse_buffer|decode|"
+        r"fastpath\.py|<string>:decode$|'unpack' of|parse_char|parse_buffer|decode|"
         r"__parse|buf_len|MAVLink_header",
     ),
     ("codec (fields to and from SI)", r"mavlink_codec\.py"),

@@ -21,6 +21,7 @@ from quadlink.sitl.params import Rotors, Table1
 
 X_LEN = 19  # x: the state (12), the rotor speeds (4), the disturbance d(t) (3)
 K_LEN = 29  # k: Table 1 (16), the airframe's roll, pitch and yaw rows (12), the ground (1 or 0)
+W_LEN = 22  # a WireState, flat: p_ned, v_ned, a_ned (3 each), q (4), euler, omega, force (3 each)
 
 
 def truth_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
@@ -33,9 +34,6 @@ def truth_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     out = np.empty(W_LEN)
     put_wire(out, 0, frames.to_wire(s, acc, p.g))
     return out
-
-
-W_LEN = 22  # a WireState, flat: p_ned, v_ned, a_ned (3 each), q (4), euler, omega, force (3 each)
 
 
 def put_wire(out: np.ndarray, i: int, w: WireState) -> None:
