@@ -1428,7 +1428,10 @@ class VehicleProcess:
             ready = self.poller.wait(watch, wait)
             if (self.hil is not None and self.sensor_t is not None and self.hil.sock not in ready
                     and time.monotonic() - self.last_sensor_wall >= STATE_WAIT_S):  # fmt: skip
-                self.answer(self.sensor_t, self.last_u, self.v.armed)  # no state came: hold
+                try:
+                    self.answer(self.sensor_t, self.last_u, self.v.armed)  # no state came: hold
+                except (ConnectionError, OSError) as e:
+                    self.simulator_lost(str(e))
                 self.sensor_t = None
             if self.vlink in ready:
                 self.on_gcs(self.vlink.recv())
@@ -1450,15 +1453,20 @@ class VehicleProcess:
                     self.greet_simulator()
 
     def greet_simulator(self) -> None:
-        """What PX4 sends a simulator on connecting: one HEARTBEAT, the state it wants."""
+        """What PX4 sends a simulator on connecting: one HEARTBEAT, the state it wants. A
+        simulator that resets the connection as it is made (one shutting down still accepts)
+        is dropped, and the loop tries again."""
         if self.hil is None:
             return
         self.heard_sim_wall, self.sim_heard = time.monotonic(), False
-        self.hil.send(mavlink2.MAVLink_heartbeat_message(
-            mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
-            mavlink2.MAV_STATE_STANDBY, 3))  # fmt: skip
-        for msg in state_requests(self.source.msg_id, self.dt_us):
-            self.hil.send(msg)
+        try:
+            self.hil.send(mavlink2.MAVLink_heartbeat_message(
+                mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
+                mavlink2.MAV_STATE_STANDBY, 3))  # fmt: skip
+            for msg in state_requests(self.source.msg_id, self.dt_us):
+                self.hil.send(msg)
+        except (ConnectionError, OSError) as e:
+            self.simulator_lost(str(e))
 
     def simulator_lost(self, why: str) -> None:
         """The motors can do nothing useful without the simulator: disarm, tell everyone (once

@@ -7,6 +7,7 @@ import contextlib
 import math
 import signal
 import socket
+import struct
 import time
 
 import pytest
@@ -126,6 +127,35 @@ def test_simulator_loss_is_reported_and_the_vehicle_reconnects(tmp_path):
         ctl.wait(5.0)
         sitl.close()
         gcs.sock.close()
+
+
+def test_a_simulator_that_resets_each_connection_does_not_stop_the_vehicle(tmp_path):
+    """A simulator shutting down still accepts a connection and then resets it: CI once saw
+    the vehicle reconnect in that moment and die of the reset in its greeting. Here every
+    connection is reset as it is accepted: the vehicle keeps talking to ground stations and
+    keeps trying, once a second."""
+    accepted = []
+    with socket.socket() as srv:
+        srv.bind(("127.0.0.1", 0))
+        srv.listen(8)
+        srv.settimeout(0.2)
+        gcs = Gcs()
+        ctl = start_vehicle(tmp_path, srv.getsockname()[1], gcs)
+        try:
+            deadline = time.monotonic() + 3.5
+            while time.monotonic() < deadline:
+                with contextlib.suppress(TimeoutError):
+                    c, _ = srv.accept()
+                    c.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+                    c.close()  # linger 0: a reset, not a FIN
+                    accepted.append(time.monotonic())
+            assert ctl.poll() is None, (tmp_path / "ctl.log").read_text()
+            assert len(accepted) >= 3  # the first connection and a retry a second
+            gcs.next("HEARTBEAT", 3.0)
+        finally:
+            ctl.terminate()
+            ctl.wait(5.0)
+            gcs.sock.close()
 
 
 def test_a_simulator_gone_silent_in_flight_is_lost_and_found_again(tmp_path):
