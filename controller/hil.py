@@ -44,12 +44,8 @@ from quadlink.sitl.sensors import isa_altitude_m
 
 log = logging.getLogger("quadlink.controller")
 
-MAV_TYPE_QUADROTOR = 2
-MAV_AUTOPILOT_GENERIC = 0
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-MAV_STATE_ACTIVE, MAV_STATE_STANDBY = 4, 3
-MSG_ODOMETRY, MSG_HIL_STATE_QUATERNION = 331, 115
-MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MSG_ODOMETRY = mavlink2.MAVLINK_MSG_ID_ODOMETRY
+MSG_HIL_STATE_QUATERNION = mavlink2.MAVLINK_MSG_ID_HIL_STATE_QUATERNION
 
 
 @dataclass
@@ -137,7 +133,7 @@ def state_requests(msg_id: int, dt_us: int) -> list:
     """SET_MESSAGE_INTERVAL for the state message the controller reads, every control period,
     and off for the other one (each costs the simulator an encode and us a decode)."""
     other = MSG_HIL_STATE_QUATERNION if msg_id == MSG_ODOMETRY else MSG_ODOMETRY
-    return [mavlink2.MAVLink_command_long_message(0, 0, MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+    return [mavlink2.MAVLink_command_long_message(0, 0, mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
                                                   float(mid), float(us), 0, 0, 0, 0, 0)
             for mid, us in ((msg_id, dt_us), (other, -1))]  # fmt: skip
 
@@ -232,9 +228,9 @@ def fly(
     field_ned: tuple[float, float, float] = (0.2097, 0.0110, 0.4300),
 ) -> Flight:
     """Run the laws once per HIL_SENSOR until the flight's duration has passed (or stop())."""
-    link.send(mavlink2.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_GENERIC,
-                                                 MAV_MODE_FLAG_SAFETY_ARMED, 0,
-                                                 MAV_STATE_ACTIVE, 3))  # fmt: skip
+    link.send(mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC,
+        mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, 0, mavlink2.MAV_STATE_ACTIVE, 3))  # fmt: skip
     dt = dt_us * 1e-6
     source: GroundTruth | SensorEstimate
     if state_source == "estimator":

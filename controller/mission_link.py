@@ -26,10 +26,13 @@ log = logging.getLogger("quadlink.mission")
 
 RETRY_S = 1.0  # re-request an item not answered within this long (DESIGN.md, ground stations)
 RETRIES = 5
-MISSION_TYPE_MISSION, MISSION_TYPE_FENCE, MISSION_TYPE_RALLY, MISSION_TYPE_ALL = 0, 1, 2, 255
+MISSION_TYPE_MISSION, MISSION_TYPE_FENCE = (mavlink2.MAV_MISSION_TYPE_MISSION,
+                                            mavlink2.MAV_MISSION_TYPE_FENCE)  # fmt: skip
+MISSION_TYPE_RALLY = mavlink2.MAV_MISSION_TYPE_RALLY
+MISSION_TYPE_ALL = mavlink2.MAV_MISSION_TYPE_ALL
 LISTS = {MISSION_TYPE_MISSION: "mission", MISSION_TYPE_FENCE: "fence", MISSION_TYPE_RALLY: "rally"}
 OUR_COMPONENTS = (0, 1, 190)  # the autopilot, and MAV_COMP_ID_MISSIONPLANNER some GCSes target
-MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = 4, 6
+MAV_SEVERITY_WARNING, MAV_SEVERITY_INFO = mavlink2.MAV_SEVERITY_WARNING, mavlink2.MAV_SEVERITY_INFO
 
 
 @dataclass

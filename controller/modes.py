@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from math import atan2, cos, exp, hypot, isfinite, pi, sin
 from typing import NamedTuple
 
+from quadlink.common import mavlink_enums as mav
 from quadlink.common.frames import Home
 from quadlink.common.mavlink_codec import (
     MAIN_ALTCTL,
@@ -45,8 +46,6 @@ from quadlink.controller.references import (
 
 Point = tuple[float, float, float, float]  # x, y, z [m], psi [rad]
 VC = VehicleConfig()  # PX4's speeds and distances the modes fly (controller.params_mav names them)
-MAV_LANDED_STATE_ON_GROUND, MAV_LANDED_STATE_IN_AIR = 1, 2
-MAV_LANDED_STATE_TAKEOFF, MAV_LANDED_STATE_LANDING = 3, 4
 
 ARRIVED_M = 0.1  # a segment is done when the vehicle is this close to its end and slow
 
@@ -632,17 +631,17 @@ def update(v: Vehicle, s: tuple[float, ...], t: float, vc: VehicleConfig = VC
 def landed_state(v: Vehicle) -> int:
     """MAV_LANDED_STATE for EXTENDED_SYS_STATE."""
     if v.landed:
-        return MAV_LANDED_STATE_ON_GROUND
+        return mav.MAV_LANDED_STATE_ON_GROUND
     if v.sub_mode == SUB_TAKEOFF:
-        return MAV_LANDED_STATE_TAKEOFF
+        return mav.MAV_LANDED_STATE_TAKEOFF
     if v.sub_mode in (SUB_LAND, SUB_RTL):
-        return MAV_LANDED_STATE_LANDING
+        return mav.MAV_LANDED_STATE_LANDING
     if v.sub_mode == SUB_MISSION and v.run is not None and v.run.phase != "done":
         if ms.landing(v.run):
-            return MAV_LANDED_STATE_LANDING
+            return mav.MAV_LANDED_STATE_LANDING
         if v.run.items[v.run.current].command == ms.NAV_TAKEOFF:
-            return MAV_LANDED_STATE_TAKEOFF
-    return MAV_LANDED_STATE_IN_AIR
+            return mav.MAV_LANDED_STATE_TAKEOFF
+    return mav.MAV_LANDED_STATE_IN_AIR
 
 
 def mission_state(v: Vehicle, count: int) -> tuple[int, int, int]:
@@ -651,9 +650,9 @@ def mission_state(v: Vehicle, count: int) -> tuple[int, int, int]:
     in_mission = v.sub_mode == SUB_MISSION and v.main_mode == MAIN_AUTO
     mode = 1 if in_mission else 2  # MISSION_MODE: in mission mode, suspended
     if count == 0:
-        return 0, 1, mode  # MISSION_STATE_NO_MISSION
+        return 0, mav.MISSION_STATE_NO_MISSION, mode
     if run is None:
-        return 0, 2, mode  # NOT_STARTED
+        return 0, mav.MISSION_STATE_NOT_STARTED, mode
     if run.phase == "done":
-        return run.current, 5, mode  # COMPLETE
-    return run.current, 3 if in_mission else 4, mode  # ACTIVE, PAUSED
+        return run.current, mav.MISSION_STATE_COMPLETE, mode
+    return run.current, (mav.MISSION_STATE_ACTIVE if in_mission else mav.MISSION_STATE_PAUSED), mode

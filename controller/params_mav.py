@@ -21,10 +21,11 @@ import struct
 from dataclasses import fields, replace
 from typing import Any, NamedTuple
 
+from quadlink.common import mavlink_enums as mav
 from quadlink.common.schema import ConfigError, validate
 from quadlink.controller.params import BatteryConfig, Failsafe, PidGains, Table2, VehicleConfig
 
-REAL32, INT32 = 9, 6  # MAV_PARAM_TYPE
+REAL32, INT32 = mav.MAV_PARAM_TYPE_REAL32, mav.MAV_PARAM_TYPE_INT32
 CONTROLLER_CODES = ("hybrid", "pid")
 SCENARIO_CODES = ("fixed-point", "takeoff", "spiral")
 SWITCHING_CODES = ("sign", "sat")

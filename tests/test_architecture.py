@@ -32,7 +32,7 @@ PACKAGES = (
 # quadlink.common.compiled reads files, but only the package's own sources: numba's cache key.
 PURE = {
     "quadlink.common.frames", "quadlink.common.mavlink_codec", "quadlink.common.schema",
-    "quadlink.common.compiled", "quadlink.controller.kernel",
+    "quadlink.common.compiled", "quadlink.common.mavlink_enums", "quadlink.controller.kernel",
     "quadlink.sitl.params", "quadlink.sitl.dynamics", "quadlink.sitl.mixing",
     "quadlink.sitl.integrate", "quadlink.sitl.plant", "quadlink.sitl.disturbances",
     "quadlink.sitl.sensors", "quadlink.sitl.config", "quadlink.sitl.kernel",

@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from math import atan2, degrees, hypot, isfinite
 from typing import Any, NamedTuple
 
+from quadlink.common import mavlink_enums as mav
 from quadlink.common.frames import (
     Home,
     Readings,
@@ -40,15 +41,8 @@ BARO = 0x1A00  # abs_pressure (bit 9), pressure_alt (bit 11), temperature (bit 1
 DIFF_PRESSURE = 0x400
 RESET = 1 << 31
 
-HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP = 1
-MAV_MODE_FLAG_SAFETY_ARMED = 128
-
-# DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
-# With them the state and reference they acted on (the paper's frame), all of one sim instant
-# (time_usec), so a record rebuilds the paper's figures without pairing wall-time streams.
-DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U4", "phi_d",
-                "theta_d", "psi_d", "w1", "w2", "w3", "w4", "x", "y", "z", "phi", "theta", "psi",
-                "x_d", "y_d", "z_d", "psi_d")  # fmt: skip
+HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP = mav.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP
+MAV_MODE_FLAG_SAFETY_ARMED = mav.MAV_MODE_FLAG_SAFETY_ARMED
 
 # DEBUG_FLOAT_ARRAY "QL_LAWS" (array_id 1): the laws' internals, for plots (paper Figs. 10-11).
 # With them the state and reference they acted on (the paper's frame), all of one sim instant
@@ -158,9 +152,8 @@ def hil_state_quaternion(t_us: int, w: WireState, home: Home) -> tuple[dict[str,
 
 
 UNKNOWN_COVARIANCE = (float("nan"),) + (0.0,) * 20  # common.xml: NaN first, unknown
-MAV_FRAME_LOCAL_NED = 1
-MAV_FRAME_BODY_FRD = 12
-MAV_ESTIMATOR_TYPE_NAIVE = 1
+MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD = mav.MAV_FRAME_LOCAL_NED, mav.MAV_FRAME_BODY_FRD
+MAV_ESTIMATOR_TYPE_NAIVE = mav.MAV_ESTIMATOR_TYPE_NAIVE
 
 
 def gps_raw_int(hil_gps: Mapping[str, Any]) -> dict[str, Any]:
