@@ -21,10 +21,10 @@ the board's rotation undone.
 
 from __future__ import annotations
 
-from math import atan2, hypot
+from math import atan2, degrees, hypot
 from typing import NamedTuple
 
-from quadlink.common.frames import rotate_to_body, rotate_to_world
+from quadlink.common.frames import euler_to_frd_ned, rotate_to_body, rotate_to_world
 
 Vec3 = tuple[float, float, float]
 ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -131,3 +131,38 @@ def failed(why: str) -> str:
 
 
 CANCELLED = "[cal] calibration cancelled"
+
+
+UNITS = {"gyro": "rad/s", "accel": "m/s^2", "mag": "gauss", "level": "deg"}
+
+
+def done_texts(kind: str, o: Offsets) -> list[str]:
+    """What a finished calibration says: 100 %, done, and the offsets it found."""
+    found = {"gyro": o.gyro, "accel": o.accel, "mag": o.mag,
+             "level": tuple(degrees(a) for a in o.level)}[kind]  # fmt: skip
+    return [
+        progress_text(100),
+        done(kind),
+        f"{kind} offsets " + " ".join(f"{c:.4f}" for c in found) + f" {UNITS[kind]}",
+    ]
+
+
+def sample(run: Run, o: Offsets, s: tuple[float, ...] | None, armed: bool, gyro: Vec3,
+           accel: Vec3, mag: Vec3, field_ned: Vec3, g: float
+           ) -> tuple[Run | None, Offsets, list[tuple[bool, str]]]:  # fmt: skip
+    """One raw reading (the state s it was taken at, the Earth's field NED [gauss]) into the run:
+    the run (None: ended), the offsets (new once it ends) and what to say, each (a failure?,
+    text). Armed or moving fails it; every 10 % is reported."""
+    if s is None or armed or not at_rest(s):
+        return None, o, [(True, failed("vehicle moved"))]
+    field = rotate_to_body(field_ned, *euler_to_frd_ned(s[3], s[4], s[5]))
+    run = add(run, gyro, accel, mag, field)
+    said = []
+    pct = progress(run)
+    if pct >= run.reported + 10 and pct < 100:
+        said.append((False, progress_text(pct)))
+        run = run._replace(reported=pct)
+    if run.n < SAMPLES:
+        return run, o, said
+    o = result(run, o, g)
+    return None, o, said + [(False, text) for text in done_texts(run.kind, o)]

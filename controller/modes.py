@@ -133,15 +133,11 @@ def _auto(v: Vehicle, sub_mode: int, **changes) -> Vehicle:
                       attitude_ref=None, **changes)  # fmt: skip
 
 
-def arm(v: Vehicle, sim_alive: bool, s: tuple[float, ...] | None, t: float = 0.0,
-        vc: VehicleConfig = VC) -> tuple[Vehicle, str | None]:  # fmt: skip
-    """Arm if the pre-arm checks pass: the simulator link is alive and the state is valid; in
+def arm(v: Vehicle, s: tuple[float, ...], t: float = 0.0, vc: VehicleConfig = VC
+        ) -> tuple[Vehicle, str | None]:  # fmt: skip
+    """Arm at state s, the pre-arm checks passed (controller.commander.arming_refusal); in
     AUTO.TAKEOFF (commanded while disarmed) the climb starts. Returns the vehicle and the reason
     for a refusal (None when armed)."""
-    if not sim_alive:
-        return v, "pre-arm: no simulator link"
-    if s is None or not all(isfinite(c) for c in s):
-        return v, "pre-arm: no valid state"
     if v.armed:
         return v, None
     if v.sub_mode == SUB_TAKEOFF and v.main_mode == MAIN_AUTO and v.target is not None:

@@ -42,7 +42,8 @@ PURE = {
     "quadlink.controller.flight", "quadlink.controller.estimator", "quadlink.controller.modes",
     "quadlink.controller.params_mav", "quadlink.controller.mission", "quadlink.controller.config",
     "quadlink.controller.battery", "quadlink.controller.geofence", "quadlink.controller.follow",
-    "quadlink.controller.calibration",
+    "quadlink.controller.calibration", "quadlink.controller.commander",
+    "quadlink.controller.setpoints", "quadlink.controller.commands",
     "quadlink.bridge.routing", "quadlink.bridge.params",
     "quadlink.simulate",
 }  # fmt: skip

@@ -45,7 +45,7 @@ def fly_following(vc: VehicleConfig, target_at, t_end: float):
     dt_us, h_us, n = CFG.sim.control_dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps
     dt = dt_us * 1e-6
     s, w = State(z=8.0), ((p.m * p.g / (4 * p.kt)) ** 0.5,) * 4
-    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v, _ = modes.arm(modes.Vehicle(), s)
     v, why = modes.follow_target(v._replace(landed=False), s, 0.0)
     assert why is None and v.custom_mode == 4 << 16 | 8 << 24  # AUTO.FOLLOW_TARGET
     tg, bearing, rows, c = None, None, [], None

@@ -97,7 +97,7 @@ def fly(items, t_end: float, pause: tuple[float, float] | None = None, vc=modes.
     d = make_disturbance(CFG.disturbance, p, "none")
     dt_us, h_us, n = CFG.sim.control_dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps
     s, w = State(), (0.0,) * 4
-    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v, _ = modes.arm(modes.Vehicle(), s)
     v, events, why = modes.mission(v, items, HOME, s, 0.0, scenario, 0, None, vc, safe_point)
     assert why is None
     log, seen, c = [], [(0.0, e, s) for e in events], None
@@ -196,7 +196,7 @@ def test_a_mode_entered_while_the_reference_moves_continues_it_without_a_step(th
     """Out of the spiral at speed into hold, and while the hold's stop still moves, into another
     mode: the reference's position, velocity, acceleration and jerk carry on unchanged."""
     s = State(x=5.0, z=4.0)
-    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v, _ = modes.arm(modes.Vehicle(), s)
     v, _, why = modes.mission(v, [], HOME, s, 0.0, scenario, 2)  # the spiral, no mission
     assert why is None
     v = modes.hold(v, s, 10.0)

@@ -59,7 +59,7 @@ MODES = ("offboard", "hold", "takeoff", "land", "return", "mission", "reposition
 @pytest.mark.parametrize("first", MODES)
 @pytest.mark.parametrize("then", [m for m in MODES if m != "offboard"])
 def test_every_mode_change_flies_the_new_modes_reference(first, then):
-    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, _ = modes.arm(modes.Vehicle(), S)
     v = v._replace(landed=False)
     v = enter(v, first, 1.0)
     v = enter(v, then, 2.0)
@@ -81,7 +81,7 @@ def test_every_mode_change_flies_the_new_modes_reference(first, then):
 
 @pytest.mark.parametrize("first", [m for m in MODES if m != "offboard"])
 def test_offboard_entered_from_any_mode_follows_the_setpoint(first):
-    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, _ = modes.arm(modes.Vehicle(), S)
     v = enter(v._replace(landed=False), first, 1.0)
     v = enter(v, "offboard", 2.0)
     assert v.main_mode == modes.MAIN_OFFBOARD and v.mode_name == "offboard"
@@ -104,7 +104,7 @@ def fly_offboard(setpoints, t_end: float, start: State = HOVER):
     dt_us, h_us, n = CFG.sim.control_dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps
     w0 = (p.m * p.g / (4 * p.kt)) ** 0.5  # hover
     s, w = start, (w0,) * 4
-    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v, _ = modes.arm(modes.Vehicle(), s)
     v, _ = modes.offboard(v._replace(landed=False), s, 0.0)
     rows, c = [], None
     for k in range(round(t_end * 1e6 / dt_us)):
@@ -189,7 +189,7 @@ def test_a_return_climbs_to_rtl_return_alt_flies_home_and_slows_below_rtl_descen
 
 def landed_vehicle(vc) -> tuple[modes.Vehicle, float]:
     """A vehicle that flew and touched down in LAND; the time it touched down [s]."""
-    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, _ = modes.arm(modes.Vehicle(), S)
     v, _, _ = modes.update(v._replace(sub_mode=modes.SUB_TAKEOFF), S, 1.0, vc)  # in the air
     assert v.flown
     v, _ = modes.land(v, S, 2.0, vc)
@@ -221,7 +221,7 @@ def test_offboard_speeds_are_capped_at_the_vehicles_mpc_limits():
     from quadlink.controller.params import VehicleConfig
 
     vc = VehicleConfig(vel_max_xy=3.0, vel_max_up=1.0)
-    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, _ = modes.arm(modes.Vehicle(), S)
     v, _ = modes.offboard(v._replace(landed=False), S)
     far = modes.Setpoint((60.0, 40.0, 30.0), None, None, 0.0)
     vmax_xy = vmax_up = 0.0
@@ -249,7 +249,7 @@ def test_position_mode_sticks_are_velocities_in_the_heading_frame():
 
 
 def test_position_mode_is_steered_and_reported_as_px4s_posctl():
-    v, _ = modes.arm(modes.Vehicle(), True, S)
+    v, _ = modes.arm(modes.Vehicle(), S)
     v, why = modes.position_control(v._replace(landed=False), S, 1.0)
     assert why is None and v.steered and v.custom_mode == 3 << 16
     assert v.mode_name == "position"
@@ -270,7 +270,7 @@ def test_the_nose_faces_a_region_of_interest_while_holding_and_moving_then_turns
     dt_us, h_us, n = CFG.sim.control_dt_us, CFG.sim.physics_dt_us, CFG.sim.substeps
     dt = dt_us * 1e-6
     s, w = HOVER, ((p.m * p.g / (4 * p.kt)) ** 0.5,) * 4
-    v, _ = modes.arm(modes.Vehicle(), True, s)
+    v, _ = modes.arm(modes.Vehicle(), s)
     v = modes.hold(v._replace(landed=False), s, 0.0)._replace(roi=(HOVER[0], HOVER[1] + 10.0))
     rows, c = [], None
     for k in range(round(22.0 / dt)):
