@@ -19,7 +19,8 @@ Under quadlink/<vehicle>/:
   land | takeoff | return | offboard}, takeoff {"altitude": m}, land, command {"command": id,
   "params": [...]}, setpoint {"x", "y", "z" NED m, "yaw" rad; or "vx", "vy", "vz"}, mission
   {"items": [{"command", "frame", "x", "y", "z", "param1".."param4"}]}. A malformed command is
-  answered with an error and nothing is sent.
+  answered with an error and nothing is sent. A COMMAND_LONG is sent again after 1 s without its
+  COMMAND_ACK, three times (quadlink.common.gcs_client, as `quadlink mission run` does).
 
 The router never waits on Zenoh: it hands each frame to a bounded queue (a full queue drops and
 counts), and a worker thread does the decoding and publishing.
@@ -35,7 +36,9 @@ import queue
 import socket
 import threading
 import time
+from collections.abc import Iterator
 from importlib.metadata import version
+from types import SimpleNamespace
 from typing import Any
 
 import zenoh
@@ -44,17 +47,19 @@ from pymavlink.dialects.v20 import common as mavlink2
 from quadlink.bridge.params import BridgeSettings
 from quadlink.bridge.router import Link, Router
 from quadlink.bridge.zsession import key_prefix, open_session
+from quadlink.common import gcs_client
 from quadlink.common.mavlink_codec import DEBUG_FIELDS, MODE_PAIRS
 from quadlink.common.wire import pack, receiver
 
 log = logging.getLogger("quadlink.gateway")
 
 QUEUE_MAX = 20000  # frames waiting for the worker; beyond, dropped and counted
-COMMAND_TIMEOUT_S = 3.0
-MISSION_ITEM_TIMEOUT_S = 3.0
-BRIDGE_COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
-MAV_RESULT = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-              4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}  # fmt: skip
+COMMAND_TIMEOUT_S, COMMAND_TRIES = 1.0, 3  # sent again after 1 s: TIMEOUT after 3 s
+MISSION_ITEM_TIMEOUT_S = 3.0  # one MISSION_COUNT: TIMEOUT 3 s after the vehicle's last word
+# A mission item's fields as MISSION_ITEM_INT carries them, and their defaults in cmd/mission.
+ITEM_DEFAULTS = {"frame": mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                 "command": mavlink2.MAV_CMD_NAV_WAYPOINT, "autocontinue": 1, "param1": 0.0,
+                 "param2": 0.0, "param3": 0.0, "param4": 0.0, "x": 0, "y": 0, "z": 0.0}  # fmt: skip
 
 
 class CommandError(ValueError):
@@ -89,7 +94,8 @@ class Gateway:
         self.vehicle = cfg.bridge.vehicle_key(instance)
         self.prefix = key_prefix(self.vehicle)
         self.session = open_session(cfg.zenoh, listens=True)
-        self.mav = mavlink2.MAVLink(None, srcSystem=cfg.bridge.sysid, srcComponent=BRIDGE_COMPID)
+        self.mav = mavlink2.MAVLink(None, srcSystem=cfg.bridge.sysid,
+                                    srcComponent=mavlink2.MAV_COMP_ID_ONBOARD_COMPUTER)  # fmt: skip
         self.rx = receiver()  # parses what the router hands to us
         self.link = router.add_internal("zenoh", self._deliver)
         router.tap = self._tap
@@ -106,8 +112,7 @@ class Gateway:
         self.counts: dict[str, int] = {}
         self.rates: dict[str, float] = {}
         self.raw_tx: set[str] = set()  # endpoints someone records the tx of
-        self.acks: dict[int, queue.Queue] = {}
-        self.mission_in: queue.Queue | None = None
+        self.inboxes: set[gcs_client.Inbox] = set()  # one per command under way
         self.lock = threading.Lock()
         self.stop = threading.Event()
         self.next_links = 0.0
@@ -142,16 +147,10 @@ class Gateway:
     def _deliver(self, frame: bytes) -> None:
         """A frame the router sends to the bridge itself (answers to its commands)."""
         for m in self.rx.parse_buffer(frame) or []:
-            name = m.get_type()
-            if name == "COMMAND_ACK":
+            if m.get_type() in gcs_client.ANSWERS:
                 with self.lock:
-                    waiting = self.acks.get(m.command)
-                if waiting is not None:
-                    waiting.put(m)
-            elif name in ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"):
-                box = self.mission_in
-                if box is not None:
-                    box.put(m)
+                    for box in self.inboxes:
+                        box.put(m)
 
     def service(self, woken: bool) -> None:
         """On the router's thread, after each poll: send what the command threads queued, and
@@ -182,6 +181,18 @@ class Gateway:
         self.inject.put(msg)
         with contextlib.suppress(OSError):
             self.wake_w.send(b"x")
+
+    @contextlib.contextmanager
+    def _inbox(self) -> Iterator[gcs_client.Inbox]:
+        """What the vehicle answers the bridge while the block runs (gcs_client's recv)."""
+        box = gcs_client.Inbox()
+        with self.lock:
+            self.inboxes.add(box)
+        try:
+            yield box
+        finally:
+            with self.lock:
+                self.inboxes.discard(box)
 
     # ------------------------------------------------------------ publishing
     def _pub(self, key: str, block: bool = False) -> zenoh.Publisher:
@@ -266,8 +277,8 @@ class Gateway:
         elif name == "MISSION_CURRENT":
             self.status["mission"] = {"seq": m.seq, "total": m.total,
                                       "state": m.mission_state}  # fmt: skip
-        elif name == "HEARTBEAT" and m.get_srcComponent() == 1:
-            self.status.update(t=t, armed=bool(m.base_mode & 128),
+        elif name == "HEARTBEAT" and m.get_srcComponent() == mavlink2.MAV_COMP_ID_AUTOPILOT1:
+            self.status.update(t=t, armed=bool(m.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED),
                                main_mode=m.custom_mode >> 16 & 0xFF,
                                sub_mode=m.custom_mode >> 24 & 0xFF)  # fmt: skip
             self._stream("status", dict(self.status))
@@ -341,20 +352,24 @@ class Gateway:
         if name == "arm":
             if not isinstance(args.get("arm"), bool):
                 raise CommandError('arm: give {"arm": true} or {"arm": false}')
-            force = 21196.0 if args.get("force") is True else 0.0
-            return self.command_long(target, 400, 1.0 if args["arm"] else 0.0, force)
+            force = 21196.0 if args.get("force") is True else 0.0  # PX4's magic number
+            return self.command_long(target, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM,
+                                     1.0 if args["arm"] else 0.0, force)  # fmt: skip
         if name == "mode":
             mode = args.get("mode")
             if mode not in MODE_PAIRS:
                 raise CommandError(f"mode: {mode!r} is not one of {sorted(MODE_PAIRS)}")
             main, sub = MODE_PAIRS[mode]
-            return self.command_long(target, 176, 1.0, float(main), float(sub))
+            return self.command_long(target, mavlink2.MAV_CMD_DO_SET_MODE,
+                                     mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(main),
+                                     float(sub))  # fmt: skip
         if name == "takeoff":
             alt = number("altitude", 2.5)
             home_alt = self.cfg.sitl.home_alt_m
-            return self.command_long(target, 22, *([math.nan] * 6), home_alt + alt)
+            return self.command_long(target, mavlink2.MAV_CMD_NAV_TAKEOFF, *([math.nan] * 6),
+                                     home_alt + alt)  # fmt: skip
         if name == "land":
-            return self.command_long(target, 21)
+            return self.command_long(target, mavlink2.MAV_CMD_NAV_LAND)
         if name == "command":
             params = args.get("params", [])
             if not isinstance(args.get("command"), int) or not isinstance(params, list) or len(
@@ -381,63 +396,36 @@ class Gateway:
 
     def command_long(self, target: int, cmd: int, *params: float) -> dict[str, Any]:
         """COMMAND_LONG to the vehicle; its COMMAND_ACK as the result."""
-        p = [*params, *([math.nan] * (7 - len(params)))]
-        box: queue.Queue = queue.Queue()
-        with self.lock:
-            self.acks[cmd] = box
-        try:
-            self.send(mavlink2.MAVLink_command_long_message(target, 1, cmd, 0, *p))
-            ack = box.get(timeout=COMMAND_TIMEOUT_S)
-        except queue.Empty:
+        with self._inbox() as box:
+            ack = gcs_client.command(self.send, box.recv, (target, mavlink2.MAV_COMP_ID_AUTOPILOT1),
+                                     cmd, *params, timeout_s=COMMAND_TIMEOUT_S,
+                                     tries=COMMAND_TRIES)  # fmt: skip
+        if ack is None:
             return {"ok": False, "result": "TIMEOUT", "command": cmd}
-        finally:
-            with self.lock:
-                self.acks.pop(cmd, None)
-        return {"ok": ack.result == 0, "result": MAV_RESULT.get(ack.result, str(ack.result)),
-                "command": cmd}  # fmt: skip
+        return {"ok": ack.result == mavlink2.MAV_RESULT_ACCEPTED,
+                "result": gcs_client.command_result(ack.result), "command": cmd}  # fmt: skip
 
     def upload(self, target: int, items: Any) -> dict[str, Any]:
         """The mission protocol's upload, as a ground station does it; MISSION_ACK's type."""
-        fields = ("frame", "command", "param1", "param2", "param3", "param4", "x", "y", "z")
         if not isinstance(items, list) or not all(isinstance(i, dict) for i in items):
             raise CommandError('mission: give {"items": [{"command": 16, ...}, ...]}')
+        wire = []
         for i, it in enumerate(items):
-            bad = [k for k in it if k not in (*fields, "autocontinue")]
-            if bad or not all(isinstance(it.get(k, 0), int | float) for k in fields):
+            bad = [k for k in it if k not in ITEM_DEFAULTS]
+            if bad or not all(isinstance(v, int | float) for v in it.values()):
                 raise CommandError(f"mission: item {i} has bad fields {bad or list(it)}")
-        box: queue.Queue = queue.Queue()
-        self.mission_in = box
-        try:
-            self.send(mavlink2.MAVLink_mission_count_message(target, 1, len(items), 0))
-            while True:
-                try:
-                    m = box.get(timeout=MISSION_ITEM_TIMEOUT_S)
-                except queue.Empty:
-                    return {"ok": False, "result": "TIMEOUT"}
-                if m.get_type() == "MISSION_ACK":
-                    name = mavlink2.enums["MAV_MISSION_RESULT"][m.type].name
-                    return {"ok": m.type == 0, "result": name.removeprefix("MAV_MISSION_")}
-                if not 0 <= m.seq < len(items):
-                    continue
-                it = items[m.seq]
-                self.send(
-                    mavlink2.MAVLink_mission_item_int_message(
-                        target,
-                        1,
-                        m.seq,
-                        int(it.get("frame", 6)),
-                        int(it.get("command", 16)),
-                        int(m.seq == 0),
-                        int(it.get("autocontinue", 1)),
-                        *(float(it.get(f"param{k}", 0.0)) for k in range(1, 5)),
-                        int(it.get("x", 0)),
-                        int(it.get("y", 0)),
-                        float(it.get("z", 0.0)),
-                        0,
-                    )
-                )
-        finally:
-            self.mission_in = None
+            try:  # each field as the wire takes it: x, y int (degE7), the rest as its default
+                wire.append(SimpleNamespace(**{k: type(d)(it.get(k, d))
+                                               for k, d in ITEM_DEFAULTS.items()}))  # fmt: skip
+            except (ValueError, OverflowError):  # NaN or inf (JSON has them) where an int goes
+                raise CommandError(f"mission: item {i}: NaN or inf where an integer goes") from None
+        with self._inbox() as box:
+            ack = gcs_client.upload(self.send, box.recv, (target, mavlink2.MAV_COMP_ID_AUTOPILOT1),
+                                    wire, timeout_s=MISSION_ITEM_TIMEOUT_S, tries=1)  # fmt: skip
+        if ack is None:
+            return {"ok": False, "result": "TIMEOUT"}
+        return {"ok": ack.type == mavlink2.MAV_MISSION_ACCEPTED,
+                "result": gcs_client.mission_result(ack.type)}  # fmt: skip
 
     # ------------------------------------------------------------ end
     def close(self) -> None:

@@ -24,10 +24,13 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported (DESIGN.
 
 from pymavlink import mavutil
 
+from quadlink.common import gcs_client
+from quadlink.common.mavlink_codec import MODE_PAIRS
 from quadlink.controller.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, Item
 
-GCS_SYSID, GCS_COMPID = 246, 190
-MISSION_STATE_COMPLETE = 5
+mavlink = mavutil.mavlink  # the dialect mavutil reads (MAVLink 2, above)
+GCS_SYSID, GCS_COMPID = 246, mavlink.MAV_COMP_ID_MISSIONPLANNER
+ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 
 
 class Outcome(NamedTuple):
@@ -55,7 +58,8 @@ class MissionRun:
     def heartbeat(self) -> None:
         if time.monotonic() - self.last_hb >= 1.0:
             self.last_hb = time.monotonic()
-            self.conn.mav.heartbeat_send(6, 8, 0, 0, 4)  # MAV_TYPE_GCS, AUTOPILOT_INVALID
+            self.conn.mav.heartbeat_send(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0,
+                                         0, mavlink.MAV_STATE_ACTIVE)  # fmt: skip
 
     def recv(self, types: Sequence[str], timeout_s: float, where=lambda m: True):
         """The next message of one of `types` for which where(m) holds; None on timeout."""
@@ -76,7 +80,8 @@ class MissionRun:
 
     def connect(self, timeout_s: float) -> bool:
         self.heartbeat()
-        hb = self.recv(["HEARTBEAT"], timeout_s, lambda m: m.type == 2 and m.autopilot != 8)
+        hb = self.recv(["HEARTBEAT"], timeout_s, lambda m: m.type == mavlink.MAV_TYPE_QUADROTOR
+                       and m.autopilot != mavlink.MAV_AUTOPILOT_INVALID)  # fmt: skip
         if hb is None:
             return False
         self.target = (hb.get_srcSystem(), hb.get_srcComponent())
@@ -85,34 +90,22 @@ class MissionRun:
 
     def command(self, cmd: int, *params: float) -> int | None:
         """COMMAND_LONG (sent again after 1 s, three times); the MAV_RESULT, None if none."""
-        p = [*params, *([math.nan] * (7 - len(params)))]
-        for _ in range(3):
-            self.conn.mav.command_long_send(*self.target, cmd, 0, *p)
-            ack = self.recv(["COMMAND_ACK"], 1.0, lambda m: m.command == cmd)
-            if ack is not None:
-                return ack.result
-        return None
+        ack = gcs_client.command(self.conn.mav.send, self.recv, self.target, cmd, *params,
+                                 timeout_s=1.0, tries=3)  # fmt: skip
+        return None if ack is None else ack.result
 
-    def upload(self, items: Sequence[Item], mission_type: int = 0) -> tuple[int | None, str]:
-        """The mission protocol's upload of one list (0 mission, 1 fence, 2 rally);
-        (MAV_MISSION_RESULT or None, the vehicle's reason)."""
+    def upload(self, items: Sequence[Item], mission_type: int = mavlink.MAV_MISSION_TYPE_MISSION
+               ) -> tuple[int | None, str]:  # fmt: skip
+        """The mission protocol's upload of one list (MAV_MISSION_TYPE: mission, fence, rally),
+        started over after 2 s of silence, three times; (MAV_MISSION_RESULT or None, the
+        vehicle's reason)."""
         self.warnings.clear()
-        for _ in range(3):
-            self.conn.mav.mission_count_send(*self.target, len(items), mission_type)
-            while True:
-                m = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"], 2.0)
-                if m is None:
-                    break  # nothing for 2 s: start over
-                if m.get_type() == "MISSION_ACK":
-                    self.recv(["STATUSTEXT"], 0.3)  # the reason comes right after a refusal
-                    return m.type, "; ".join(self.warnings)
-                if 0 <= m.seq < len(items):
-                    it = items[m.seq]
-                    self.conn.mav.mission_item_int_send(
-                        *self.target, m.seq, it.frame, it.command, int(m.seq == 0),
-                        it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x, it.y,
-                        it.z, mission_type)  # fmt: skip
-        return None, "no MISSION_ACK"
+        ack = gcs_client.upload(self.conn.mav.send, self.recv, self.target, items, mission_type,
+                                timeout_s=2.0, tries=3)  # fmt: skip
+        if ack is None:
+            return None, "no MISSION_ACK"
+        self.recv(["STATUSTEXT"], 0.3)  # the reason comes right after a refusal
+        return ack.type, "; ".join(self.warnings)
 
     def fly(self, items: Sequence[Item], timeout_s: float, tolerance_m: float | None,
             connect_timeout_s: float = 30.0, fence: Sequence[Item] = (),
@@ -127,21 +120,24 @@ class MissionRun:
 
         if not self.connect(connect_timeout_s):
             return fail(f"no vehicle (HEARTBEAT and position) within {connect_timeout_s:g} s")
-        for what, lst, mission_type in (("fence", fence, 1), ("rally", rally, 2),
-                                        ("mission", items, 0)):  # fmt: skip
+        lists = (("fence", fence, mavlink.MAV_MISSION_TYPE_FENCE),
+                 ("rally", rally, mavlink.MAV_MISSION_TYPE_RALLY),
+                 ("mission", items, mavlink.MAV_MISSION_TYPE_MISSION))  # fmt: skip
+        for what, lst, mission_type in lists:
             if not lst:
                 continue
             self.say(f"vehicle {self.target[0]}/{self.target[1]}: uploading {len(lst)} {what} "
                      "items")  # fmt: skip
             result, why = self.upload(lst, mission_type)
-            if result != 0:
-                name = "no answer" if result is None else mavutil.mavlink.enums[
-                    "MAV_MISSION_RESULT"][result].name.removeprefix("MAV_MISSION_")  # fmt: skip
+            if result != mavlink.MAV_MISSION_ACCEPTED:
+                name = "no answer" if result is None else gcs_client.mission_result(result)
                 prefix = "upload" if what == "mission" else f"{what} upload"
                 return fail(f"{prefix} refused: {name}" + (f" ({why})" if why else ""))
-        if (r := self.command(400, 1.0)) != 0:
+        accepted = mavlink.MAV_RESULT_ACCEPTED
+        if (r := self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) != accepted:
             return fail(f"arming refused (result {r}): {'; '.join(self.warnings[-2:])}")
-        if (r := self.command(176, 1.0, 4.0, 4.0)) != 0:
+        auto_mission = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *MODE_PAIRS["mission"])
+        if (r := self.command(mavlink.MAV_CMD_DO_SET_MODE, *auto_mission)) != accepted:
             return fail(f"AUTO.MISSION refused (result {r})")
         self.say("armed, AUTO.MISSION")
         reached: list[tuple[int, float]] = []
@@ -162,10 +158,10 @@ class MissionRun:
                     miss = float(text.text.split(", ")[-1].split(" m")[0])
                 reached.append((m.seq, miss))
                 self.say(f"item {m.seq} reached" + (f", {miss:.2f} m off" if miss == miss else ""))
-            elif name == "MISSION_CURRENT" and m.mission_state == MISSION_STATE_COMPLETE:
+            elif name == "MISSION_CURRENT" and m.mission_state == mavlink.MISSION_STATE_COMPLETE:
                 complete = True
             elif (name == "HEARTBEAT" and m.get_srcSystem() == self.target[0] and complete
-                  and (not ends_landed or not m.base_mode & 128)):  # fmt: skip
+                  and (not ends_landed or not m.base_mode & ARMED)):  # fmt: skip
                 break
         if not complete:
             nxt = len(reached)
@@ -185,7 +181,7 @@ class MissionRun:
         hb = self.recv(
             ["HEARTBEAT"],
             max(0.0, deadline - time.monotonic()) + 2.0,
-            lambda m: m.get_srcSystem() == self.target[0] and not m.base_mode & 128,
+            lambda m: m.get_srcSystem() == self.target[0] and not m.base_mode & ARMED,
         )
         return hb is not None
 
