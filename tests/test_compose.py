@@ -17,7 +17,6 @@ import contextlib
 import json
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -26,6 +25,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.docker_check import WHY_NOT
 from tests.vehicle_stack import Gcs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -33,15 +33,6 @@ PROJECT = "quadlink"  # .env's COMPOSE_PROJECT_NAME
 SERVICES_UP = ("zenoh", "sitl", "bridge", "controller")
 
 
-def _docker_ok() -> str | None:
-    """Why Docker cannot run here, or None."""
-    if shutil.which("docker") is None:
-        return "no docker command"
-    r = subprocess.run(["docker", "info"], capture_output=True, text=True, timeout=60)
-    return None if r.returncode == 0 else f"docker info failed: {r.stderr.strip()[:200]}"
-
-
-WHY_NOT = _docker_ok()
 # The first test's setup builds the images: on a fresh machine zenohd's build alone takes ~10 min.
 pytestmark = [pytest.mark.docker, pytest.mark.timeout(3600),
               pytest.mark.skipif(WHY_NOT is not None, reason=str(WHY_NOT))]  # fmt: skip

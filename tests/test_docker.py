@@ -1,23 +1,27 @@
-"""docker-compose.yml and the Dockerfile, checked statically (tests/test_compose.py runs them): the
-compose file is valid against the Compose Specification's schema, every service's command is a
-real quadlink command line, ports and key expressions agree with the code's defaults, and the
-image installs exactly what the tests install."""
+"""docker-compose.yml and the Dockerfile. The compose file, checked statically (test_compose.py runs
+the stack): valid against the Compose Specification's schema, every service's command a
+real quadlink command line, ports and key expressions agreeing with the code's defaults. The
+image, built as compose builds it and run (marked docker): it installs what the tests install."""
 
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 import sys
 import tomllib
+from importlib import metadata
 from pathlib import Path
 
 import jsonschema
 import pytest
 import yaml
+from packaging.requirements import Requirement
+from packaging.specifiers import SpecifierSet
+from packaging.utils import canonicalize_name
 
 from quadlink.cli import build_parser
 from quadlink.config import Config, load_config
+from tests.docker_check import WHY_NOT
 
 ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
@@ -84,24 +88,93 @@ def test_ports_and_key_expressions_agree_with_the_code():
         assert "./config/compose.toml:/config/quadlink.toml:ro" in svc["volumes"]
 
 
-def test_the_image_installs_what_the_tests_install():
-    docker = (ROOT / "Dockerfile").read_text()
-    venv = (ROOT / "scripts/_venv.sh").read_text()
-    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
-    py = project["project"]["requires-python"].removeprefix(">=")
-    assert re.search(rf"^ARG BASE=python:{re.escape(py)}-slim$", docker, re.M)
-    assert re.search(r"^FROM \$\{BASE\}$", docker, re.M)
-    assert "suite=bookworm  # the Debian release whose python3 is 3.11" in (
-        ROOT / "scripts/docker-images").read_text() and py == "3.11"  # fmt: skip
-    # The runtime part of ... (test_compose checks the built image's pip freeze against it)
-    assert "pip install -c constraints.txt -r /tmp/requirements.txt" in docker
-    assert "pip install --no-deps --no-build-isolation ." in docker
-    assert '-m pip install --quiet -c "$root/constraints.txt" -e "$root[dev]"' in venv  # this
-    assert "COPY . /app/" in docker  # what .dockerignore lets in: every package's folder
-    allowed = (ROOT / ".dockerignore").read_text().splitlines()
-    for folder in project["tool"]["setuptools"]["package-dir"].values():
-        assert f"!{folder}" in allowed
-    user = re.findall(r"^USER (\S+)$", docker, re.M)
-    assert user and user[-1] not in ("root", "0")
-    assert "HEALTHCHECK" in docker and 'ENTRYPOINT ["quadlink"]' in docker
-    build_parser().parse_args(["health", "--process"])
+def docker(*args: str, timeout: float = 120.0) -> str:
+    """What `docker args` printed; it must succeed."""
+    r = subprocess.run(["docker", *args], capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, f"docker {' '.join(args)}: {r.stdout[-2000:]}{r.stderr[-3000:]}"
+    return r.stdout
+
+
+@pytest.fixture(scope="module")
+def image() -> str:
+    """The quadlink image as docker-compose.yml builds it (its context, its BASE argument, its
+    tag), on the base scripts/docker-images makes without a registry (tests/test_compose.py's
+    base; on a fresh machine that script also builds zenohd, about ten minutes, once)."""
+    made = subprocess.run([str(ROOT / "scripts/docker-images")], capture_output=True, text=True,
+                          timeout=3600)  # fmt: skip
+    assert made.returncode == 0, made.stderr[-3000:]
+    env = dict(kv.split("=", 1) for kv in made.stdout.split()[-2:])  # QUADLINK_BASE, ZENOH_IMAGE
+    build, tag = SERVICES["sitl"]["build"], SERVICES["sitl"]["image"]
+    assert build["args"]["BASE"].startswith("${QUADLINK_BASE:-")
+    docker("build", "-q", "--build-arg", f"BASE={env['QUADLINK_BASE']}", "-t", tag,
+           str(ROOT / build["context"]), timeout=3000)  # fmt: skip
+    return tag
+
+
+def runtime_closure(requirements: list[str]) -> dict[str, str]:
+    """Every distribution the requirements pull in, transitively, with the version installed in
+    the environment running the tests (markers evaluated here, extras only where asked)."""
+    out, seen = {}, set()
+    todo = [(Requirement(r), "") for r in requirements]  # (requirement, the extra it is under)
+    while todo:
+        req, under = todo.pop()
+        if req.marker is not None and not req.marker.evaluate({"extra": under}):
+            continue
+        name = canonicalize_name(req.name)
+        for extra in ("", *sorted(req.extras)):
+            if (name, extra) not in seen:
+                seen.add((name, extra))
+                dist = metadata.distribution(req.name)
+                out[name] = dist.version
+                todo += [(Requirement(r), extra) for r in dist.requires or ()]
+    return out
+
+
+# Run in the image from its working directory, where /app (the build's copy) is not on sys.path.
+PROBE = """import json, os, sys, importlib
+mods = ("quadlink", "quadlink.sitl", "quadlink.controller", "quadlink.bridge")
+print(json.dumps({"python": sys.version_info[:2], "uid": os.getuid(),
+                  "files": {m: importlib.import_module(m).__file__ for m in mods}}))"""
+
+
+@pytest.mark.docker
+@pytest.mark.timeout(3600)
+@pytest.mark.skipif(WHY_NOT is not None, reason=str(WHY_NOT))
+def test_the_image_installs_what_the_tests_install(image):
+    """The built image has the project's runtime dependencies, all of them and nothing more (no
+    dev extra), each at the version this test environment runs, which is constraints.txt's pin;
+    on the CPython minor version the tests run on; the project installed (not the build's copy),
+    every package the project maps importable; and it runs as its users run it: not as root,
+    `quadlink` as the entrypoint, its own health check passing in a fresh container."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    python = ("run", "--rm", "--entrypoint", "python", image)
+    listed = json.loads(docker(*python, "-m", "pip", "list", "--format=json"))
+    have = {canonicalize_name(d["name"]): d["version"] for d in listed}
+    assert have.pop("quadlink", None) == project["version"]
+    for tool in ("pip", "setuptools", "wheel"):  # the image's build tools, not the project's
+        have.pop(tool, None)
+    want = runtime_closure(project["dependencies"])
+    assert "numba" in want and "llvmlite" in want and "pytest" not in want  # the closure works
+    missing = {n: v for n, v in want.items() if n not in have}
+    extra = {n: v for n, v in have.items() if n not in want}
+    other = {n: (have[n], v) for n, v in want.items() if n in have and have[n] != v}
+    assert not missing and not extra and not other, (
+        f"missing {missing}, not in the tests' runtime {extra}, (image, tests) {other}"
+    )
+    pins = dict(ln.split("==") for ln in (ROOT / "constraints.txt").read_text().splitlines()
+                if "==" in ln)  # fmt: skip
+    pins = {canonicalize_name(n): v for n, v in pins.items()}
+    assert {n: pins.get(n) for n in want} == want  # the tests run the pins: so does the image
+    docker(*python, "-m", "pip", "check")  # every requirement of every package met
+    probe = json.loads(docker(*python, "-c", PROBE))
+    assert tuple(probe["python"]) == sys.version_info[:2]
+    assert SpecifierSet(project["requires-python"]).contains(".".join(map(str, probe["python"])))
+    assert probe["uid"] != 0
+    for mod, path in probe["files"].items():
+        assert "/site-packages/" in path and not path.startswith("/app/"), (mod, path)
+    assert docker("run", "--rm", image, "--help").startswith("usage: quadlink")  # entrypoint
+    config = json.loads(docker("image", "inspect", image))[0]["Config"]
+    check = config["Healthcheck"]["Test"]
+    assert check[0] == "CMD"
+    build_parser().parse_args(check[2:])  # a real quadlink command line
+    docker("run", "--rm", "--entrypoint", check[1], image, *check[2:])  # exits 0: healthy

@@ -38,14 +38,20 @@ def test_V3_never_increases_outside_the_switching_band():
 
 
 def test_reaching_time_beats_the_bound():
-    """After Eq. 8: t_r <= |sigma3(0)| / (M3 - D3), here D3 = 0 before the window opens."""
+    """After Eq. 8: t_r <= |sigma3(0)| / (M3 - D3), here D3 = 0 before the window opens. The
+    switching band is reached (sigma3 moves by at most M3 dt per period, so it cannot step over
+    it), within the bound, and never left again: the loop slides from then on."""
     k = Table2()
     run = simulate(Config(), "fixed-point", "hybrid", "none", duration_s=4.0)
     band = k.M3 * DT
-    t_r = run["t"][np.argmax(np.abs(run["sigma3"]) <= band)]
-    bound = reaching_time_bound(run["sigma3"][0], k.M3, 0.0)
+    sigma3 = run["sigma3"]
+    bound = reaching_time_bound(sigma3[0], k.M3, 0.0)
     assert bound == pytest.approx(1.25)  # sigma3(0) = lambda3 (0 - 5) = -5 m/s
-    assert t_r <= bound
+    reached = np.flatnonzero(np.abs(sigma3) <= band)
+    assert reached.size > 0, f"the band is never reached: |sigma3| >= {np.min(np.abs(sigma3))}"
+    t_r = run["t"][reached[0]]
+    assert 0.0 < t_r <= bound
+    assert np.max(np.abs(sigma3[reached[0] :])) < 2.0 * band  # the chattering of sign() only
 
 
 ATTITUDES = [

@@ -33,18 +33,32 @@ def test_values_the_configuration_refuses_are_refused(name, value, needle):
 def test_a_gain_change_in_hover_moves_the_commands_only_a_little():
     """PARAM_SET in the running loop keeps the controller state: in a settled hover (small
     errors) a 20 % change of lambda3 or M3 changes the rotor commands by far less than the
-    hover speed (the laws' state is not reset, so nothing jumps but the gain's own term)."""
+    hover speed (the laws' state is not reset, so nothing jumps but the gain's own term).
+    And the change does act: 1 mm above the point and rising, a larger lambda3 or M3 pulls
+    harder down, by the thrust m (delta lambda3 e6 + delta [M3 sat(sigma3 / w)]) of Theorem 1's
+    law (Eqs. 5, 6; paper-notes 5, 9), the same on every rotor (roll, pitch, yaw untouched)."""
     cfg = Config()
     laws = make_laws("hybrid-bl", cfg.plant, cfg.gains, cfg.pid, cfg.rotor)
     s = State(x=1.0, y=2.0, z=5.001, z_dot=0.0005)
     ref = fixed_point(1.0, 2.0, 5.0, 0.0).r(0.0)
+    e5, e6 = s.z - ref.z[0], s.z_dot - ref.z[1]
     c = control_init(laws, s, ref)
     before, c1 = control_step(laws, s, ref, c, 0.004)
+
+    def pull(k: Table2) -> float:  # the gain-dependent part of the vertical acceleration asked
+        sigma3 = k.lambda3 * e5 + e6
+        return k.lambda3 * e6 + k.M3 * max(-1.0, min(1.0, sigma3 / k.boundary_layer))
+
     for name, value in (("QL_LAMBDA3", 1.2), ("QL_M3", 4.8)):
         gains, pid, kind, _ = apply(name, value, laws.gains, laws.pid, "hybrid", "spiral")
         changed = make_laws(kind, cfg.plant, gains, pid, cfg.rotor)
         after, _ = control_step(changed, s, ref, c, 0.004)
-        assert max(abs(a - b) for a, b in zip(after.w, before.w, strict=True)) < 5.0  # rad/s
+        dw = [a - b for a, b in zip(after.w, before.w, strict=True)]
+        assert max(abs(d) for d in dw) < 5.0  # rad/s
+        dU1 = after.U_asked[0] - before.U_asked[0]
+        assert dU1 == pytest.approx(-laws.p.m * (pull(gains) - pull(laws.gains)), rel=1e-6), name
+        assert dU1 < -1e-3 and after.U_asked[1:] == before.U_asked[1:], name  # N: it acted
+        assert all(d < -0.05 for d in dw) and max(dw) - min(dw) < 1e-9, (name, dw)  # rad/s
 
 
 def test_px4_parameters_have_px4_types_and_enum_values():
