@@ -227,11 +227,17 @@ def test_mavsdk_calibration_finds_the_simulators_seeded_biases_and_the_imu_reads
         BIASES["mag"], abs=1e-5)  # fmt: skip
 
 
+@pytest.mark.wall  # real time: about a minute, mostly waiting
 def test_mavsdk_offboard_flies_body_and_ned_setpoints_as_its_examples_send_them(tmp_path):
     """MAVSDK's Offboard: set_velocity_body with a yaw rate (MAV_FRAME_BODY_NED, which the
     vehicle refused before), set_position_ned with a heading, set_velocity_ned, set_attitude,
     set_attitude_rate, set_position_global, stop (hold)."""
-    steps = run_client(tmp_path, "mavsdk_offboard.py", "--controller", "hybrid-bl")
+    # In real time, as PX4 users fly offboard: MAVSDK sends its setpoints at 20 Hz of wall
+    # time, and a body-frame velocity is turned into the world frame when it arrives (as PX4's
+    # mavlink_receiver does). In lockstep at 40x real time, an idle machine's pace, the nose
+    # turns 40 deg between two setpoints, and the course trailed it by 49 deg.
+    steps = run_client(tmp_path, "mavsdk_offboard.py", "--controller", "hybrid-bl",
+                       config="[sitl]\nlockstep = false\n")  # fmt: skip
     body = steps["body velocity"]  # forward is wherever the nose points, turning with it
     # within the hybrid-bl laws' own ripple about a constant-velocity reference (about 15 %)
     assert body["speed_min"] > 1.2 and body["speed_max"] < 1.8

@@ -102,7 +102,10 @@ def test_a_mission_beyond_the_geofence_fails_with_the_vehicles_reason(tmp_path):
 
 
 def test_a_mission_that_cannot_finish_in_time_fails_with_the_item_it_was_on(tmp_path):
-    run = fly(tmp_path, MISSIONS / "square.plan", "--timeout", "3")
+    # In real time: in lockstep an idle machine runs the stack 40 times faster than real time
+    # and flies the whole square within 3 s of wall time (PASS in 3.1 s seen).
+    run = fly(tmp_path, MISSIONS / "square.plan", "--timeout", "3",
+              config="[sitl]\nlockstep = false\n")  # fmt: skip
     assert run.returncode == 1 and "not reached within 3 s" in run.stdout
 
 

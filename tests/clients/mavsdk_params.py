@@ -21,6 +21,10 @@ R_EARTH = 6378137.0  # m, as the vehicle's flat-earth frame
 def main(port: int) -> None:
     _sdk, system = autopilot(port)
     tel, action, param = Telemetry(system), Action(system), Param(system)
+    # The stack runs in lockstep, often 20-40 times faster than real time: at the default
+    # 10 Hz of GLOBAL_POSITION_INT (velocity_ned, position) a 20 m go-to is sampled two or
+    # three times and its peak speed missed (2.76 of 4.0 m/s seen once); at 50 Hz it is not.
+    tel.set_rate_position(50.0)
     home = home_position(tel)
 
     every = param.get_all_params()
