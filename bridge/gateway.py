@@ -48,7 +48,8 @@ from quadlink.bridge.params import BridgeSettings
 from quadlink.bridge.router import Link, Router
 from quadlink.bridge.zsession import key_prefix, open_session
 from quadlink.common import gcs_client
-from quadlink.common.mavlink_codec import DEBUG_FIELDS, MODE_PAIRS
+from quadlink.common.flight_modes import BY_NAME
+from quadlink.common.mavlink_codec import DEBUG_FIELDS
 from quadlink.common.wire import pack, receiver
 
 log = logging.getLogger("quadlink.gateway")
@@ -357,9 +358,10 @@ class Gateway:
                                      1.0 if args["arm"] else 0.0, force)  # fmt: skip
         if name == "mode":
             mode = args.get("mode")
-            if mode not in MODE_PAIRS:
-                raise CommandError(f"mode: {mode!r} is not one of {sorted(MODE_PAIRS)}")
-            main, sub = MODE_PAIRS[mode]
+            names = sorted(m.name for m in BY_NAME.values() if m.selectable)
+            if mode not in names:
+                raise CommandError(f"mode: {mode!r} is not one of {names}")
+            main, sub = BY_NAME[mode].pair
             return self.command_long(target, mavlink2.MAV_CMD_DO_SET_MODE,
                                      mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, float(main),
                                      float(sub))  # fmt: skip

@@ -16,7 +16,7 @@ from typing import Any
 
 from quadlink.bridge.params import ZenohConfig
 from quadlink.bridge.zsession import key_prefix, open_session
-from quadlink.common.mavlink_codec import MODE_NAMES as MODES
+from quadlink.common.flight_modes import BY_PAIR
 
 
 def _f(v: Any, spec: str = "7.2f") -> str:
@@ -33,7 +33,8 @@ def render(latest: Mapping[str, Mapping[str, Any]], rates: Mapping[str, float],
     r = ref.get("position_ned", [math.nan] * 3)
     att = [math.degrees(a) for a in st.get("attitude_rpy", [math.nan] * 3)]
     age = now - st["t"] if "t" in st else math.nan
-    mode = MODES.get((status.get("main_mode"), status.get("sub_mode")), "?")
+    row = BY_PAIR.get((status.get("main_mode"), status.get("sub_mode")))
+    mode = row.name if row is not None else "?"
     mission = status.get("mission", {})
     lines = [
         f"quadlink/{vehicle}   {'ARMED' if status.get('armed') else 'disarmed'}   mode {mode}"

@@ -29,15 +29,9 @@ from math import inf, isfinite
 from typing import NamedTuple
 
 from quadlink.common import mavlink_enums as mav
+from quadlink.common.flight_modes import FlightMode
 from quadlink.controller import battery, follow
 from quadlink.controller.modes import (
-    MAIN_ALTCTL,
-    MAIN_AUTO,
-    MAIN_OFFBOARD,
-    MAIN_POSCTL,
-    SUB_FOLLOW_TARGET,
-    SUB_LAND,
-    SUB_RTL,
     Vehicle,
     disarm,
     hold,
@@ -109,19 +103,24 @@ def _battery(level: int, charge: float, cfg: BatteryConfig) -> tuple[str | None,
     return action, [(mav.MAV_SEVERITY_CRITICAL, f"battery {name}: {left}, {action}")]
 
 
-def _input_lost(v: Vehicle, h: Health) -> tuple[str | None, list[Text]]:
+# The inputs a mode can lose (flight_modes' input column): how old is too old [s], and what is
+# said when it is; the action is PX4's without RC, hold.
+INPUTS = {"sticks": ("manual_age_s", MANUAL_TIMEOUT_S, "manual control lost: holding"),
+          "setpoints": ("setpoint_age_s", SETPOINT_TIMEOUT_S,
+                        "offboard setpoints stopped: holding")}  # fmt: skip
+
+
+def _input_lost(mode: FlightMode | None, h: Health) -> tuple[str | None, list[Text]]:
     """A steered mode whose input has stopped: hold (follow-me brakes in its mode instead)."""
-    if not v.steered:
+    lost = INPUTS.get(mode.input) if mode is not None and mode.input else None  # type: ignore[arg-type]
+    if lost is None or getattr(h, lost[0]) <= lost[1]:
         return None, []
-    if v.main_mode in (MAIN_POSCTL, MAIN_ALTCTL) and h.manual_age_s > MANUAL_TIMEOUT_S:
-        return "hold", [(mav.MAV_SEVERITY_WARNING, "manual control lost: holding")]
-    if v.main_mode == MAIN_OFFBOARD and h.setpoint_age_s > SETPOINT_TIMEOUT_S:
-        return "hold", [(mav.MAV_SEVERITY_WARNING, "offboard setpoints stopped: holding")]
-    return None, []
+    return "hold", [(mav.MAV_SEVERITY_WARNING, lost[2])]
 
 
-def _follow(v: Vehicle, h: Health, lost: bool) -> tuple[bool, list[Text]]:
-    if (v.main_mode, v.sub_mode) != (MAIN_AUTO, SUB_FOLLOW_TARGET):
+def _follow(mode: FlightMode | None, h: Health, lost: bool) -> tuple[bool, list[Text]]:
+    """Follow-me without its target for follow.LOST_S: said once, and again when it is back."""
+    if mode is None or mode.input != "target":
         return lost, []
     now_lost = h.target_age_s > follow.LOST_S
     if now_lost and not lost:
@@ -153,7 +152,8 @@ def commander_step(v: Vehicle, latched: Latched, h: Health, fs: Failsafe, bat: B
         texts.append((mav.MAV_SEVERITY_CRITICAL, f"ground station lost: {fs.gcs_loss_action}"))
         actions.append(fs.gcs_loss_action)
     # The fence leaves a vehicle alone that is already coming down (or made to).
-    going_down = v.sub_mode in (SUB_RTL, SUB_LAND) or any(
+    mode = v.mode
+    going_down = (mode is not None and not mode.fence_acts) or any(
         SEVERITY.get(a, 0) >= SEVERITY["return"] for a in actions)  # fmt: skip
     if not h.fence_breached:
         if latched.fence:  # back inside: the next breach acts again
@@ -165,8 +165,8 @@ def commander_step(v: Vehicle, latched: Latched, h: Health, fs: Failsafe, bat: B
     acting = [a for a in actions if a in SEVERITY]
     if acting:  # the vehicle leaves its mode: its own input no longer matters
         return latched, texts, max(acting, key=SEVERITY.__getitem__)
-    lost_action, said = _input_lost(v, h)
-    target_lost, said_too = _follow(v, h, latched.target_lost)
+    lost_action, said = _input_lost(mode, h)
+    target_lost, said_too = _follow(mode, h, latched.target_lost)
     if target_lost != latched.target_lost:
         latched = latched._replace(target_lost=target_lost)
     return latched, texts + said + said_too, lost_action

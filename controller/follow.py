@@ -23,8 +23,8 @@ from collections.abc import Sequence
 from math import atan2, cos, hypot, isfinite, radians, sin
 from typing import NamedTuple
 
-from quadlink.controller.modes import Setpoint
 from quadlink.controller.params import VehicleConfig
+from quadlink.controller.shaping import Setpoint
 
 MOVING_M_S = 0.3  # a slower target keeps its last course
 LOST_S = 3.0  # no FOLLOW_TARGET for this long (MAVSDK sends one a second): hold there

@@ -13,17 +13,16 @@ paper's frame [m].
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from math import atan2, cos, exp, hypot, isfinite, pi, sin
+from math import atan2, cos, hypot, isfinite, pi, sin
 from typing import NamedTuple
 
 from quadlink.common import mavlink_enums as mav
-from quadlink.common.frames import Home
-from quadlink.common.mavlink_codec import (
+from quadlink.common.flight_modes import (
+    BY_PAIR,
     MAIN_ALTCTL,
     MAIN_AUTO,
     MAIN_OFFBOARD,
     MAIN_POSCTL,
-    MODE_NAMES,
     SUB_FOLLOW_TARGET,
     SUB_LAND,
     SUB_LOITER,
@@ -31,9 +30,12 @@ from quadlink.common.mavlink_codec import (
     SUB_ORBIT,
     SUB_RTL,
     SUB_TAKEOFF,
+    FlightMode,
 )
+from quadlink.common.frames import Home
+from quadlink.controller import follow as fm
+from quadlink.controller import geofence
 from quadlink.controller import mission as ms
-from quadlink.controller.laws import filter_step
 from quadlink.controller.params import VehicleConfig
 from quadlink.controller.references import (
     Ref,
@@ -43,15 +45,20 @@ from quadlink.controller.references import (
     stop,
     waypoints,
 )
+from quadlink.controller.shaping import (
+    AttitudeSetpoint,
+    Setpoint,
+    altitude_sticks,
+    manual_setpoint,
+    shape,
+    shape_attitude,
+    yaw_step,
+)
 
 Point = tuple[float, float, float, float]  # x, y, z [m], psi [rad]
 VC = VehicleConfig()  # PX4's speeds and distances the modes fly (controller.params_mav names them)
 
 ARRIVED_M = 0.1  # a segment is done when the vehicle is this close to its end and slow
-
-
-# and OFFBOARD; in ALTCTL the reference follows the vehicle (track_state)
-STEERED = ((MAIN_POSCTL, SUB_LOITER), (MAIN_ALTCTL, SUB_LOITER), (MAIN_AUTO, SUB_FOLLOW_TARGET))
 
 
 class Vehicle(NamedTuple):
@@ -80,29 +87,37 @@ class Vehicle(NamedTuple):
     heading_ref: tuple[float, float, float] | None = None
 
     @property
-    def steered(self) -> bool:
-        """OFFBOARD, POSCTL or AUTO.FOLLOW_TARGET: a ground station's setpoints, sticks or
-        target move the reference (offboard_ref); in the first two sub_mode is LOITER, so
-        nothing of an AUTO mode acts."""
-        return (self.main_mode, self.sub_mode) in STEERED or self.main_mode == MAIN_OFFBOARD
-
-    @property
-    def _pair(self) -> tuple[int, int]:
-        """(main, sub) as PX4 reports the mode: OFFBOARD and POSCTL without a sub-mode."""
-        if self.steered and self.main_mode != MAIN_AUTO:
+    def pair(self) -> tuple[int, int]:
+        """(main, sub) as PX4 reports the mode: the steered modes outside AUTO (OFFBOARD,
+        POSCTL, ALTCTL), held in sub_mode LOITER so that nothing of an AUTO mode acts, without
+        a sub mode."""
+        if self.main_mode != MAIN_AUTO and self.sub_mode == SUB_LOITER:
             return (self.main_mode, 0)
         return (self.main_mode, self.sub_mode)
 
     @property
+    def mode(self) -> FlightMode | None:
+        """The mode's row in the table (quadlink.common.flight_modes)."""
+        return BY_PAIR.get(self.pair)
+
+    @property
+    def steered(self) -> bool:
+        """A ground station's setpoints, sticks or a followed target move the reference
+        (offboard_ref): OFFBOARD, POSCTL, ALTCTL, AUTO.FOLLOW_TARGET (the table's steered)."""
+        mode = BY_PAIR.get(self.pair)
+        return mode is not None and mode.steered
+
+    @property
     def custom_mode(self) -> int:
         """PX4's custom_mode of the current mode."""
-        main, sub = self._pair
+        main, sub = self.pair
         return main << 16 | sub << 24
 
     @property
     def mode_name(self) -> str:
         """The mode's name, for STATUSTEXT."""
-        return MODE_NAMES.get(self._pair, str(self.sub_mode))
+        mode = BY_PAIR.get(self.pair)
+        return mode.name if mode is not None else str(self.sub_mode)
 
 
 def reference(v: Vehicle, s: tuple[float, ...], t: float) -> Ref:
@@ -196,27 +211,6 @@ def _then(brake: Trajectory | None, then: Trajectory) -> Trajectory:
     return Trajectory(then.name, r, tuple(t_b + j for j in then.jumps), t_b + then.end)
 
 
-class Setpoint(NamedTuple):
-    """An offboard setpoint in the paper's frame; None where the type mask ignores a part."""
-
-    p: tuple[float, float, float] | None
-    v: tuple[float, float, float] | None
-    a: tuple[float, float, float] | None
-    psi: float | None
-    psi_rate: float | None = None
-
-
-class AttitudeSetpoint(NamedTuple):
-    """An attitude setpoint (offboard SET_ATTITUDE_TARGET, altitude mode's sticks) in the
-    paper's frame: Euler angles (None: rate control, the angles as they are; a None yaw: the
-    yaw rate given) and Euler-angle rates [rad, rad/s] (0 where ignored), and the collective
-    thrust over its maximum (None: hold the weight)."""
-
-    angles: tuple[float, float, float | None] | None
-    rates: tuple[float, float, float]
-    thrust: float | None
-
-
 def position_control(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
     """Enter POSCTL, PX4's position mode, from what the laws track at t: the sticks
     (manual_setpoint) then move the reference as offboard setpoints do (follow)."""
@@ -235,23 +229,6 @@ def altitude_control(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicl
     return entered._replace(main_mode=MAIN_ALTCTL), None
 
 
-# PX4's MPC_MAN_TILT_MAX: altitude mode's full stick tilts this far.
-MAN_TILT_MAX = 0.610865  # rad (35 deg)
-
-
-def altitude_sticks(x: float, y: float, z: float, r: float, vc: VehicleConfig = VC
-                    ) -> tuple[AttitudeSetpoint, float]:  # fmt: skip
-    """MANUAL_CONTROL's sticks as PX4's altitude mode reads them: x forward to a pitch that
-    accelerates along the nose and y right to a roll to the right, at most MPC_MAN_TILT_MAX (the
-    paper's theta and phi: positive theta tilts the thrust forward, positive phi to the right,
-    controller.laws.attitude_from_acceleration); r to a yaw rate as in position mode; z as in
-    position mode to a climb rate [m/s], returned beside the attitude for the thrust to hold."""
-    sp = manual_setpoint(x, y, z, r, 0.0, vc)
-    assert sp.v is not None and sp.psi_rate is not None
-    angles = (_stick(y / 1000.0) * MAN_TILT_MAX, _stick(x / 1000.0) * MAN_TILT_MAX, None)
-    return AttitudeSetpoint(angles, (0.0, 0.0, sp.psi_rate), None), sp.v[2]
-
-
 def follow_target(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, str | None]:
     """Enter AUTO.FOLLOW_TARGET from what the laws track at t: controller.follow's setpoints
     then move the reference as offboard setpoints do (follow)."""
@@ -261,31 +238,19 @@ def follow_target(v: Vehicle, s: tuple[float, ...], t: float) -> tuple[Vehicle, 
     return entered._replace(main_mode=MAIN_AUTO, sub_mode=SUB_FOLLOW_TARGET), None
 
 
-# Position mode's sticks (PX4's MPC_HOLD_DZ deadzone; MPC_MAN_Y_MAX yaw rate, here capped by
-# YAW_RATE_MAX as offboard's heading is).
-STICK_DEADZONE, MAN_YAW_MAX = 0.1, 2.618  # -, rad/s (150 deg/s)
+def follow(v: Vehicle, sp: Setpoint, dt: float, vc: VehicleConfig = VC) -> Vehicle:
+    """One control period dt [s] of a steered mode: its reference shaped towards the setpoint
+    (controller.shaping.shape)."""
+    if v.offboard_ref is None:
+        return v
+    return v._replace(offboard_ref=shape(v.offboard_ref, sp, dt, vc), attitude_ref=None)
 
 
-def _stick(v: float) -> float:
-    """A stick in [-1, 1] with the deadzone taken out, still reaching +-1."""
-    v = max(-1.0, min(1.0, v))
-    if abs(v) <= STICK_DEADZONE:
-        return 0.0
-    return (abs(v) - STICK_DEADZONE) / (1.0 - STICK_DEADZONE) * (1.0 if v > 0 else -1.0)
-
-
-def manual_setpoint(x: float, y: float, z: float, r: float, psi: float, vc: VehicleConfig = VC
-                    ) -> Setpoint:  # fmt: skip
-    """MANUAL_CONTROL's sticks as PX4's position mode reads them: x forward and y right
-    [-1000, 1000] to a horizontal velocity up to MPC_VEL_MANUAL in the heading frame (psi, the
-    paper's), z [0, 1000] (500 centred) to a climb up to MPC_Z_VEL_MAX_UP or a descent up to
-    _DN, r right to a yaw rate up to MPC_MAN_Y_MAX. Centred sticks: hold where it stops."""
-    fwd, right = _stick(x / 1000.0) * vc.manual_speed, _stick(y / 1000.0) * vc.manual_speed
-    up = _stick((z - 500.0) / 500.0)
-    vz = up * (vc.vel_max_up if up > 0.0 else vc.vel_max_down)
-    c, sn = cos(psi), sin(psi)
-    v_xy = (c * fwd + sn * right, sn * fwd - c * right)  # forward (c, s), right (s, -c)
-    return Setpoint(None, (*v_xy, vz), None, None, -_stick(r / 1000.0) * MAN_YAW_MAX)
+def follow_attitude(v: Vehicle, sp: AttitudeSetpoint, s: tuple[float, ...], dt: float,
+                    wn: float) -> Vehicle:  # fmt: skip
+    """One control period dt [s] of an attitude setpoint, shaped (controller.shaping.
+    shape_attitude); the steered reference follows the vehicle meanwhile (track_state)."""
+    return track_state(v, s)._replace(attitude_ref=shape_attitude(v.attitude_ref, sp, s, dt, wn))
 
 
 def track_state(v: Vehicle, s: tuple[float, ...]) -> Vehicle:
@@ -323,75 +288,6 @@ def reposition(v: Vehicle, s: tuple[float, ...], t: float,
     return _auto(v, SUB_LOITER, trajectory=traj, t_start=t, target=target), None
 
 
-# Setpoint shaping, before the laws see a setpoint (PX4 shapes its offboard setpoints too; its
-# defaults where it has one). The velocity asked (the one given, or K_P times the distance to a
-# position given, plus the velocity given) is capped at MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP and
-# _DN ([vehicle] vel_max_*), slewed at ACC_MAX (MPC_ACC_HOR) and passed through a critically
-# damped third-order filter, a triple pole at -W_V (d3v + 3 W d2v + 3 W^2 dv + W^3 v =
-# W^3 v_slewed), so the reference's velocity never overshoots and its acceleration and jerk are
-# continuous (the laws' feedforward uses both, paper-notes 7). The heading is approached at
-# K_YAW, at most YAW_RATE_MAX (MPC_YAWRAUTO_MAX), through a critically damped lag.
-# K_P is half PX4's MPC_XY_P (0.95): with the laws' own lag on top of the filter's, 1.0 let a
-# 37 m move overshoot by 0.86 m in process, 0.5 by 0.11 m (tests/controller/test_modes.py).
-K_P, W_V, ACC_MAX = 0.5, 4.0, 3.0  # 1/s, rad/s, m/s^2
-K_YAW, YAW_RATE_MAX = 3.0, 0.785398  # 1/s, rad/s (45 deg/s)
-TAU_YAW = 1.0 / (4.0 * K_YAW)  # s
-
-
-def _clip(x: float, lim: float) -> float:
-    return max(-lim, min(lim, x))
-
-
-def follow(v: Vehicle, sp: Setpoint, dt: float, vc: VehicleConfig = VC) -> Vehicle:
-    """One control period dt [s] of OFFBOARD: the reference (position, velocity, acceleration,
-    jerk; heading and its rates) moves towards the setpoint, shaped as above. A position given
-    is approached (the velocity given as feedforward); without one, the velocity given (else
-    zero) is tracked and the position follows from it. The yaw given is approached the short
-    way round; else the yaw rate given (else zero) is tracked."""
-    if v.offboard_ref is None:
-        return v
-    p, vel, acc, (psi, r, r_dot), jerk, slewed = v.offboard_ref
-    ff = sp.v if sp.v is not None else (0.0, 0.0, 0.0)
-    v_cmd = list(ff)
-    if sp.p is not None:  # towards it, no faster than a stop at half ACC_MAX allows (no overshoot)
-        e = [sp.p[i] - p[i] for i in range(3)]
-        d = hypot(*e)
-        speed = min(K_P * d, (ACC_MAX * d) ** 0.5)
-        v_cmd = [ff[i] + (e[i] / d * speed if d > 0.0 else 0.0) for i in range(3)]
-    xy = hypot(v_cmd[0], v_cmd[1])
-    if xy > vc.vel_max_xy:
-        v_cmd[0], v_cmd[1] = v_cmd[0] * vc.vel_max_xy / xy, v_cmd[1] * vc.vel_max_xy / xy
-    v_cmd[2] = max(-vc.vel_max_down, min(vc.vel_max_up, v_cmd[2]))
-    w = W_V
-    out: tuple[list[float], ...] = ([], [], [], [], [])
-    for i in range(3):
-        u = slewed[i] + _clip(v_cmd[i] - slewed[i], ACC_MAX * dt)
-        snap = w**3 * (u - vel[i]) - 3 * w**2 * acc[i] - 3 * w * jerk[i]
-        j_i = jerk[i] + snap * dt
-        a_i = acc[i] + j_i * dt
-        v_i = vel[i] + a_i * dt
-        for k, x in enumerate((p[i] + v_i * dt, v_i, a_i, j_i, u)):
-            out[k].append(x)
-    p2, v2, a2, j2, u2 = (tuple(x) for x in out)
-    yaw = _yaw_step((psi, r, r_dot), sp.psi, sp.psi_rate, dt)
-    return v._replace(offboard_ref=(p2, v2, a2, yaw, j2, u2), attitude_ref=None)
-
-
-def _yaw_step(yaw: tuple[float, float, float], goal: float | None, rate: float | None,
-              dt: float) -> tuple[float, float, float]:  # fmt: skip
-    """The heading reference (psi, its rate and acceleration) after dt: towards `goal` the
-    short way at K_YAW, else at `rate` (else 0), at most YAW_RATE_MAX, through a critically
-    damped lag TAU_YAW."""
-    psi, r, _ = yaw
-    if goal is not None:
-        r_cmd = _clip(K_YAW * atan2(sin(goal - psi), cos(goal - psi)), YAW_RATE_MAX)
-    else:
-        r_cmd = _clip(rate or 0.0, YAW_RATE_MAX)
-    r_dot = (r_cmd - r) / TAU_YAW
-    r += r_dot * dt
-    return (psi + r * dt, r, r_dot)
-
-
 ROI_MODES = (SUB_MISSION, SUB_LOITER)  # PX4's navigator points the nose at an ROI in these
 ROI_MIN_M = 1.0  # closer than this horizontally, the bearing to the ROI is not followed
 
@@ -411,35 +307,12 @@ def face_roi(v: Vehicle, s: tuple[float, ...], t: float, dt: float) -> Vehicle:
     if v.roi is not None and v.main_mode == MAIN_AUTO and v.sub_mode in ROI_MODES:
         dx, dy = v.roi[0] - base.x[0], v.roi[1] - base.y[0]
         goal = atan2(dy, dx) if hypot(dx, dy) > ROI_MIN_M else None
-        return v._replace(heading_ref=_yaw_step(here, goal, None, dt))  # type: ignore[arg-type]
-    yaw = _yaw_step(here, base.psi[0], None, dt)  # type: ignore[arg-type]
+        return v._replace(heading_ref=yaw_step(here, goal, None, dt))  # type: ignore[arg-type]
+    yaw = yaw_step(here, base.psi[0], None, dt)  # type: ignore[arg-type]
     off = atan2(sin(yaw[0] - base.psi[0]), cos(yaw[0] - base.psi[0]))
     if abs(off) < 1e-3 and abs(yaw[1] - base.psi[1]) < 1e-3:
         return v._replace(heading_ref=None)  # back on the mode's heading (modulo a turn)
     return v._replace(heading_ref=yaw)
-
-
-def follow_attitude(v: Vehicle, sp: AttitudeSetpoint, s: tuple[float, ...], dt: float,
-                    wn: float) -> Vehicle:  # fmt: skip
-    """One control period dt [s] of OFFBOARD with an attitude setpoint, shaped before the laws
-    see it (an attitude step would otherwise reach them whole, and with the paper's attitude
-    gains, kp = kd = 1, overshoot it and couple into the other axes): from the vehicle's own
-    attitude and rates at entry, each Euler angle moves to the one asked through the laws'
-    command filter (critically damped, third order, bandwidth wn: QL_ATT_WN); asked rates pass
-    a first-order lag at wn and integrate into the angles. The heading turns as offboard
-    position setpoints turn it (_yaw_step: at most 45 deg/s; a quadcopter's yaw authority is
-    small). The offboard reference follows the vehicle meanwhile (track_state)."""
-    ref = v.attitude_ref or tuple((s[3 + i], s[9 + i], 0.0) for i in range(3))
-    if sp.angles is not None:
-        shaped = [filter_step(ref[i], sp.angles[i], wn, dt) for i in range(2)]  # type: ignore[arg-type]
-        yaw = _yaw_step(ref[2], sp.angles[2], sp.rates[2], dt)
-    else:
-        k = 1.0 - exp(-wn * dt)
-        rates = [ref[i][1] + (sp.rates[i] - ref[i][1]) * k for i in range(2)]
-        shaped = [(ref[i][0] + rates[i] * dt, rates[i], wn * (sp.rates[i] - rates[i]))
-                  for i in range(2)]  # fmt: skip
-        yaw = _yaw_step(ref[2], None, sp.rates[2], dt)
-    return track_state(v, s)._replace(attitude_ref=(*shaped, yaw))
 
 
 ORBIT_ENTRY_SPEED = 2.0  # m/s, peak speed of the leg onto the circle
@@ -652,3 +525,91 @@ def mission_state(v: Vehicle, count: int) -> tuple[int, int, int]:
     if run.phase == "done":
         return run.current, mav.MISSION_STATE_COMPLETE, mode
     return run.current, (mav.MISSION_STATE_ACTIVE if in_mission else mav.MISSION_STATE_PAUSED), mode
+
+
+class Inputs(NamedTuple):
+    """What steers the steered modes this period (None: nothing has come)."""
+
+    setpoint: Setpoint | AttitudeSetpoint | None = None  # offboard's
+    manual: tuple[float, float, float, float] | None = None  # MANUAL_CONTROL's x, y, z, r
+    target: fm.Target | None = None  # follow-me's (controller.follow)
+    target_lost: bool = False  # the commander's verdict: no target for follow.LOST_S
+    bearing: float | None = None  # follow-me's bearing from the target, period to period
+
+
+class Steer(NamedTuple):
+    """What a steered mode's input asks this period."""
+
+    setpoint: Setpoint | AttitudeSetpoint | None
+    climb_rate: float | None = None  # altitude mode: the thrust holds this climb rate [m/s]
+    bearing: float | None = None
+
+
+BRAKE = Setpoint(None, (0.0, 0.0, 0.0), None, None, 0.0)  # to a stop, heading held
+
+
+def _sticks(v: Vehicle, i: Inputs, s: tuple[float, ...], t: float, dt: float,
+            vc: VehicleConfig) -> Steer:  # fmt: skip
+    """Position mode's sticks as a velocity setpoint; altitude mode's as an attitude and a
+    climb rate (controller.shaping)."""
+    assert i.manual is not None  # the commander holds when the sticks stop
+    if v.main_mode == MAIN_ALTCTL:
+        att, vz = altitude_sticks(*i.manual, vc)
+        return Steer(att, vz, i.bearing)
+    return Steer(manual_setpoint(*i.manual, s[5], vc), None, i.bearing)
+
+
+def _target(v: Vehicle, i: Inputs, s: tuple[float, ...], t: float, dt: float,
+            vc: VehicleConfig) -> Steer:  # fmt: skip
+    """Follow-me: towards where controller.follow puts the vehicle, or, the target lost, to a
+    stop where it is until one comes."""
+    if i.target_lost or i.target is None:
+        return Steer(BRAKE, None, i.bearing)
+    bearing, sp = fm.step(i.target, i.bearing, s, t, dt, vc)
+    return Steer(sp, None, bearing)
+
+
+# What each kind of input (quadlink.common.flight_modes' input column) asks of its mode.
+STEER: dict[str, Callable[..., Steer]] = {
+    "sticks": _sticks,
+    "setpoints": lambda v, i, s, t, dt, vc: Steer(i.setpoint, None, i.bearing),
+    "target": _target,
+}
+
+
+class Period(NamedTuple):
+    """One control period of the mode: what the laws fly."""
+
+    v: Vehicle
+    ref: Ref | None  # what the position laws track; None: the attitude loop flies `attitude`
+    attitude: AttitudeSetpoint | None
+    climb_rate: float | None  # with `attitude` in altitude mode [m/s]
+    bearing: float | None  # follow-me's, for the next period
+
+
+def clamp_steered(v: Vehicle, fence: geofence.Fence) -> Vehicle:
+    """Setpoints and sticks move the reference only within the geofence: its position clamped
+    (controller.geofence.clamp), and stopped where it was."""
+    if v.offboard_ref is None:
+        return v
+    p, vel, acc, psi, jerk, slewed = v.offboard_ref
+    clamped = geofence.clamp(fence, p)  # type: ignore[arg-type]
+    if clamped != tuple(p):
+        vel = acc = (0.0, 0.0, 0.0)
+    return v._replace(offboard_ref=(clamped, vel, acc, psi, jerk, slewed))
+
+
+def step(v: Vehicle, i: Inputs, s: tuple[float, ...], t: float, dt: float, vc: VehicleConfig,
+         fence: geofence.Fence) -> Period:  # fmt: skip
+    """One control period dt [s] at state s, time t [s]: a steered mode's input moves its
+    reference (shaped, within the fence) or asks for an attitude; the nose faces a region of
+    interest where one is set; the reference the laws track then."""
+    mode = v.mode
+    steer = (STEER[mode.input](v, i, s, t, dt, vc) if mode is not None and mode.input
+             else Steer(None, None, i.bearing))  # fmt: skip
+    if isinstance(steer.setpoint, AttitudeSetpoint):
+        return Period(v, None, steer.setpoint, steer.climb_rate, steer.bearing)
+    if steer.setpoint is not None:
+        v = clamp_steered(follow(v, steer.setpoint, dt, vc), fence)
+    v = face_roi(v, s, t, dt)
+    return Period(v, reference(v, s, t), None, None, steer.bearing)

@@ -24,7 +24,7 @@ from quadlink.common.frames import (
     ned_to_enu,
 )
 from quadlink.controller import mission as ms
-from quadlink.controller.modes import AttitudeSetpoint, Setpoint
+from quadlink.controller.shaping import AttitudeSetpoint, Setpoint
 
 INT32_MAX = 2**31 - 1  # COMMAND_INT's and SET_POSITION_TARGET_GLOBAL_INT's "unset" latitude
 Vec = tuple[float, float, float]

@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev  # the standard-modes protocol
 
 from quadlink.common import mavlink_codec as codec
+from quadlink.common.flight_modes import MODES
 from quadlink.common.frames import (
     Home,
     body_rates,
@@ -53,26 +54,6 @@ CAPABILITIES = (
     | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
     | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
 )
-# The modes offered, as AVAILABLE_MODES lists them (MAVLink's standard-modes protocol, in
-# development.xml; QGroundControl's StandardModes walks the list by index and, for PX4, lets it
-# replace its own table): (name, PX4's (main, sub), standard mode, properties). Each standard
-# mode is the one PX4's mode_util gives that PX4 mode; QGroundControl names the standard ones
-# itself and offers Orbit as its own button.
-_STD = mavlink_dev
-OFFERED_MODES = (
-    ("Position", (codec.MAIN_POSCTL, 0), _STD.MAV_STANDARD_MODE_POSITION_HOLD, 0),
-    ("Altitude", (codec.MAIN_ALTCTL, 0), _STD.MAV_STANDARD_MODE_ALTITUDE_HOLD, 0),
-    ("Hold", (codec.MAIN_AUTO, codec.SUB_LOITER), _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
-    ("Mission", (codec.MAIN_AUTO, codec.SUB_MISSION), _STD.MAV_STANDARD_MODE_MISSION, 0),
-    ("Return", (codec.MAIN_AUTO, codec.SUB_RTL), _STD.MAV_STANDARD_MODE_SAFE_RECOVERY, 0),
-    ("Land", (codec.MAIN_AUTO, codec.SUB_LAND), _STD.MAV_STANDARD_MODE_LAND, 0),
-    ("Takeoff", (codec.MAIN_AUTO, codec.SUB_TAKEOFF), _STD.MAV_STANDARD_MODE_TAKEOFF, 0),
-    ("Follow Me", (codec.MAIN_AUTO, codec.SUB_FOLLOW_TARGET),
-     _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
-    ("Offboard", (codec.MAIN_OFFBOARD, 0), _STD.MAV_STANDARD_MODE_NON_STANDARD, 0),
-    ("Orbit", (codec.MAIN_POSCTL, codec.SUB_ORBIT), _STD.MAV_STANDARD_MODE_ORBIT,
-     _STD.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE),
-)  # fmt: skip
 
 
 class Snapshot(NamedTuple):
@@ -99,15 +80,14 @@ class Snapshot(NamedTuple):
 
 
 def heartbeat(x: Snapshot) -> Any:
-    """PX4's mode flags as mavlink_main.cpp sets them (get_mavlink_navigation_mode): the stick
-    modes take manual input (altitude mode without guidance); the others, offboard included,
-    are auto modes."""
-    v = x.v
-    manual = v.main_mode in (modes.MAIN_POSCTL, modes.MAIN_ALTCTL)
+    """The mode's flags as PX4 sets them (quadlink.common.flight_modes: manual or auto input,
+    guided), custom mode enabled, armed or not."""
+    v, mode = x.v, x.v.mode
+    manual = mode is not None and mode.manual
     base = (mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
             | (mavlink2.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED if manual
                else mavlink2.MAV_MODE_FLAG_AUTO_ENABLED)
-            | (0 if v.main_mode == modes.MAIN_ALTCTL else mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED)
+            | (mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED if mode is None or mode.guided else 0)
             | (mavlink2.MAV_MODE_FLAG_SAFETY_ARMED if v.armed else 0))  # fmt: skip
     return mavlink2.MAVLink_heartbeat_message(
         mavlink2.MAV_TYPE_QUADROTOR, x.autopilot, base, v.custom_mode,
@@ -149,8 +129,8 @@ def odometry(x: Snapshot) -> Any:
 
 
 def current_mode(x: Snapshot) -> Any:
-    pair = (x.v.custom_mode >> 16 & 0xFF, x.v.custom_mode >> 24 & 0xFF)
-    standard = next((m[2] for m in OFFERED_MODES if m[1] == pair), 0)
+    mode = x.v.mode
+    standard = mode.standard if mode is not None else 0
     return mavlink_dev.MAVLink_current_mode_message(standard, x.v.custom_mode, x.v.custom_mode)
 
 
@@ -333,13 +313,15 @@ def autopilot_version(sysid: int) -> Any:
 
 
 def available_modes(index: int) -> list[Any]:
-    """AVAILABLE_MODES for mode `index` (1-based), or for every mode (0)."""
-    n = len(OFFERED_MODES)
+    """AVAILABLE_MODES for mode `index` (1-based, in flight_modes.MODES' order), or for every
+    mode (0)."""
+    n = len(MODES)
     out = []
     for i in range(1, n + 1) if index == 0 else (index,):
-        name, (main, sub), standard, props = OFFERED_MODES[i - 1]
+        m = MODES[i - 1]
+        props = 0 if m.selectable else mavlink_dev.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE
         out.append(mavlink_dev.MAVLink_available_modes_message(
-            n, i, standard, main << 16 | sub << 24, props, name.encode()))  # fmt: skip
+            n, i, m.standard, m.custom_mode, props, m.label.encode()))  # fmt: skip
     return out
 
 

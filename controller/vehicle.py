@@ -242,34 +242,24 @@ class VehicleProcess:
         self.fly(t_us, s)
 
     def fly(self, t_us: int, s: tuple[float, ...]) -> None:
-        """One period of the mode: the input that steers it moves the reference (sticks,
-        setpoints, the followed target), or the attitude loop flies an attitude setpoint."""
-        v, i, dt = self.v, self.inputs, self.dt_us * 1e-6
-        sp: modes.Setpoint | modes.AttitudeSetpoint | None = None
-        if v.steered and v.main_mode == modes.MAIN_ALTCTL:
-            att, vz = modes.altitude_sticks(*i.manual, self.vehicle_cfg)  # type: ignore[misc]
-            sp = att._replace(thrust=flight.climb_thrust(self.laws, s, vz))
-        elif v.steered and v.main_mode == modes.MAIN_POSCTL:
-            sp = modes.manual_setpoint(*i.manual, s[5], self.flight_cfg)  # type: ignore[misc]
-        elif v.steered and v.main_mode == modes.MAIN_AUTO:  # follow-me
-            sp = modes.Setpoint(None, (0.0, 0.0, 0.0), None, None, 0.0)  # lost: brake, wait
-            if not self.latched.target_lost and i.target is not None:
-                i.follow_bearing, sp = follow.step(i.target, i.follow_bearing, s, self.t, dt,
-                                                   self.vehicle_cfg)  # fmt: skip
-        elif v.main_mode == modes.MAIN_OFFBOARD:
-            sp = i.setpoint
-        if isinstance(sp, modes.AttitudeSetpoint):
+        """One period of the mode (modes.step): the laws track its reference, or the attitude
+        loop flies the attitude its input asks for."""
+        i, dt = self.inputs, self.dt_us * 1e-6
+        inputs = modes.Inputs(i.setpoint, i.manual, i.target, self.latched.target_lost,
+                              i.follow_bearing)  # fmt: skip
+        period = modes.step(self.v, inputs, s, self.t, dt, self.flight_cfg, self.fence)
+        self.v, i.follow_bearing = period.v, period.bearing
+        if period.ref is None:
+            sp = period.attitude
+            assert sp is not None
+            if period.climb_rate is not None:
+                sp = sp._replace(thrust=flight.climb_thrust(self.laws, s, period.climb_rate))
             self.fly_attitude(t_us, s, sp)
             return
-        if sp is not None:
-            self.v = modes.follow(self.v, sp, dt, self.flight_cfg)
-            self.clamp_offboard_ref()
-        self.v = modes.face_roi(self.v, s, self.t, dt)
-        ref = modes.reference(self.v, s, self.t)
         if self.c is None:
-            self.c = flight.control_init(self.laws, s, ref)
-        out, self.c = flight.control_step(self.laws, s, ref, self.c, dt)
-        self.command_rotors(t_us, s, ref, out)
+            self.c = flight.control_init(self.laws, s, period.ref)
+        out, self.c = flight.control_step(self.laws, s, period.ref, self.c, dt)
+        self.command_rotors(t_us, s, period.ref, out)
 
     def health(self, s: tuple[float, ...]) -> commander.Health:
         """What the commander judges by, now."""
@@ -304,16 +294,6 @@ class VehicleProcess:
         if self.offsets is not calibration.NONE:
             (m.xgyro, m.ygyro, m.zgyro), (m.xacc, m.yacc, m.zacc), (m.xmag, m.ymag, m.zmag) = (
                 calibration.correct(self.offsets, gyro, accel, mag))  # fmt: skip
-
-    def clamp_offboard_ref(self) -> None:
-        """Setpoints and sticks move the reference only within the geofence."""
-        if self.v.offboard_ref is None:
-            return
-        p, vel, acc, psi, jerk, slewed = self.v.offboard_ref
-        clamped = geofence.clamp(self.fence, p)
-        if clamped != tuple(p):
-            vel = acc = (0.0, 0.0, 0.0)
-        self.v = self.v._replace(offboard_ref=(clamped, vel, acc, psi, jerk, slewed))
 
     def fly_attitude(self, t_us: int, s: tuple[float, ...], sp: modes.AttitudeSetpoint) -> None:
         """An attitude setpoint, shaped (modes.follow_attitude): the law's attitude loop flies

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
-from quadlink.common import mavlink_codec as codec
+from quadlink.common import flight_modes
 from quadlink.controller import calibration, commander, modes, navigator, streams
 from quadlink.controller import commands as cmds
 from quadlink.controller.commands import Command, finite
@@ -192,47 +192,75 @@ def do_set_mode(vp: VehicleProcess, c: Command) -> int:
 
 
 def set_mode(vp: VehicleProcess, base: float, main: float, sub: float) -> int:
-    """DO_SET_MODE and SET_MODE in PX4's encoding: AUTO with TAKEOFF, LOITER, MISSION, RTL,
-    LAND or FOLLOW_TARGET; OFFBOARD while setpoints arrive; POSCTL and ALTCTL while
-    MANUAL_CONTROL does."""
+    """DO_SET_MODE and SET_MODE in PX4's encoding: any selectable mode of the table
+    (quadlink.common.flight_modes), the ones that need their input (offboard's setpoints, the
+    stick modes' MANUAL_CONTROL) only while it arrives."""
     custom = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if not finite(base, main, sub) or not int(base) & custom:
         return DENIED
-    main_mode, sub_mode = int(main), int(sub)
-    if main_mode == modes.MAIN_OFFBOARD and vp.s is not None:
-        if time.monotonic() - vp.inputs.setpoint_wall > commander.SETPOINT_TIMEOUT_S:
-            return vp.report("offboard refused: no setpoints", "")
-        vp.v, why = modes.offboard(vp.v, vp.s, vp.t)
-        return vp.report(why, "mode: offboard")
-    manual = {modes.MAIN_POSCTL: ("position", modes.position_control),
-              modes.MAIN_ALTCTL: ("altitude", modes.altitude_control)}  # fmt: skip
-    if main_mode in manual and sub_mode == 0 and vp.s is not None:
-        name, enter = manual[main_mode]
-        if time.monotonic() - vp.inputs.manual_wall > commander.MANUAL_TIMEOUT_S:
-            return vp.report(f"{name} mode refused: no MANUAL_CONTROL", "")
-        vp.v, why = enter(vp.v, vp.s, vp.t)
-        return vp.report(why, f"mode: {name}")
-    if main_mode != modes.MAIN_AUTO or sub_mode not in codec.MODES:
-        vp.statustext(mavlink2.MAV_SEVERITY_WARNING, f"mode {main_mode}/{sub_mode} not offered")
+    mode = flight_modes.BY_PAIR.get((int(main), int(sub)))
+    if mode is None or not mode.selectable or mode.name not in ENTER:
+        vp.statustext(mavlink2.MAV_SEVERITY_WARNING, f"mode {int(main)}/{int(sub)} not offered")
         return UNSUPPORTED
     if vp.s is None:
         return DENIED
-    auto: dict[int, Callable[[VehicleProcess, None], int]] = {
-        modes.SUB_TAKEOFF: takeoff, modes.SUB_LAND: land, modes.SUB_RTL: return_to_launch,
-        modes.SUB_MISSION: lambda vp, _: navigator.start_mission(vp, None),
-        modes.SUB_FOLLOW_TARGET: follow_me,
-    }  # fmt: skip
-    if sub_mode in auto:
-        return auto[sub_mode](vp, None)
-    vp.v = modes.hold(vp.v, vp.s, vp.t)
+    if mode.needs and time.monotonic() - INPUT_WALL[mode.input](vp.inputs) > INPUT_TIMEOUT_S[
+            mode.input]:  # fmt: skip
+        return vp.report(NO_INPUT[mode.input].format(mode=mode.name), "")
+    return ENTER[mode.name](vp)
+
+
+# What entering a mode needs, and what a refusal says without it.
+INPUT_WALL = {"setpoints": lambda i: i.setpoint_wall, "sticks": lambda i: i.manual_wall}
+INPUT_TIMEOUT_S = {"setpoints": commander.SETPOINT_TIMEOUT_S,
+                   "sticks": commander.MANUAL_TIMEOUT_S}  # fmt: skip
+NO_INPUT = {"setpoints": "{mode} refused: no setpoints",
+            "sticks": "{mode} mode refused: no MANUAL_CONTROL"}  # fmt: skip
+
+
+def _entered(vp: VehicleProcess, enter: Callable, what: str) -> int:
+    """A pure entry function's outcome (modes: (vehicle, refusal or None)) said."""
+    vp.v, why = enter(vp.v, vp.s, vp.t)
+    return vp.report(why, f"mode: {what}")
+
+
+def follow_me(vp: VehicleProcess) -> int:
+    vp.inputs.follow_bearing = None
+    vp.latched = vp.latched._replace(target_lost=False)
+    return _entered(vp, modes.follow_target, "follow-me")
+
+
+def hold(vp: VehicleProcess) -> int:
+    vp.v = modes.hold(vp.v, vp.s, vp.t)  # type: ignore[arg-type]
     return vp.report(None, f"mode: {vp.v.mode_name}")
 
 
-def follow_me(vp: VehicleProcess, _: None) -> int:
-    vp.v, why = modes.follow_target(vp.v, vp.s, vp.t)  # type: ignore[arg-type]
-    vp.inputs.follow_bearing = None
-    vp.latched = vp.latched._replace(target_lost=False)
-    return vp.report(why, "mode: follow-me")
+# How each mode is entered from SET_MODE or DO_SET_MODE: its handler, the MAV_RESULT.
+ENTER: dict[str, Callable[[VehicleProcess], int]] = {
+    "position": lambda vp: _entered(vp, modes.position_control, "position"),
+    "altitude": lambda vp: _entered(vp, modes.altitude_control, "altitude"),
+    "offboard": lambda vp: _entered(vp, modes.offboard, "offboard"),
+    "hold": hold,
+    "mission": lambda vp: navigator.start_mission(vp, None),
+    "return": lambda vp: return_to_launch(vp, None),
+    "land": lambda vp: land(vp, None),
+    "takeoff": lambda vp: takeoff(vp, None),
+    "follow": follow_me,
+}
+
+
+def register_mode(mode: flight_modes.FlightMode, enter: Callable[..., tuple]) -> None:
+    """A mode of one's own: its row (quadlink.common.flight_modes.register) and its pure entry
+    function, enter(vehicle, s, t) -> (vehicle, refusal or None), as controller.modes' are.
+    It is then offered in AVAILABLE_MODES, entered by SET_MODE and DO_SET_MODE, and shown in
+    the HEARTBEAT (docs/architecture.md: adding a mode)."""
+    flight_modes.register(mode)
+    ENTER[mode.name] = lambda vp: _entered(vp, enter, mode.name)
+
+
+def unregister_mode(name: str) -> None:
+    flight_modes.unregister(name)
+    del ENTER[name]
 
 
 def request_message(vp: VehicleProcess, c: Command) -> int:
@@ -246,7 +274,7 @@ def request_message(vp: VehicleProcess, c: Command) -> int:
         vp.after_ack.append(partial(vp.send_stream, mid))
     elif mid == mavlink_dev.MAVLINK_MSG_ID_AVAILABLE_MODES:
         index = int(p2) if finite(p2) else 0
-        if not 0 <= index <= len(streams.OFFERED_MODES):
+        if not 0 <= index <= len(flight_modes.MODES):
             return DENIED
         vp.after_ack.append(lambda: [vp.vlink.send(m) for m in streams.available_modes(index)])
     else:

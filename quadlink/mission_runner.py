@@ -25,7 +25,7 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported (DESIGN.
 from pymavlink import mavutil
 
 from quadlink.common import gcs_client
-from quadlink.common.mavlink_codec import MODE_PAIRS
+from quadlink.common.flight_modes import BY_NAME
 from quadlink.controller.mission import NAV_LAND, NAV_RETURN_TO_LAUNCH, Item
 
 mavlink = mavutil.mavlink  # the dialect mavutil reads (MAVLink 2, above)
@@ -136,7 +136,7 @@ class MissionRun:
         accepted = mavlink.MAV_RESULT_ACCEPTED
         if (r := self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) != accepted:
             return fail(f"arming refused (result {r}): {'; '.join(self.warnings[-2:])}")
-        auto_mission = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *MODE_PAIRS["mission"])
+        auto_mission = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *BY_NAME["mission"].pair)
         if (r := self.command(mavlink.MAV_CMD_DO_SET_MODE, *auto_mission)) != accepted:
             return fail(f"AUTO.MISSION refused (result {r})")
         self.say("armed, AUTO.MISSION")

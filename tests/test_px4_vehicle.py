@@ -55,8 +55,9 @@ def test_qgc_walks_the_available_modes_and_current_mode_follows_the_heartbeat(st
     AVAILABLE_MODES for index 1, 2, ... until mode_index reaches number_modes; for PX4 the list
     replaces QGC's own table, so it must hold every mode the vehicle flies and no other, with
     PX4's custom_mode values. CURRENT_MODE says the HEARTBEAT's mode."""
-    from quadlink.common.mavlink_codec import MODE_NAMES
-
+    # PX4's (main, sub) of every mode the vehicle flies (px4_custom_mode.h): position,
+    # altitude, hold, mission, return, land, takeoff, follow me, offboard, orbit.
+    flown = {(3, 0), (2, 0), (4, 3), (4, 4), (4, 5), (4, 6), (4, 2), (4, 8), (6, 0), (3, 1)}
     gcs = stack
     gcs.next("HEARTBEAT")
     modes, index = {}, 1
@@ -68,7 +69,7 @@ def test_qgc_walks_the_available_modes_and_current_mode_follows_the_heartbeat(st
         if m.mode_index >= m.number_modes:
             break
         index += 1
-    assert set(modes) == set(MODE_NAMES)  # every mode the vehicle flies, and only those
+    assert set(modes) == flown  # every mode the vehicle flies, and only those
     assert modes[(3, 0)][1] == 1 and modes[(4, 5)][1] == 5 and modes[(4, 4)][1] == 6  # standard
     assert modes[(3, 1)][2] == 2  # Orbit: not user selectable (QGC has its own button)
     assert all(props == 0 for pair, (_, _, props) in modes.items() if pair != (3, 1))

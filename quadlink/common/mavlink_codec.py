@@ -52,27 +52,6 @@ DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U
                 "x_d", "y_d", "z_d", "psi_d")  # fmt: skip
 
 
-# PX4's flight modes (px4_custom_mode.h): custom_mode = main << 16 | sub << 24, with
-# CUSTOM_MODE_ENABLED in base_mode; DO_SET_MODE carries (main, sub) in param2 and param3.
-MAIN_AUTO, MAIN_OFFBOARD = 4, 6
-SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 2, 3, 4, 5, 6
-SUB_FOLLOW_TARGET = 8
-MODES = {SUB_TAKEOFF: "takeoff", SUB_LOITER: "hold", SUB_MISSION: "mission", SUB_RTL: "return",
-         SUB_LAND: "land", SUB_FOLLOW_TARGET: "follow"}  # fmt: skip
-# Every mode by name as PX4's (main, sub) mode pair (what DO_SET_MODE and custom_mode carry).
-# POSCTL (3, 0) is position mode and ALTCTL (2, 0) altitude mode, flown from MANUAL_CONTROL's
-# sticks; an orbit (DO_ORBIT) is
-# reported as PX4 reports it, POSCTL.ORBIT (px4_custom_mode.h).
-MAIN_ALTCTL, MAIN_POSCTL, SUB_ORBIT = 2, 3, 1
-MODE_PAIRS = {name: (MAIN_AUTO, sub) for sub, name in MODES.items()} | {
-    "offboard": (MAIN_OFFBOARD, 0),
-    "position": (MAIN_POSCTL, 0),
-    "altitude": (MAIN_ALTCTL, 0),
-}
-# Every mode a HEARTBEAT can report, by its (main, sub) pair.
-MODE_NAMES = {pair: name for name, pair in MODE_PAIRS.items()} | {(MAIN_POSCTL, SUB_ORBIT): "orbit"}
-
-
 def clip_int16(v: int) -> tuple[int, bool]:
     """v clipped to int16, and whether it had to be."""
     c = max(-INT16_MAX - 1, min(INT16_MAX, v))

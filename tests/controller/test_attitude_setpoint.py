@@ -9,7 +9,7 @@ import math
 import pytest
 
 from quadlink.config import Config
-from quadlink.controller import modes
+from quadlink.controller import modes, shaping
 from quadlink.controller.flight import attitude_step, make_laws
 from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
@@ -96,7 +96,7 @@ def test_an_attitude_asked_mid_swing_is_reached_without_flipping(kind):
 
 def fly_altitude_mode(kind: str, sticks_at, t_end: float):
     """ALTCTL on the Eq. 1 plant from a level hover at 5 m: the sticks (x, y, z, r) at each t
-    read as PX4's altitude mode reads them (modes.altitude_sticks), the thrust from the climb
+    read as PX4's altitude mode reads them (shaping.altitude_sticks), the thrust from the climb
     rate asked (flight.climb_thrust), flown by attitude_step. Rows of (t, the 12 states)."""
     from quadlink.controller.flight import climb_thrust
 
@@ -110,7 +110,7 @@ def fly_altitude_mode(kind: str, sticks_at, t_end: float):
     rows = []
     for k in range(round(t_end * 1e6 / dt_us)):
         t = k * dt_us * 1e-6
-        sp, vz = modes.altitude_sticks(*sticks_at(t))
+        sp, vz = shaping.altitude_sticks(*sticks_at(t))
         v = modes.follow_attitude(v, sp, s, dt_us * 1e-6, CFG.gains.attitude_filter_wn)
         out = attitude_step(laws, s, *v.attitude_ref, climb_thrust(laws, s, vz), w_prev)
         w_prev = out.w

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from quadlink.config import Config
-from quadlink.controller import follow, modes
+from quadlink.controller import follow, geofence, modes
 from quadlink.controller.flight import control_init, control_step, make_laws
 from quadlink.controller.params import VehicleConfig
 from quadlink.sitl.disturbances import make_disturbance
@@ -54,9 +54,8 @@ def fly_following(vc: VehicleConfig, target_at, t_end: float):
         t = k * dt
         if k % per_message == 0:
             tg = follow.observe(tg, t, target_at(t), None, vc.follow_responsiveness)
-        bearing, sp = follow.step(tg, bearing, s, t, dt, vc)
-        v = modes.follow(v, sp, dt, vc)
-        ref = modes.reference(v, s, t)
+        v, ref, _, _, bearing = modes.step(v, modes.Inputs(target=tg, bearing=bearing), s, t,
+                                           dt, vc, geofence.Fence())  # fmt: skip
         c = control_init(laws, s, ref) if c is None else c
         out, c = control_step(laws, s, ref, c, dt)
         q = follow.predict(tg, t)

@@ -11,8 +11,8 @@ import pytest
 
 from quadlink.common.frames import Home, enu_to_ned, ned_to_geodetic
 from quadlink.config import Config
+from quadlink.controller import geofence, modes, shaping
 from quadlink.controller import mission as ms
-from quadlink.controller import modes
 from quadlink.controller.flight import control_init, control_step, make_laws
 from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
@@ -20,6 +20,7 @@ from quadlink.sitl.plant import plant_advance
 
 HOME = Home()
 CFG = Config()
+NO_FENCE = geofence.Fence()
 FAR = (100.0, -80.0, 40.0)  # where the stale offboard setpoint would take the vehicle [m]
 S = State(x=2.0, y=1.0, z=5.0)  # flying, at rest
 LAT, LON, _ = ned_to_geodetic(enu_to_ned((3.0, 3.0, 5.0)), HOME)
@@ -109,8 +110,8 @@ def fly_offboard(setpoints, t_end: float, start: State = HOVER):
     rows, c = [], None
     for k in range(round(t_end * 1e6 / dt_us)):
         t = k * dt_us * 1e-6
-        v = modes.follow(v, setpoints(t), dt_us * 1e-6)
-        ref = modes.reference(v, s, t)
+        v, ref, *_ = modes.step(v, modes.Inputs(setpoints(t)), s, t, dt_us * 1e-6, modes.VC,
+                                NO_FENCE)  # fmt: skip
         c = control_init(laws, s, ref) if c is None else c
         out, c = control_step(laws, s, ref, c, dt_us * 1e-6)
         rows.append((t, *s, ref.psi[0], ref.x[1], ref.y[1], ref.z[1]))
@@ -127,7 +128,7 @@ def test_a_commanded_heading_is_reached_without_overshoot_within_3_s():
     assert np.all(np.abs(psi[t >= 3.0] - target) < math.radians(2.0))
     assert psi.max() - target < math.radians(2.0)  # no overshoot worth the name
     rate = np.diff(rows[:, 13]) / np.diff(t)  # the reference's heading rate
-    assert rate.max() <= modes.YAW_RATE_MAX + 1e-9
+    assert rate.max() <= shaping.YAW_RATE_MAX + 1e-9
 
 
 def test_a_velocity_reversal_is_shaped_without_overshoot():
@@ -237,14 +238,14 @@ def test_position_mode_sticks_are_velocities_in_the_heading_frame():
     MPC_VEL_MANUAL past a 10 % deadzone; throttle about 500 climbs up to MPC_Z_VEL_MAX_UP or
     descends up to _DN; yaw stick right turns clockwise seen from above (psi falls)."""
     psi = math.radians(30.0)  # the nose 30 deg left of east (the paper's psi)
-    sp = modes.manual_setpoint(550.0, 0.0, 500.0, 0.0, psi)
+    sp = shaping.manual_setpoint(550.0, 0.0, 500.0, 0.0, psi)
     assert sp.v == pytest.approx((5.0 * math.cos(psi), 5.0 * math.sin(psi), 0.0))
-    sp = modes.manual_setpoint(0.0, 1000.0, 1000.0, 1000.0, psi)
+    sp = shaping.manual_setpoint(0.0, 1000.0, 1000.0, 1000.0, psi)
     right = (math.sin(psi), -math.cos(psi))
     assert sp.v == pytest.approx((10.0 * right[0], 10.0 * right[1], modes.VC.vel_max_up))
     assert sp.psi_rate < 0.0 and sp.p is None and sp.psi is None
-    assert modes.manual_setpoint(0.0, 0.0, 0.0, 0.0, psi).v[2] == -modes.VC.vel_max_down
-    centred = modes.manual_setpoint(90.0, -90.0, 545.0, 60.0, psi)  # within the deadzone
+    assert shaping.manual_setpoint(0.0, 0.0, 0.0, 0.0, psi).v[2] == -modes.VC.vel_max_down
+    centred = shaping.manual_setpoint(90.0, -90.0, 545.0, 60.0, psi)  # within the deadzone
     assert centred.v == (0.0, 0.0, 0.0) and centred.psi_rate == 0.0
 
 
@@ -253,7 +254,7 @@ def test_position_mode_is_steered_and_reported_as_px4s_posctl():
     v, why = modes.position_control(v._replace(landed=False), S, 1.0)
     assert why is None and v.steered and v.custom_mode == 3 << 16
     assert v.mode_name == "position"
-    v = modes.follow(v, modes.manual_setpoint(1000.0, 0.0, 500.0, 0.0, S[5]), 0.004)
+    v = modes.follow(v, shaping.manual_setpoint(1000.0, 0.0, 500.0, 0.0, S[5]), 0.004)
     assert v.offboard_ref[1][0] > 0.0  # the reference starts moving along the nose (east)
     v = modes.hold(v, S, 2.0)
     assert not v.steered and v.offboard_ref is None
@@ -279,14 +280,13 @@ def test_the_nose_faces_a_region_of_interest_while_holding_and_moving_then_turns
             v, _ = modes.reposition(v, s, t, (s[0] + 6.0, s[1], s[2], 0.0), 1.0)
         if k == round(15.0 / dt):
             v = v._replace(roi=None)
-        v = modes.face_roi(v, s, t, dt)
-        ref = modes.reference(v, s, t)
+        v, ref, *_ = modes.step(v, modes.Inputs(), s, t, dt, modes.VC, NO_FENCE)
         c = control_init(laws, s, ref) if c is None else c
         out, c = control_step(laws, s, ref, c, dt)
         rows.append((t, s[0], s[1], s[5], ref.psi[0], v.heading_ref is None))
         s, w = plant_advance(s, w, out.w, k * dt_us, h_us, n, p, rotors, d)
     t, x, y, psi, psi_ref, own = np.array(rows).T
-    assert np.all(np.abs(np.diff(psi_ref) / dt) <= modes.YAW_RATE_MAX + 1e-9)
+    assert np.all(np.abs(np.diff(psi_ref) / dt) <= shaping.YAW_RATE_MAX + 1e-9)
     facing = (t >= 3.0) & (t < 6.0)
     assert np.all(np.abs(psi[facing] - math.pi / 2) < math.radians(2.0))
     # Moving east past the ROI: the nose follows the bearing (lagging a little as it turns).

@@ -10,7 +10,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.common.frames import Home
 from quadlink.controller import setpoints
-from quadlink.controller.modes import AttitudeSetpoint, Setpoint
+from quadlink.controller.shaping import AttitudeSetpoint, Setpoint
 
 HOME = Home(47.397742, 8.545594, 488.0)
 # The vehicle at x 10 (east), y 20 (north), z 5 (up), heading east (psi 0: NED yaw pi/2).

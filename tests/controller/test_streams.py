@@ -9,6 +9,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
+from quadlink.common import flight_modes
 from quadlink.common.frames import Home
 from quadlink.controller import battery, modes, streams
 from quadlink.controller.params import BatteryConfig
@@ -110,7 +111,7 @@ def test_the_failed_gps_reports_no_fix():
 
 def test_modes_offered_and_the_current_one():
     offered = streams.available_modes(0)
-    assert len(offered) == len(streams.OFFERED_MODES)
+    assert len(offered) == len(flight_modes.MODES)
     assert [m.mode_index for m in offered] == list(range(1, len(offered) + 1))
     mission = modes.Vehicle(main_mode=modes.MAIN_AUTO, sub_mode=modes.SUB_MISSION)
     cm = streams.current_mode(snap(v=mission))
