@@ -57,6 +57,15 @@ log = logging.getLogger("quadlink.gateway")
 QUEUE_MAX = 20000  # frames waiting for the worker; beyond, dropped and counted
 COMMAND_TIMEOUT_S, COMMAND_TRIES = 1.0, 3  # sent again after 1 s: TIMEOUT after 3 s
 MISSION_ITEM_TIMEOUT_S = 3.0  # one MISSION_COUNT: TIMEOUT 3 s after the vehicle's last word
+IGNORE_VELOCITY = (mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE
+                   | mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
+                   | mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE)  # fmt: skip
+IGNORE_POSITION = (mavlink2.POSITION_TARGET_TYPEMASK_X_IGNORE
+                   | mavlink2.POSITION_TARGET_TYPEMASK_Y_IGNORE
+                   | mavlink2.POSITION_TARGET_TYPEMASK_Z_IGNORE)  # fmt: skip
+IGNORE_ACCELERATION = (mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE
+                       | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+                       | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE)  # fmt: skip
 # A mission item's fields as MISSION_ITEM_INT carries them, and their defaults in cmd/mission.
 ITEM_DEFAULTS = {"frame": mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                  "command": mavlink2.MAV_CMD_NAV_WAYPOINT, "autocontinue": 1, "param1": 0.0,
@@ -379,15 +388,19 @@ class Gateway:
                 raise CommandError('command: give {"command": id, "params": [<= 7 numbers]}')
             return self.command_long(target, args["command"], *map(float, params))
         if name == "setpoint":
+            # A position or a velocity, the other and the acceleration ignored, and the yaw
+            # rate; the yaw too unless given.
+            zero = (0.0, 0.0, 0.0)
             if "x" in args:
-                mask, xyz, vel = 0xDF8, (number("x"), number("y"), number("z")), (0.0,) * 3
+                mask, xyz, vel = IGNORE_VELOCITY, (number("x"), number("y"), number("z")), zero
             elif "vx" in args:
-                mask, xyz, vel = 0xDC7, (0.0,) * 3, (number("vx"), number("vy"), number("vz"))
+                mask, xyz, vel = IGNORE_POSITION, zero, (number("vx"), number("vy"), number("vz"))
             else:
                 raise CommandError("setpoint: give x, y, z (NED m) or vx, vy, vz (m/s)")
+            mask |= IGNORE_ACCELERATION | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
             yaw = number("yaw", 0.0) if "yaw" in args else 0.0
             if "yaw" not in args:
-                mask |= 0x400
+                mask |= mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
             self.send(mavlink2.MAVLink_set_position_target_local_ned_message(
                 0, target, 1, 1, mask, *xyz, *vel, 0, 0, 0, yaw, 0.0))  # fmt: skip
             return {"ok": True, "result": "SENT"}

@@ -7,6 +7,7 @@ from __future__ import annotations
 import contextlib
 import itertools
 import json
+import math
 import subprocess
 import sys
 import time
@@ -198,6 +199,54 @@ def test_a_mission_uploaded_over_zenoh_is_accepted(tmp_path, zport):
                                json.dumps({"items": bad}).encode())  # fmt: skip
             assert ok and res == {"ok": False, "result": "UNSUPPORTED"}
         assert [it.command for it in gcs.download()] == [ms.NAV_TAKEOFF, ms.NAV_LAND]
+
+
+def test_zenoh_setpoints_fly_offboard_with_the_heading_they_give(tmp_path, zport):
+    """cmd/setpoint as a script sends it, a few times a second: OFFBOARD takes it, the vehicle
+    goes there and turns to its yaw (the bridge ignored every yaw before), and a velocity
+    setpoint moves it at that velocity."""
+    gcs = Gcs(keep_alive=True)
+    with bridged_stack(tmp_path, [gcs], zenoh_config(zport)):
+        gcs.next("HEARTBEAT")
+        with monitor(zport) as z:
+            assert get_json(z, "quadlink/vehicle0/cmd/arm", b'{"arm": true}')[1]["ok"]
+            assert get_json(z, "quadlink/vehicle0/cmd/takeoff", b'{"altitude": 3.0}')[1]["ok"]
+            gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.z < -2.8)
+
+            def stream(setpoint: dict, until, timeout_s: float) -> bool:
+                """setpoint every 0.1 s until until() holds (by the vehicle's own telemetry);
+                whether it did within timeout_s."""
+                deadline = time.monotonic() + timeout_s
+                while time.monotonic() < deadline:
+                    ok, res = get_json(z, "quadlink/vehicle0/cmd/setpoint",
+                                       json.dumps(setpoint).encode())  # fmt: skip
+                    assert ok and res["result"] == "SENT", res
+                    if until():
+                        return True
+                    time.sleep(0.1)
+                return False
+
+            # NED yaw 2.5 rad (143 deg, facing south-east); the vehicle took off facing east.
+            assert abs(gcs.next("ATTITUDE", 2.0).yaw - 1.5708) < 0.05
+            there = {"x": 2.0, "y": 1.0, "z": -4.0, "yaw": 2.5}
+            stream(there, lambda: False, 0.3)
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/mode", b'{"mode": "offboard"}')
+            assert ok and res["result"] == "ACCEPTED", res
+
+            def arrived() -> bool:
+                p = gcs.next("LOCAL_POSITION_NED", 2.0)
+                yaw = gcs.next("ATTITUDE", 2.0).yaw
+                return math.dist((p.x, p.y, p.z), (2.0, 1.0, -4.0)) < 0.2 and abs(yaw - 2.5) < 0.05
+
+            assert stream(there, arrived, 40.0), "not there, or not facing south-east"
+            north = {"vx": 1.0, "vy": 0.0, "vz": 0.0}  # yaw not given: the heading stays
+
+            def moving_north() -> bool:
+                p = gcs.next("LOCAL_POSITION_NED", 2.0)
+                return abs(p.vx - 1.0) < 0.15 and abs(p.vy) < 0.15 and p.x > 3.0
+
+            assert stream(north, moving_north, 40.0), "not moving north at 1 m/s"
+            assert abs(gcs.next("ATTITUDE", 2.0).yaw - 2.5) < 0.05
 
 
 class ZenohRouter:
