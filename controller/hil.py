@@ -217,6 +217,77 @@ class SensorEstimate:
         return self.ready.pop(t_us, None)
 
 
+class _Scenario:
+    """fly()'s loop state: the sensors waiting for their answer, the laws' state, the last
+    command, and (estimating) the row waiting for its step's ground truth."""
+
+    def __init__(self, link: HilLink, laws: Laws, flight: Flight, dt_us: int,
+                 source: GroundTruth | SensorEstimate) -> None:  # fmt: skip
+        self.link, self.laws, self.flight, self.source = link, laws, flight, source
+        self.dt = dt_us * 1e-6
+        self.estimated = isinstance(source, SensorEstimate)
+        self.sensor_t: int | None = None
+        self.c = None
+        self.u: tuple[float, ...] = (0.0,) * 4
+        self.untrue: int | None = None
+
+    def on_message(self, m) -> bool:
+        """One message from the simulator, the laws run when its sensors have their state;
+        True once the flight's duration has passed."""
+        name, source = m.get_type(), self.source
+        source.on_message(m)
+        if self.untrue is not None and isinstance(source, SensorEstimate):
+            truth = source.truth.pop(self.untrue, None)  # ODOMETRY follows the HIL_SENSOR
+            if truth is not None:
+                self.flight.rows[-1] = (*self.flight.rows[-1][:-6], *truth[:6])
+                source.truth = {k: v for k, v in source.truth.items() if k > self.untrue}
+                self.untrue = None
+        if name == "HIL_SENSOR":
+            if self.sensor_t is not None:  # no state came for the previous sensors: motors off
+                self.link.send_actuators(self.sensor_t, (0.0,) * 4, False)
+            self.sensor_t = m.time_usec
+        elif name == "COMMAND_ACK" and m.result != 0:
+            log.warning("simulator refused command %d (result %d)", m.command, m.result)
+        elif name == "STATUSTEXT":
+            log.warning("simulator: %s", m.text)
+        s = None if self.sensor_t is None else source.state_for(self.sensor_t)
+        return s is not None and self.control(s)
+
+    def control(self, s: tuple[float, ...]) -> bool:
+        """The laws for the waiting sensors at state s, answered and logged; True (nothing
+        answered) once duration_s / dt periods have been, as the in-process runner counts."""
+        flight, t_us = self.flight, self.sensor_t
+        assert t_us is not None
+        if flight.t0_us is None:
+            flight.t0_us = t_us
+        t = (t_us - flight.t0_us) * 1e-6
+        if t >= flight.duration_s - 0.5 * self.dt:
+            return True
+        ref = flight.trajectory.r(t)
+        if self.c is None:
+            self.c = control_init(self.laws, s, ref)
+        out, self.c = control_step(self.laws, s, ref, self.c, self.dt)
+        w_max = self.laws.rotors.omega_max
+        self.u = tuple([w / w_max for w in out.w]) if flight.armed else (0.0,) * 4
+        self.link.send_actuators(t_us, self.u, flight.armed)
+        truth = (float("nan"),) * 6 if self.estimated else s[:6]  # an estimate's comes later
+        flight.rows.append((t, *s, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *self.u, *truth))
+        self.untrue = t_us if self.estimated else None
+        self.sensor_t = None
+        return False
+
+    def hold(self) -> None:
+        """Sensors still waiting after a read: before the first fix (estimating) the motors
+        off, else when no state comes within STATE_WAIT_S the held command."""
+        if self.sensor_t is None:
+            return
+        no_fix = isinstance(self.source, SensorEstimate) and self.source.e is None
+        if no_fix or not self.link.pending(STATE_WAIT_S):
+            off = no_fix or not self.flight.armed
+            self.link.send_actuators(self.sensor_t, (0.0,) * 4 if no_fix else self.u, not off)
+            self.sensor_t = None
+
+
 def fly(
     link: HilLink,
     laws: Laws,
@@ -231,20 +302,14 @@ def fly(
     link.send(mavlink2.MAVLink_heartbeat_message(
         mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_GENERIC,
         mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, 0, mavlink2.MAV_STATE_ACTIVE, 3))  # fmt: skip
-    dt = dt_us * 1e-6
     source: GroundTruth | SensorEstimate
     if state_source == "estimator":
-        source = SensorEstimate(home, field_ned, laws.p.g, dt)
+        source = SensorEstimate(home, field_ned, laws.p.g, dt_us * 1e-6)
     else:
         source = GroundTruth(state_source, home)
     for msg in state_requests(source.msg_id, dt_us):
         link.send(msg)
-    sensor_t: int | None = None  # the sensors waiting for their answer
-    c = None
-    u: tuple[float, ...] = (0.0,) * 4  # the last command
-    estimated = isinstance(source, SensorEstimate)
-    untrue: int | None = None  # the estimator's last row, waiting for its step's ground truth
-
+    loop = _Scenario(link, laws, flight, dt_us, source)
     while not stop():
         msgs = link.recv()
         if msgs is None:
@@ -253,49 +318,7 @@ def fly(
         # Message by message, not read by read: a loop behind the simulator (real time on a
         # busy machine) gets several steps in one read, and each is controlled in turn.
         for m in msgs:
-            name = m.get_type()
-            source.on_message(m)
-            if untrue is not None and isinstance(source, SensorEstimate):
-                truth = source.truth.pop(untrue, None)  # ODOMETRY follows the HIL_SENSOR
-                if truth is not None:
-                    flight.rows[-1] = (*flight.rows[-1][:-6], *truth[:6])
-                    source.truth = {k: v for k, v in source.truth.items() if k > untrue}
-                    untrue = None
-            if name == "HIL_SENSOR":
-                if sensor_t is not None:  # no state came for the previous sensors: motors off
-                    link.send_actuators(sensor_t, (0.0,) * 4, False)
-                sensor_t = m.time_usec
-            elif name == "COMMAND_ACK" and m.result != 0:
-                log.warning("simulator refused command %d (result %d)", m.command, m.result)
-            elif name == "STATUSTEXT":
-                log.warning("simulator: %s", m.text)
-            s = None if sensor_t is None else source.state_for(sensor_t)
-            if s is None:
-                continue
-            if flight.t0_us is None:
-                flight.t0_us = sensor_t
-            t = (sensor_t - flight.t0_us) * 1e-6
-            if t >= flight.duration_s - 0.5 * dt:
-                return flight  # as the in-process runner: duration_s / dt periods answered
-            ref = flight.trajectory.r(t)
-            if c is None:
-                c = control_init(laws, s, ref)
-            out, c = control_step(laws, s, ref, c, dt)
-            w_max = laws.rotors.omega_max
-            u = tuple([w / w_max for w in out.w]) if flight.armed else (0.0,) * 4
-            link.send_actuators(sensor_t, u, flight.armed)
-            truth = (float("nan"),) * 6 if estimated else s[:6]  # an estimate's comes later
-            flight.rows.append(
-                (t, *s, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *u, *truth)
-            )  # fmt: skip
-            untrue = sensor_t if estimated else None
-            sensor_t = None
-        if sensor_t is not None:
-            no_fix = isinstance(source, SensorEstimate) and source.e is None
-            if no_fix or not link.pending(STATE_WAIT_S):
-                # No estimate before the first fix, or no state for these sensors: answer with
-                # the motors off before the first fix, else with the held command.
-                off = no_fix or not flight.armed
-                link.send_actuators(sensor_t, (0.0,) * 4 if no_fix else u, not off)
-                sensor_t = None
+            if loop.on_message(m):
+                return flight
+        loop.hold()
     return flight
