@@ -9,7 +9,6 @@ import time
 
 from quadlink.common.schema import ConfigError, with_overrides
 from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signals
-from quadlink.controller import kernel
 from quadlink.controller.config import SCENARIOS, ControllerSettings
 from quadlink.controller.flight import CONTROLLERS, STATE_SOURCES, VEHICLE_LAWS, make_laws
 
@@ -28,10 +27,11 @@ def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
     if args.controller is None:
         args.controller = VEHICLE_LAWS if args.vehicle else "hybrid"
     laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
-    if laws.kind != "pid":  # compiled (or loaded from the cache) before the first sensors
+    warm = getattr(laws, "warm", None)
+    if warm is not None:  # compiled (or loaded from the cache) before the first sensors
         t0 = time.perf_counter()
         logging.getLogger("quadlink.controller").info(
-            "hybrid laws: %s (%.2f s)", kernel.warm(), time.perf_counter() - t0)  # fmt: skip
+            "%s laws: %s (%.2f s)", laws.family, warm(), time.perf_counter() - t0)  # fmt: skip
     stopped = stop_on_signals()
     try:
         link = HilLink(args.host, sc.port, sysid=sc.sysid, connect_timeout_s=args.connect_timeout,

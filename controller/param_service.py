@@ -29,8 +29,8 @@ TABLE_ATTRS = {"failsafe": "failsafe", "vehicle": "vehicle_cfg", "battery": "bat
 
 def values(vp: VehicleProcess) -> dict[str, float]:
     """Every parameter's current value, by name."""
-    kind = "pid" if vp.laws.kind == "pid" else "hybrid"
-    return params_mav.values(vp.laws.gains, vp.laws.pid, kind, vp.scenario_name, vp.failsafe,
+    laws = vp.laws
+    return params_mav.values(laws.gains, laws.pid, laws.family, vp.scenario_name, vp.failsafe,
                              vp.vehicle_cfg, vp.battery_cfg)  # fmt: skip
 
 
@@ -44,8 +44,7 @@ def apply(vp: VehicleProcess, name: str, value: float) -> None:
         return
     laws = vp.laws
     gains, pid_gains, ctrl, scen = params_mav.apply(
-        name, value, laws.gains, laws.pid, "pid" if laws.kind == "pid" else "hybrid",
-        vp.scenario_name)  # fmt: skip
+        name, value, laws.gains, laws.pid, laws.family, vp.scenario_name)  # fmt: skip
     vp.laws = make_laws(ctrl, laws.p, gains, pid_gains, laws.rotors)
     if vp.laws.kind != laws.kind:
         vp.c = None  # the other law starts afresh (the hybrid one bumpless)

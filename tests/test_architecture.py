@@ -44,7 +44,7 @@ PURE = {
     "quadlink.controller.battery", "quadlink.controller.geofence", "quadlink.controller.follow",
     "quadlink.controller.calibration", "quadlink.controller.commander",
     "quadlink.controller.setpoints", "quadlink.controller.commands",
-    "quadlink.controller.shaping", "quadlink.common.flight_modes",
+    "quadlink.controller.shaping", "quadlink.common.flight_modes", "quadlink.controller.law",
     "quadlink.bridge.routing", "quadlink.bridge.params",
     "quadlink.simulate",
 }  # fmt: skip
