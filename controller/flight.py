@@ -73,9 +73,10 @@ class HybridLaws(_Tables):
             a = allocate(out.U1, out.U2, out.U3, out.U4, self.p, self.rotors)
             # The gyroscopic cancellation of the next period uses these speeds (HybridState).
             c_next = c_next._replace(w_r=w_r_of(a.w, AIRFRAMES[self.rotors.airframe]))
-        internals = (out.sigma1, out.sigma2, out.sigma3, out.xi1, out.xi2)
-        U, attitude_d = (out.U1, out.U2, out.U3, out.U4), (out.phi_d, out.theta_d, out.psi_d)
-        return LawOutput(U, attitude_d, internals, a), c_next
+        # Unpacked once: a NamedTuple's fields by name cost more than the laws' arithmetic.
+        U1, U2, U3, U4, sigma1, sigma2, sigma3, xi1, xi2, _, _, _, phi_d, theta_d, psi_d = out
+        return LawOutput((U1, U2, U3, U4), (phi_d, theta_d, psi_d),
+                         (sigma1, sigma2, sigma3, xi1, xi2), a), c_next  # fmt: skip
 
     def warm(self) -> str:
         """Compile the laws now (or load them from numba's cache), not at the first period;
@@ -151,10 +152,12 @@ def control_step(law: Law, s: tuple[float, ...], ref: Ref, c: Any, dt: float
                  ) -> tuple[ControlOutput, Any]:  # fmt: skip
     """One control period of dt [s]: the law, the allocation of what it asked (the inverse of
     Eq. 2, unless the law allocated itself), and the law's next state."""
-    out, c_next = law.step(s, ref, c, dt)
-    a = out.allocation or allocate(*out.U, law.p, law.rotors)
-    internals = (*out.internals[:5], *(0.0,) * (5 - len(out.internals)))
-    return ControlOutput(a.w, a, out.U, out.attitude_d, internals), c_next  # type: ignore[arg-type]
+    (U, attitude_d, internals, a), c_next = law.step(s, ref, c, dt)
+    if a is None:
+        a = allocate(*U, law.p, law.rotors)
+    if len(internals) != 5:  # the slots the hybrid laws fill (the PID's: none)
+        internals = (*internals[:5], *(0.0,) * (5 - len(internals)))
+    return ControlOutput(a.w, a, U, attitude_d, internals), c_next
 
 
 def attitude_step(law: Law, s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_d: Jet,
