@@ -196,7 +196,9 @@ def test_leaving_the_papers_spiral_at_speed_keeps_the_vehicle_upright(tmp_path, 
     comes down where it stopped, a return at home, and both disarm."""
     with vehicle_stack(tmp_path) as gcs:  # no mission uploaded: AUTO.MISSION flies the spiral
         gcs.next("LOCAL_POSITION_NED")
-        assert gcs.command(511, 30.0, 4000.0).result == 0  # ATTITUDE at 250 Hz
+        # ATTITUDE at 1 kHz of wall time: on an idle machine lockstep runs at 40x, and at
+        # 250 Hz a hold's braking (about 2 simulated seconds) gave 12 samples.
+        assert gcs.command(511, 30.0, 1000.0).result == 0
         # LOCAL_POSITION_NED too: telemetry runs on wall time and lockstep at 25x, so at its
         # default 10 Hz the seconds at speed on the spiral can pass between two samples.
         assert gcs.command(511, 32.0, 4000.0).result == 0
@@ -216,8 +218,8 @@ def test_leaving_the_papers_spiral_at_speed_keeps_the_vehicle_upright(tmp_path, 
             still = gcs.next("LOCAL_POSITION_NED")
         tilts = [math.degrees(math.hypot(m.roll, m.pitch)) for m in gcs.seen[start:]
                  if m.get_type() == "ATTITUDE"]  # fmt: skip
-        # 250 Hz of wall time against lockstep at 15-25x is 10-17 samples a simulated second:
-        # 20 covers the braking's first seconds, where the tilt peaks (41 seen in CI, 60 deg).
+        # 1 kHz of wall time against lockstep at 15-40x is 25-65 samples a simulated second:
+        # 20 covers the braking's first second, where the tilt peaks (41 seen in CI, 60 deg).
         assert len(tilts) > 20 and max(tilts) < 75.0, max(tilts)
         if how == "return":
             assert math.hypot(still.x, still.y) < 0.3 and abs(still.z) < 0.05
