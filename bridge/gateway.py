@@ -36,7 +36,7 @@ import queue
 import socket
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from importlib.metadata import version
 from types import SimpleNamespace
 from typing import Any
@@ -388,26 +388,29 @@ class Gateway:
                 raise CommandError('command: give {"command": id, "params": [<= 7 numbers]}')
             return self.command_long(target, args["command"], *map(float, params))
         if name == "setpoint":
-            # A position or a velocity, the other and the acceleration ignored, and the yaw
-            # rate; the yaw too unless given.
-            zero = (0.0, 0.0, 0.0)
-            if "x" in args:
-                mask, xyz, vel = IGNORE_VELOCITY, (number("x"), number("y"), number("z")), zero
-            elif "vx" in args:
-                mask, xyz, vel = IGNORE_POSITION, zero, (number("vx"), number("vy"), number("vz"))
-            else:
-                raise CommandError("setpoint: give x, y, z (NED m) or vx, vy, vz (m/s)")
-            mask |= IGNORE_ACCELERATION | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
-            yaw = number("yaw", 0.0) if "yaw" in args else 0.0
-            if "yaw" not in args:
-                mask |= mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
-            self.send(mavlink2.MAVLink_set_position_target_local_ned_message(
-                0, target, 1, 1, mask, *xyz, *vel, 0, 0, 0, yaw, 0.0))  # fmt: skip
+            self.send(self._setpoint(target, args, number))
             return {"ok": True, "result": "SENT"}
         if name == "mission":
             return self.upload(target, args.get("items"))
         raise CommandError(f"unknown command {name!r}; expected arm, mode, takeoff, land, "
                            "command, setpoint or mission")  # fmt: skip
+
+    @staticmethod
+    def _setpoint(target: int, args: dict, number: Callable[..., float]) -> Any:
+        """cmd/setpoint's SET_POSITION_TARGET_LOCAL_NED: a position or a velocity (the other
+        and the acceleration ignored), the yaw if given, never the yaw rate."""
+        zero = (0.0, 0.0, 0.0)
+        if "x" in args:
+            mask, xyz, vel = IGNORE_VELOCITY, (number("x"), number("y"), number("z")), zero
+        elif "vx" in args:
+            mask, xyz, vel = IGNORE_POSITION, zero, (number("vx"), number("vy"), number("vz"))
+        else:
+            raise CommandError("setpoint: give x, y, z (NED m) or vx, vy, vz (m/s)")
+        mask |= IGNORE_ACCELERATION | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        if "yaw" not in args:
+            mask |= mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+        return mavlink2.MAVLink_set_position_target_local_ned_message(
+            0, target, 1, 1, mask, *xyz, *vel, 0, 0, 0, number("yaw", 0.0), 0.0)  # fmt: skip
 
     def command_long(self, target: int, cmd: int, *params: float) -> dict[str, Any]:
         """COMMAND_LONG to the vehicle; its COMMAND_ACK as the result."""

@@ -120,6 +120,37 @@ class MissionRun:
 
         if not self.connect(connect_timeout_s):
             return fail(f"no vehicle (HEARTBEAT and position) within {connect_timeout_s:g} s")
+        refused = self.upload_all(items, fence, rally)
+        if refused is not None:
+            return fail(refused)
+        accepted = mavlink.MAV_RESULT_ACCEPTED
+        if (r := self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) != accepted:
+            return fail(f"arming refused (result {r}): {'; '.join(self.warnings[-2:])}")
+        auto_mission = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *BY_NAME["mission"].pair)
+        if (r := self.command(mavlink.MAV_CMD_DO_SET_MODE, *auto_mission)) != accepted:
+            return fail(f"AUTO.MISSION refused (result {r})")
+        self.say("armed, AUTO.MISSION")
+        ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
+        deadline = t0 + timeout_s
+        complete, reached = self.follow(deadline, ends_landed)
+        if not complete:
+            nxt = len(reached)
+            return fail(f"item {nxt} not reached within {timeout_s:g} s", reached)
+        if [s for s, _ in reached] != list(range(len(items))):
+            return fail(f"items reached out of order: {[s for s, _ in reached]}", reached)
+        if tolerance_m is not None:
+            off = [(s, d) for s, d in reached if d == d and d > tolerance_m]
+            if off:
+                return fail(f"items beyond {tolerance_m} m: {off}", reached)
+        if ends_landed and complete and not self.landed(deadline):
+            return fail("the mission ended but the vehicle did not disarm", reached)
+        self.say(f"PASS: {len(items)} items in {time.monotonic() - t0:.1f} s")
+        return Outcome(True, "", reached, time.monotonic() - t0)
+
+    def upload_all(self, items: Sequence[Item], fence: Sequence[Item], rally: Sequence[Item]
+                   ) -> str | None:  # fmt: skip
+        """The fence and rally points first, then the mission (each only when given); why one
+        was refused, or None."""
         lists = (("fence", fence, mavlink.MAV_MISSION_TYPE_FENCE),
                  ("rally", rally, mavlink.MAV_MISSION_TYPE_RALLY),
                  ("mission", items, mavlink.MAV_MISSION_TYPE_MISSION))  # fmt: skip
@@ -132,17 +163,14 @@ class MissionRun:
             if result != mavlink.MAV_MISSION_ACCEPTED:
                 name = "no answer" if result is None else gcs_client.mission_result(result)
                 prefix = "upload" if what == "mission" else f"{what} upload"
-                return fail(f"{prefix} refused: {name}" + (f" ({why})" if why else ""))
-        accepted = mavlink.MAV_RESULT_ACCEPTED
-        if (r := self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)) != accepted:
-            return fail(f"arming refused (result {r}): {'; '.join(self.warnings[-2:])}")
-        auto_mission = (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, *BY_NAME["mission"].pair)
-        if (r := self.command(mavlink.MAV_CMD_DO_SET_MODE, *auto_mission)) != accepted:
-            return fail(f"AUTO.MISSION refused (result {r})")
-        self.say("armed, AUTO.MISSION")
+                return f"{prefix} refused: {name}" + (f" ({why})" if why else "")
+        return None
+
+    def follow(self, deadline: float, ends_landed: bool) -> tuple[bool, list[tuple[int, float]]]:
+        """The mission flown until the deadline: whether the vehicle said it was complete
+        (and, when it ends on the ground, disarmed), and each item reached with how far off
+        the vehicle said it was [m] (NaN: not said)."""
         reached: list[tuple[int, float]] = []
-        ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
-        deadline = t0 + timeout_s
         complete = False
         while time.monotonic() < deadline:
             m = self.recv(["MISSION_ITEM_REACHED", "MISSION_CURRENT", "HEARTBEAT"],
@@ -163,19 +191,7 @@ class MissionRun:
             elif (name == "HEARTBEAT" and m.get_srcSystem() == self.target[0] and complete
                   and (not ends_landed or not m.base_mode & ARMED)):  # fmt: skip
                 break
-        if not complete:
-            nxt = len(reached)
-            return fail(f"item {nxt} not reached within {timeout_s:g} s", reached)
-        if [s for s, _ in reached] != list(range(len(items))):
-            return fail(f"items reached out of order: {[s for s, _ in reached]}", reached)
-        if tolerance_m is not None:
-            off = [(s, d) for s, d in reached if d == d and d > tolerance_m]
-            if off:
-                return fail(f"items beyond {tolerance_m} m: {off}", reached)
-        if ends_landed and complete and not self.landed(deadline):
-            return fail("the mission ended but the vehicle did not disarm", reached)
-        self.say(f"PASS: {len(items)} items in {time.monotonic() - t0:.1f} s")
-        return Outcome(True, "", reached, time.monotonic() - t0)
+        return complete, reached
 
     def landed(self, deadline: float) -> bool:
         hb = self.recv(
