@@ -19,7 +19,7 @@ from quadlink.controller import geofence
 from quadlink.controller import mission as ms
 from quadlink.controller.params import VehicleConfig
 
-INT32_MAX = 2**31 - 1  # COMMAND_INT's x, y: 0 or INT32_MAX leave the position unset
+INT32_MAX = 2**31 - 1  # COMMAND_INT's x, y, SET_POSITION_TARGET_GLOBAL_INT's lat, lon: unset
 ORBIT_RADIUS_M = 5.0  # DO_ORBIT with a NaN radius
 ORBIT_SPEED = 1.0  # m/s, DO_ORBIT with a NaN speed
 PAUSE = "pause"  # DO_REPOSITION with nothing set: QGroundControl's Pause

@@ -24,9 +24,9 @@ from quadlink.common.frames import (
     ned_to_enu,
 )
 from quadlink.controller import mission as ms
+from quadlink.controller.commands import INT32_MAX, finite
 from quadlink.controller.shaping import AttitudeSetpoint, Setpoint
 
-INT32_MAX = 2**31 - 1  # COMMAND_INT's and SET_POSITION_TARGET_GLOBAL_INT's "unset" latitude
 Vec = tuple[float, float, float]
 
 # Type-mask groups: a part is ignored only when all its bits are set.
@@ -43,10 +43,6 @@ BODY_FRAMES = (mav.MAV_FRAME_BODY_NED, mav.MAV_FRAME_BODY_OFFSET_NED, mav.MAV_FR
 LOCAL_FRAMES = (mav.MAV_FRAME_LOCAL_NED, *OFFSET_FRAMES, mav.MAV_FRAME_BODY_NED)
 GLOBAL_FRAMES = (mav.MAV_FRAME_GLOBAL_INT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                  mav.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)  # fmt: skip
-
-
-def _finite(*vals: float) -> bool:
-    return all(isfinite(v) for v in vals)
 
 
 def _heading(m: Any, mask: int) -> tuple[float | None, float | None]:
@@ -75,7 +71,7 @@ def local_ned(m: Any, s: tuple[float, ...] | None) -> Setpoint | str | None:
     here_ned = enu_to_ned((s[0], s[1], s[2]))
 
     def part(bits: int, xyz: Vec, is_position: bool) -> Vec | None:
-        if mask & bits == bits or not _finite(*xyz):
+        if mask & bits == bits or not finite(*xyz):
             return None
         if frame in BODY_FRAMES and not (is_position and frame == mav.MAV_FRAME_BODY_NED):
             c, n = cos(yaw_ned), sin(yaw_ned)
@@ -107,7 +103,7 @@ def global_int(m: Any, s: tuple[float, ...] | None, home: Home) -> Setpoint | st
         p = ms.global_to_local(frame, m.lat_int, m.lon_int, m.alt, home)
 
     def ned(bits: int, xyz: Vec) -> Vec | None:
-        return None if mask & bits == bits or not _finite(*xyz) else ned_to_enu(xyz)
+        return None if mask & bits == bits or not finite(*xyz) else ned_to_enu(xyz)
 
     return Setpoint(p, ned(VELOCITY, (m.vx, m.vy, m.vz)), ned(ACCELERATION, (m.afx, m.afy, m.afz)),
                     *_heading(m, mask))  # fmt: skip
@@ -123,7 +119,7 @@ def attitude_target(m: Any, s: tuple[float, ...] | None) -> AttitudeSetpoint | s
     angles = None
     if not mask & mav.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
         q = tuple(m.q)
-        if not _finite(*q) or abs(fsum(c * c for c in q) - 1.0) > 0.1:
+        if not finite(*q) or abs(fsum(c * c for c in q) - 1.0) > 0.1:
             return "attitude setpoint refused: not a unit quaternion"
         angles = euler_from_frd_ned(*euler_from_quaternion(q))  # type: ignore[arg-type]
     body = [0.0 if mask & bit or not isfinite(r) else r for bit, r in (

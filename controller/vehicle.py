@@ -233,21 +233,23 @@ class VehicleProcess:
             self.battery = battery.step(self.battery, (0.0,) * 4, self.laws.p.kb,
                                         self.dt_us * 1e-6, self.battery_cfg, False)  # fmt: skip
             return
+        fence = self.fence  # one a period: the commander's and the steered modes'
+        health = self.health(s, fence)
         self.latched, texts, action = commander.commander_step(
-            self.v, self.latched, self.health(s), self.failsafe, self.battery_cfg)  # fmt: skip
+            self.v, self.latched, health, self.failsafe, self.battery_cfg)  # fmt: skip
         for severity, said in texts:
             self.statustext(severity, said)
         if action is not None:
             self.v = commander.act(action, self.v, s, self.t, self.flight_cfg, self.safe_point(s))
-        self.fly(t_us, s)
+        self.fly(t_us, s, fence)
 
-    def fly(self, t_us: int, s: tuple[float, ...]) -> None:
+    def fly(self, t_us: int, s: tuple[float, ...], fence: geofence.Fence) -> None:
         """One period of the mode (modes.step): the laws track its reference, or the attitude
         loop flies the attitude its input asks for."""
         i, dt = self.inputs, self.dt_us * 1e-6
         inputs = modes.Inputs(i.setpoint, i.manual, i.target, self.latched.target_lost,
                               i.follow_bearing)  # fmt: skip
-        period = modes.step(self.v, inputs, s, self.t, dt, self.flight_cfg, self.fence)
+        period = modes.step(self.v, inputs, s, self.t, dt, self.flight_cfg, fence)
         self.v, i.follow_bearing = period.v, period.bearing
         if period.ref is None:
             sp = period.attitude
@@ -261,7 +263,7 @@ class VehicleProcess:
         out, self.c = flight.control_step(self.laws, s, period.ref, self.c, dt)
         self.command_rotors(t_us, s, period.ref, out)
 
-    def health(self, s: tuple[float, ...]) -> commander.Health:
+    def health(self, s: tuple[float, ...], fence: geofence.Fence) -> commander.Health:
         """What the commander judges by, now."""
         now, i = time.monotonic(), self.inputs
 
@@ -270,7 +272,7 @@ class VehicleProcess:
 
         silent = None if i.gcs_heartbeat_wall is None else now - i.gcs_heartbeat_wall
         return commander.Health(self.battery.soc, not self.gps_off,
-                                geofence.breached(self.fence, s), silent,
+                                geofence.breached(fence, s), silent,
                                 age(i.setpoint, i.setpoint_wall), age(i.manual, i.manual_wall),
                                 age(i.target, i.target_wall))  # fmt: skip
 

@@ -204,18 +204,18 @@ def set_mode(vp: VehicleProcess, base: float, main: float, sub: float) -> int:
         return UNSUPPORTED
     if vp.s is None:
         return DENIED
-    if mode.needs and time.monotonic() - INPUT_WALL[mode.input](vp.inputs) > INPUT_TIMEOUT_S[
-            mode.input]:  # fmt: skip
-        return vp.report(NO_INPUT[mode.input].format(mode=mode.name), "")
+    if mode.needs:
+        wall, refusal = NEEDS[mode.input]  # type: ignore[index]
+        timeout_s = commander.INPUTS[mode.input][1]  # type: ignore[index]
+        if time.monotonic() - getattr(vp.inputs, wall) > timeout_s:
+            return vp.report(refusal.format(mode=mode.name), "")
     return ENTER[mode.name](vp)
 
 
-# What entering a mode needs, and what a refusal says without it.
-INPUT_WALL = {"setpoints": lambda i: i.setpoint_wall, "sticks": lambda i: i.manual_wall}
-INPUT_TIMEOUT_S = {"setpoints": commander.SETPOINT_TIMEOUT_S,
-                   "sticks": commander.MANUAL_TIMEOUT_S}  # fmt: skip
-NO_INPUT = {"setpoints": "{mode} refused: no setpoints",
-            "sticks": "{mode} mode refused: no MANUAL_CONTROL"}  # fmt: skip
+# What entering a mode that needs its input reads (when that input last came, as the commander
+# counts it lost) and says without it.
+NEEDS = {"setpoints": ("setpoint_wall", "{mode} refused: no setpoints"),
+         "sticks": ("manual_wall", "{mode} mode refused: no MANUAL_CONTROL")}  # fmt: skip
 
 
 def _entered(vp: VehicleProcess, enter: Callable, what: str) -> int:
