@@ -8,9 +8,10 @@ Under quadlink/<vehicle>/:
   what was sent to it), congestion control BLOCK, for lossless recording.
 - telemetry/<stream>: curated JSON for monitors: state (LOCAL_POSITION_NED with the latest
   ATTITUDE), reference (POSITION_TARGET_LOCAL_NED), laws (DEBUG_FLOAT_ARRAY "QL_LAWS" by field
-  name), status (armed, mode, landed state, mission progress; at each HEARTBEAT), links (the
-  router's counters, 1 Hz). A get on telemetry/<stream> answers the latest value, so a monitor
-  that starts late has it at once.
+  name, the law's internals by the names of the NAMED_VALUE_FLOATs of its instant), status
+  (armed, mode, landed state, mission progress; at each HEARTBEAT), links (the router's
+  counters, 1 Hz). A get on telemetry/<stream> answers the latest value, so a monitor that
+  starts late has it at once.
 - alive/bridge: a liveliness token. info: a queryable (versions, endpoints, link counters,
   message rates, what the gateway dropped).
 - cmd/<name>: commands into the vehicle as MAVLink from the bridge's own id ([bridge] sysid,
@@ -49,7 +50,7 @@ from quadlink.bridge.router import Link, Router
 from quadlink.bridge.zsession import key_prefix, open_session
 from quadlink.common import gcs_client
 from quadlink.common.flight_modes import BY_NAME
-from quadlink.common.mavlink_codec import DEBUG_FIELDS
+from quadlink.common.mavlink_codec import ql_laws_fields
 from quadlink.common.wire import pack, receiver
 
 log = logging.getLogger("quadlink.gateway")
@@ -118,6 +119,7 @@ class Gateway:
         self.pubs: dict[str, zenoh.Publisher] = {}
         self.latest: dict[str, bytes] = {}  # telemetry/<stream>: its latest JSON
         self.attitude: tuple[float, float, float] | None = None
+        self.named: dict[str, tuple[int, float]] = {}  # NAMED_VALUE_FLOAT: (time_boot_ms, value)
         self.status: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         self.rates: dict[str, float] = {}
@@ -277,11 +279,11 @@ class Gateway:
                     "yaw": m.yaw,
                 },
             )
+        elif name == "NAMED_VALUE_FLOAT":
+            self.named[m.name] = (m.time_boot_ms, m.value)
         elif name == "DEBUG_FLOAT_ARRAY" and m.name == "QL_LAWS":
-            self._stream(
-                "laws",
-                {"t": t, "time_usec": m.time_usec, **dict(zip(DEBUG_FIELDS, m.data, strict=False))},
-            )
+            self._stream("laws", {"t": t, "time_usec": m.time_usec,
+                                  **ql_laws_fields(m.data, m.time_usec, self.named)})  # fmt: skip
         elif name == "EXTENDED_SYS_STATE":
             self.status["landed_state"] = m.landed_state
         elif name == "MISSION_CURRENT":

@@ -17,15 +17,22 @@ from typing import Any
 from quadlink.bridge.params import ZenohConfig
 from quadlink.bridge.zsession import key_prefix, open_session
 from quadlink.common.flight_modes import BY_PAIR
+from quadlink.common.mavlink_codec import DEBUG_FIELDS
 
 
 def _f(v: Any, spec: str = "7.2f") -> str:
     return format(v, spec) if isinstance(v, int | float) and math.isfinite(v) else "-".rjust(7)
 
 
+def _internals(laws: Mapping[str, Any]) -> dict[str, Any]:
+    """The law's internals of a laws sample: what is not QL_LAWS's fixed part."""
+    fixed = {"t", "time_usec", *DEBUG_FIELDS[5:]}
+    return {k: v for k, v in laws.items() if k not in fixed}
+
+
 def render(latest: Mapping[str, Mapping[str, Any]], rates: Mapping[str, float],
            vehicle: str, now: float) -> str:  # fmt: skip
-    """The monitor's screen: position against reference, attitude, the laws' sliding surfaces,
+    """The monitor's screen: position against reference, attitude, the law's internals,
     U1..U4 and rotor speeds, the vehicle's status, link health and message rates."""
     st, ref = latest.get("state", {}), latest.get("reference", {})
     laws, status, links = latest.get("laws", {}), latest.get("status", {}), latest.get("links", {})
@@ -45,8 +52,8 @@ def render(latest: Mapping[str, Mapping[str, Any]], rates: Mapping[str, float],
         "reference" + " ".join(_f(v, "9.3f") for v in r),
         "error    " + " ".join(_f(a - b, "9.3f") for a, b in zip(p, r, strict=False)),
         "attitude  roll " + _f(att[0]) + "  pitch " + _f(att[1]) + "  yaw " + _f(att[2]) + " deg",
-        "sliding   "
-        + "  ".join(f"{k} {_f(laws.get(k), '8.4f')}" for k in ("sigma1", "sigma2", "sigma3")),
+        "internals "
+        + "  ".join(f"{k} {_f(v, '8.4f')}" for k, v in list(_internals(laws).items())[:5]),
         "inputs    "
         + "  ".join(f"{k} {_f(laws.get(k), '7.3f')}" for k in ("U1", "U2", "U3", "U4")),
         "rotors    "

@@ -10,7 +10,8 @@ import time
 from quadlink.common.schema import ConfigError, with_overrides
 from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signals
 from quadlink.controller.config import SCENARIOS, ControllerSettings
-from quadlink.controller.flight import CONTROLLERS, STATE_SOURCES, VEHICLE_LAWS, make_laws
+from quadlink.controller.flight import STATE_SOURCES, VEHICLE_LAWS
+from quadlink.controller.plugins import CONTROLLER_HELP, load_laws
 
 
 def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
@@ -26,12 +27,12 @@ def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
     sc = with_overrides(cfg, sitl=changes).sitl  # validated like the file
     if args.controller is None:
         args.controller = VEHICLE_LAWS if args.vehicle else "hybrid"
-    laws = make_laws(args.controller, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor)
+    laws = load_laws(args.controller, cfg)  # one line and exit 2 if it does not resolve
     warm = getattr(laws, "warm", None)
     if warm is not None:  # compiled (or loaded from the cache) before the first sensors
         t0 = time.perf_counter()
         logging.getLogger("quadlink.controller").info(
-            "%s laws: %s (%.2f s)", laws.family, warm(), time.perf_counter() - t0)  # fmt: skip
+            "%s laws: %s (%.2f s)", laws.kind, warm(), time.perf_counter() - t0)  # fmt: skip
     stopped = stop_on_signals()
     try:
         link = HilLink(args.host, sc.port, sysid=sc.sysid, connect_timeout_s=args.connect_timeout,
@@ -106,9 +107,9 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     ctl.add_argument("--host", default="127.0.0.1", help="the simulator's address")
     ctl.add_argument("--port-base", type=int, default=None, help="default 4560")
     ctl.add_argument("--scenario", choices=SCENARIOS, default="spiral")
-    ctl.add_argument("--controller", choices=CONTROLLERS, default=None,
-                     help="default: hybrid (the paper's sign()) for a scenario, "
-                     f"{VEHICLE_LAWS} with --vehicle")  # fmt: skip
+    ctl.add_argument("--controller", default=None, metavar="LAW",
+                     help=f"{CONTROLLER_HELP}; default: hybrid for a scenario, {VEHICLE_LAWS} "
+                     "with --vehicle")  # fmt: skip
     ctl.add_argument("--duration", type=positive_seconds, default=None)
     ctl.add_argument(
         "--state-source",

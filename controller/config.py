@@ -4,6 +4,7 @@ Pure."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -78,6 +79,7 @@ class ControllerSettings(SimulatorSettings, Protocol):
     failsafe: Failsafe
     vehicle: VehicleConfig
     battery: BatteryConfig
+    law: Mapping[str, float]  # a plug-in law's parameters ([law])
 
     @property
     def nominal(self) -> Table1: ...

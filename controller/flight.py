@@ -1,6 +1,7 @@
 """One control period of the vehicle: the law (any controller.law.Law), then the allocation
-of what it asked to rotor speeds; and the built-in laws, the paper's hybrid laws and the PID
-baseline, as Laws. Pure.
+of what it asked to rotor speeds; the built-in laws, the paper's hybrid laws and the PID
+baseline, as Laws; and a user's law (a plug-in, controller.plugins finds it) behind the same
+protocol, its every output checked. Pure.
 
 The in-process runner (quadlink.simulate) and the controller process (controller.hil,
 controller.vehicle) all call control_step, so they fly the same code and their trajectories
@@ -9,8 +10,10 @@ can be compared.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable, Mapping
 from dataclasses import replace
-from math import cos
+from math import cos, isfinite, sqrt
 from typing import Any, NamedTuple
 
 from quadlink.controller import kernel
@@ -20,7 +23,7 @@ from quadlink.controller.laws import HybridState, Jet, attitude_laws, hybrid_ini
 from quadlink.controller.params import PidGains, Table2
 from quadlink.controller.pid import PidState, pid_attitude, pid_step
 from quadlink.controller.references import Ref
-from quadlink.sitl.mixing import AIRFRAMES, w_r_of
+from quadlink.sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds, w_r_of
 from quadlink.sitl.params import Rotors, Table1
 
 CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
@@ -32,16 +35,25 @@ VEHICLE_LAWS = "hybrid-bl"
 STATE_SOURCES = ("odometry", "hil_state_quaternion", "estimator")
 
 
-class _Tables(NamedTuple):
-    """What a built-in law holds besides its code: its name, the nominal model, both laws'
-    gain tables (QL_CTRL switches between them in flight, each keeping its own) and the
-    rotors."""
+class Plugin(NamedTuple):
+    """A user's law: the name it was given, what builds it, and the parameters set."""
 
-    kind: str  # one of CONTROLLERS
+    name: str  # an entry point of PLUGIN_GROUP, or package.module:factory
+    factory: Callable[[Table1, Rotors, Mapping[str, float]], Any]  # (p, rotors, params) -> law
+    params: Mapping[str, float] = {}  # set by [law] and PARAM_SET; the law's defaults otherwise
+
+
+class _Tables(NamedTuple):
+    """What a law holds besides its code: its name, the nominal model, both built-in laws' gain
+    tables (QL_CTRL switches between them in flight, each keeping its own), the rotors, and the
+    plug-in named at the start, if any (QL_CTRL switches to it too)."""
+
+    kind: str  # one of CONTROLLERS, or the plug-in's name
     p: Table1  # the controller's nominal model
     gains: Table2  # hybrid gains (switching = "sat" for hybrid-bl)
     pid: PidGains
     rotors: Rotors
+    plugin: Plugin | None = None
 
 
 class HybridLaws(_Tables):
@@ -118,7 +130,95 @@ class PidLaws(_Tables):
         return pid_attitude(s, phi_d[:2], theta_d[:2], psi_d[:2], self.p, self.pid)  # type: ignore[arg-type]
 
 
-Laws = HybridLaws | PidLaws  # the built-in laws
+class LawFailure(Exception):
+    """A law's period gave nothing the vehicle can fly (the message says why)."""
+
+
+# A plug-in's parameter: a lower-case name that, upper-cased, is a MAVLink parameter name
+# (at most 16 characters); an internal: a NAMED_VALUE_FLOAT name (at most 10).
+PARAM_NAME = re.compile(r"[a-z][a-z0-9_]{0,15}")
+INTERNAL_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,9}")
+
+
+class PluginLaw:
+    """A user's law (the protocol of controller.law: `name`, `internals`, `engage` and `step`
+    at least) as a Law: each period's output checked (LawFailure), and what the law leaves out
+    taken from the built-in tables: `params` (none), `attitude` (the hybrid laws' Eqs. 27, 30,
+    31 with the boundary layer), `attitude_wn` ([gains] attitude_filter_wn)."""
+
+    family = "plugin"
+
+    def __init__(self, tables: _Tables, law: Any) -> None:
+        self.tables, self.law = tables, law
+        self.kind, self.p, self.gains, self.pid, self.rotors, self.plugin = tables
+        self.name = str(law.name)
+        self.internals = tuple(law.internals)
+        self.params = dict(getattr(law, "params", {}))
+        self.attitude_wn = float(getattr(law, "attitude_wn", self.gains.attitude_filter_wn))
+        self._builtin = HybridLaws("hybrid-bl", self.p, replace(self.gains, switching="sat"),
+                                   self.pid, self.rotors)  # fmt: skip
+
+    def warm(self) -> str:
+        """Compile the built-in laws that take over if this one fails (a failure must not wait
+        for numba mid-flight), then whatever the law itself compiles."""
+        said = kernel.warm()
+        own = getattr(self.law, "warm", None)
+        return f"{own()}; fallback {said}" if callable(own) else f"fallback {said}"
+
+    def engage(self, s: tuple[float, ...], ref: Ref) -> Any:
+        return self.law.engage(s, ref)
+
+    def step(self, s: tuple[float, ...], ref: Ref, c: Any, dt: float
+             ) -> tuple[LawOutput, Any]:  # fmt: skip
+        try:
+            out, c_next = self.law.step(s, ref, c, dt)
+        except (TypeError, ValueError) as e:
+            raise LawFailure(f"step() did not return (output, state): {e}") from None
+        return checked(out, len(self.internals), self.p, self.rotors), c_next
+
+    def attitude(self, s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_d: Jet, w_r: float
+                 ) -> tuple[float, float, float]:  # fmt: skip
+        own = getattr(self.law, "attitude", None)
+        if own is None:
+            return self._builtin.attitude(s, phi_d, theta_d, psi_d, w_r)
+        U = tuple(own(s, phi_d, theta_d, psi_d, w_r))
+        if len(U) != 3 or not all(map(isfinite, U)):
+            raise LawFailure(f"attitude() gave {U!r}: expected 3 finite numbers (U2, U3, U4)")
+        return U  # type: ignore[return-value]
+
+
+def _numbers(what: str, v: Any, n: int) -> tuple[float, ...]:
+    try:
+        out = tuple(map(float, v))
+    except (TypeError, ValueError):
+        raise LawFailure(f"{what} is {v!r}: expected {n} numbers") from None
+    if len(out) != n:
+        raise LawFailure(f"{what} has {len(out)} values: expected {n}")
+    if not all(map(isfinite, out)):
+        raise LawFailure(f"{what} is {out}: not finite")
+    return out
+
+
+def checked(out: Any, n_internals: int, p: Table1, r: Rotors) -> LawOutput:
+    """A plug-in's period output as LawOutput, or LawFailure: U1..U4, the attitude asked and
+    the internals finite and of their lengths. Rotor speeds a law allocated itself are held to
+    [omega_min, omega_max], as the inverse of Eq. 2 holds its own (the scales say how much)."""
+    if not isinstance(out, tuple) or not 2 <= len(out) <= 4:
+        raise LawFailure(f"step() gave {out!r}: expected a LawOutput")
+    U, attitude_d, internals, a = LawOutput(*out)
+    if a is None:
+        return LawOutput(_numbers("U", U, 4), _numbers("attitude_d", attitude_d, 3),  # type: ignore[arg-type]
+                         _numbers("internals", internals, n_internals))  # fmt: skip
+    w_asked = _numbers("rotor speeds", getattr(a, "w", a), 4)
+    w = tuple(min(r.omega_max, max(r.omega_min, wi)) for wi in w_asked)
+    scale = sqrt(sum(x * x for x in w) / max(1e-12, sum(x * x for x in w_asked)))
+    U_w = inputs_from_rotor_speeds(w, p, AIRFRAMES[r.airframe])
+    return LawOutput(U_w, _numbers("attitude_d", attitude_d, 3),  # type: ignore[arg-type]
+                     _numbers("internals", internals, n_internals),
+                     Allocation(w, scale, 1.0, 1.0))  # type: ignore[arg-type]  # fmt: skip
+
+
+Laws = HybridLaws | PidLaws | PluginLaw
 
 
 class ControlOutput(NamedTuple):
@@ -128,19 +228,54 @@ class ControlOutput(NamedTuple):
     allocation: Allocation
     U_asked: tuple[float, float, float, float]  # U1..U4 the law asked for
     attitude_d: tuple[float, float, float]  # phi_d, theta_d, psi_d [rad]
-    # The law's internals in the hybrid laws' five slots (sigma1..3, xi1, xi2; codec.DEBUG_FIELDS),
-    # zero where it has none.
-    internals: tuple[float, float, float, float, float]
+    internals: tuple[float, ...]  # the law's, in the order of its `internals` names
 
 
-def make_laws(kind: str, p: Table1, gains: Table2, pid: PidGains, rotors: Rotors) -> Laws:
-    """The law `kind` names; "hybrid-bl" is the hybrid laws with the boundary layer
-    (paper-notes 9)."""
-    if kind not in CONTROLLERS:
-        raise ValueError(f"unknown controller {kind!r}; expected one of {list(CONTROLLERS)}")
+def make_laws(kind: str, p: Table1, gains: Table2, pid: PidGains, rotors: Rotors,
+              plugin: Plugin | None = None) -> Laws:  # fmt: skip
+    """The law `kind` names: a built-in ("hybrid-bl" is the hybrid laws with the boundary layer,
+    paper-notes 9) or, when it is plugin's name, the plug-in built by its factory; ValueError
+    (one line, naming the law) if it cannot be."""
+    tables = _Tables(kind, p, gains, pid, rotors, plugin)
     if kind == "hybrid-bl":
-        gains = replace(gains, switching="sat")
-    return (PidLaws if kind == "pid" else HybridLaws)(kind, p, gains, pid, rotors)
+        return HybridLaws(*tables._replace(gains=replace(gains, switching="sat")))
+    if kind in CONTROLLERS:
+        return (PidLaws if kind == "pid" else HybridLaws)(*tables)
+    if plugin is None or kind != plugin.name:
+        raise ValueError(f"unknown controller {kind!r}; expected one of {list(CONTROLLERS)} or "
+                         "a plug-in (controller.plugins)")  # fmt: skip
+    return _built(tables, plugin)
+
+
+def _finite_number(v: Any) -> bool:
+    return isinstance(v, int | float) and isfinite(v)
+
+
+def _built(tables: _Tables, plugin: Plugin) -> PluginLaw:
+    where = f"controller {plugin.name!r}"
+    try:
+        law = plugin.factory(tables.p, tables.rotors, dict(plugin.params))
+    except Exception as e:  # the user's code: whatever it raises is its refusal
+        raise ValueError(f"{where}: its factory failed: {type(e).__name__}: {e}") from None
+    missing = [a for a in ("name", "internals", "engage", "step") if not hasattr(law, a)]
+    if missing:
+        raise ValueError(f"{where}: {type(law).__name__} has no {', '.join(missing)} "
+                         "(controller.law.Law)")  # fmt: skip
+    built = PluginLaw(tables, law)
+    bad = [n for n in built.internals if not INTERNAL_NAME.fullmatch(str(n))]
+    bad += [n for n in built.params if not PARAM_NAME.fullmatch(str(n))]
+    bad += [f"{n} = {v!r}" for n, v in built.params.items() if not _finite_number(v)]
+    unknown = sorted(set(plugin.params) - set(built.params))
+    if unknown:
+        raise ValueError(f"{where}: no parameter {', '.join(unknown)}; it has "
+                         f"{', '.join(built.params) or 'none'}")  # fmt: skip
+    if bad:
+        raise ValueError(
+            f"{where}: bad name or value {', '.join(map(str, bad))} (parameters: "
+            "[a-z][a-z0-9_], at most 16, finite numbers; internals: at most 10)"
+        )
+    built.plugin = plugin._replace(params=dict(built.params))  # every value, defaults too
+    return built
 
 
 def control_init(law: Law, s: tuple[float, ...], ref: Ref) -> Any:
@@ -155,9 +290,37 @@ def control_step(law: Law, s: tuple[float, ...], ref: Ref, c: Any, dt: float
     (U, attitude_d, internals, a), c_next = law.step(s, ref, c, dt)
     if a is None:
         a = allocate(*U, law.p, law.rotors)
-    if len(internals) != 5:  # the slots the hybrid laws fill (the PID's: none)
-        internals = (*internals[:5], *(0.0,) * (5 - len(internals)))
     return ControlOutput(a.w, a, U, attitude_d, internals), c_next
+
+
+def fallback_of(law: Laws) -> Laws:
+    """What takes over from a plug-in that failed: the built-in VEHICLE_LAWS, on its tables."""
+    return make_laws(VEHICLE_LAWS, law.p, law.gains, law.pid, law.rotors, law.plugin)
+
+
+def guarded_step(law: Laws, s: tuple[float, ...], ref: Ref, c: Any, dt: float
+                 ) -> tuple[ControlOutput, Any, Laws, str | None]:  # fmt: skip
+    """control_step (engaging the law first when c is None), a plug-in's failure caught: what
+    it raised, or a LawFailure of its output, hands over to fallback_of(law), engaged at s.
+    Returns (output, state, the law now flying, why the law failed or None)."""
+    try:
+        if c is None:
+            c = control_init(law, s, ref)
+        out, c = control_step(law, s, ref, c, dt)
+        return out, c, law, None
+    except Exception as e:
+        if law.family != "plugin":
+            raise  # the built-in laws' are bugs, not a law to fall back from
+        why = failure_text(e)
+    law = fallback_of(law)
+    c = control_init(law, s, ref)
+    out, c = control_step(law, s, ref, c, dt)
+    return out, c, law, why
+
+
+def failure_text(e: Exception) -> str:
+    """What a plug-in's failure says: a LawFailure's reason, else what it raised."""
+    return (str(e) if isinstance(e, LawFailure) else f"{type(e).__name__}: {e}")[:200]
 
 
 def attitude_step(law: Law, s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_d: Jet,
@@ -178,8 +341,7 @@ def attitude_step(law: Law, s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_
     else:
         U1 = max(0.0, min(1.0, thrust)) * u1_max
     a = allocate(U1, U2, U3, U4, p, law.rotors)
-    return ControlOutput(a.w, a, (U1, U2, U3, U4), (phi_d[0], theta_d[0], psi_d[0]),
-                         (0.0, 0.0, 0.0, 0.0, 0.0))  # fmt: skip
+    return ControlOutput(a.w, a, (U1, U2, U3, U4), (phi_d[0], theta_d[0], psi_d[0]), ())
 
 
 # PX4's MPC_Z_VEL_P_ACC: altitude mode's climb-rate error to a vertical acceleration.

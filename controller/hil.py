@@ -38,7 +38,7 @@ from quadlink.controller.estimator import (
     estimator_init,
     estimator_predict,
 )
-from quadlink.controller.flight import Laws, control_init, control_step
+from quadlink.controller.flight import Laws, guarded_step
 from quadlink.controller.references import Trajectory
 from quadlink.sitl.sensors import isa_altitude_m
 
@@ -264,9 +264,10 @@ class _Scenario:
         if t >= flight.duration_s - 0.5 * self.dt:
             return True
         ref = flight.trajectory.r(t)
-        if self.c is None:
-            self.c = control_init(self.laws, s, ref)
-        out, self.c = control_step(self.laws, s, ref, self.c, self.dt)
+        out, self.c, self.laws, failed = guarded_step(self.laws, s, ref, self.c, self.dt)
+        if failed is not None:
+            log.error("the law failed at t = %.3f s (%s); %s flies the rest", t, failed,
+                      self.laws.kind)  # fmt: skip
         w_max = self.laws.rotors.omega_max
         self.u = tuple([w / w_max for w in out.w]) if flight.armed else (0.0,) * 4
         self.link.send_actuators(t_us, self.u, flight.armed)

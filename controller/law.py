@@ -19,6 +19,14 @@ units), ref a controller.references.Ref (each axis's jet: position, velocity, ac
 jerk, snap). controller.flight allocates U1..U4 to rotor speeds (the inverse of Eq. 2) unless
 the law did so itself. The paper's hybrid laws (with sign() or the boundary layer) and the PID
 baseline implement it in controller.flight.
+
+A plug-in (a user's law, found by controller.plugins) is built by factory(p, rotors, params)
+and needs only `name`, `internals`, `engage` and `step`; it may add `params` (a dict of the
+floats it takes: [law] keys and MAVLink parameters, upper-cased), `attitude` (else the hybrid
+laws' attitude loop), `attitude_wn` and `warm`. Its step may return a plain tuple (U,
+attitude_d[, internals[, rotor speeds]]); each period's output is checked (finite, of the right
+lengths; rotor speeds held to Table 1's range) and a law that fails hands over to the built-in
+law (controller.flight.guarded_step). examples/pd-law is a complete one.
 """
 
 from __future__ import annotations

@@ -28,28 +28,54 @@ TABLE_ATTRS = {"failsafe": "failsafe", "vehicle": "vehicle_cfg", "battery": "bat
 
 
 def values(vp: VehicleProcess) -> dict[str, float]:
-    """Every parameter's current value, by name."""
+    """Every parameter's current value, by name, in the order of their indices."""
     laws = vp.laws
     return params_mav.values(laws.gains, laws.pid, laws.family, vp.scenario_name, vp.failsafe,
-                             vp.vehicle_cfg, vp.battery_cfg)  # fmt: skip
+                             vp.vehicle_cfg, vp.battery_cfg,
+                             laws.plugin.params if laws.plugin else None)  # fmt: skip
 
 
 def apply(vp: VehicleProcess, name: str, value: float) -> None:
     """Set one parameter, effective at the next control period; ConfigError (naming it)
-    when the configuration would refuse the value, and then nothing changes."""
+    when the configuration (or the plug-in law) would refuse the value, and then nothing
+    changes."""
     px4 = params_mav.PX4.get(name)
     if px4 is not None:
         attr = TABLE_ATTRS.get(px4.table, "vehicle_cfg")  # a constant: refused there
         setattr(vp, attr, params_mav.apply_px4(name, value, getattr(vp, attr)))
         return
-    laws = vp.laws
+    laws, plugin = vp.laws, vp.laws.plugin
+    if plugin is not None and name.lower() in plugin.params:
+        if value != value or value in (float("inf"), float("-inf")):
+            raise ConfigError(f"{name} = {value}: must be a finite number")
+        plugin = plugin._replace(params={**plugin.params, name.lower(): value})
+        try:  # the law decides; a refusal in its own words (a STATUSTEXT has 50 characters)
+            plugin.factory(laws.p, laws.rotors, dict(plugin.params))
+        except Exception as e:
+            raise ConfigError(f"{name}: {e}") from None
+        built = _laws(name, plugin.name, laws, laws.gains, laws.pid, plugin)
+        if laws.family == "plugin":
+            vp.laws, vp.c = built, None  # engaged afresh at the next period
+        else:
+            vp.laws = make_laws(laws.kind, laws.p, laws.gains, laws.pid, laws.rotors, plugin)
+        return
     gains, pid_gains, ctrl, scen = params_mav.apply(
         name, value, laws.gains, laws.pid, laws.family, vp.scenario_name)  # fmt: skip
-    vp.laws = make_laws(ctrl, laws.p, gains, pid_gains, laws.rotors)
+    if ctrl == "plugin" and plugin is None:
+        raise ConfigError(f"{name} = 2: no plug-in law was named at the start (--controller)")
+    kind = plugin.name if ctrl == "plugin" else ctrl  # type: ignore[union-attr]
+    vp.laws = _laws(name, kind, laws, gains, pid_gains, plugin)
     if vp.laws.kind != laws.kind:
         vp.c = None  # the other law starts afresh (the hybrid one bumpless)
     if scen != vp.scenario_name:
         vp.scenario_name, vp.scenario = scen, vp.cfg.scenario(scen)[0]
+
+
+def _laws(name: str, kind: str, laws: Any, gains: Any, pid: Any, plugin: Any) -> Any:
+    try:
+        return make_laws(kind, laws.p, gains, pid, laws.rotors, plugin)
+    except ValueError as e:
+        raise ConfigError(f"{name}: {e}") from None
 
 
 class ParamService:
@@ -62,7 +88,7 @@ class ParamService:
         self.send, self.say, self.values, self.apply = send, say, values, apply
 
     def value_message(self, name: str, values: dict[str, float]) -> Any:
-        names = params_mav.parameter_names()
+        names = list(values)
         kind = params_mav.param_type(name)
         return mavlink2.MAVLink_param_value_message(
             name.encode(), params_mav.to_wire(values[name], kind), kind, len(names),
@@ -74,8 +100,8 @@ class ParamService:
             m.get_srcSystem(), m.get_srcComponent(), name.encode()[:16], index, error))  # fmt: skip
 
     def on_message(self, m: Any) -> None:
-        names = params_mav.parameter_names()
         values = self.values()
+        names = list(values)
         kind = m.get_type()
         if kind == "PARAM_REQUEST_LIST":
             for n in names:

@@ -89,6 +89,18 @@ class Failsafe:
         doc="GF_ACTION on a breach: none, warning (STATUSTEXT only), hold, return, terminate "
         "(motors off), land",
     )  # fmt: skip
+    # A plug-in law that fails (raises, gives NaN or the wrong shape, overruns) hands over to
+    # the built-in law (controller.flight.guarded_step); then this, as PX4 falls back when its
+    # controller's output is unusable.
+    law_failure_action: str = param(
+        "land", choices=("continue", "hold", "return", "land", "terminate"),
+        doc="a plug-in law failed in flight: the built-in law takes over and continues the "
+        "flight, holds, returns or lands; terminate: motors off",
+    )  # fmt: skip
+    law_overrun_periods: int = param(
+        10, lo=1, doc="a plug-in law whose step takes longer than the control period this many "
+        "periods running has failed"
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,9 +3,12 @@
 Two families:
 - quadlink's own, REAL32: every field of [gains] (Table 2 and the hybrid controller's open
   choices) is QL_<FIELD> and every field of [pid] PID_<FIELD>, upper case, at most 16 characters
-  (a few are abbreviated, see ALIASES); QL_CTRL picks the law (0 hybrid, 1 PID) and QL_SCENARIO
-  what AUTO.MISSION flies without a mission (0 fixed point, 1 take-off, 2 spiral). Booleans are
-  0/1 and the switching function is 0 (sign) or 1 (sat).
+  (a few are abbreviated, see ALIASES); QL_CTRL picks the law (0 hybrid, 1 PID, 2 the plug-in
+  the vehicle was started with) and QL_SCENARIO what AUTO.MISSION flies without a mission (0
+  fixed point, 1 take-off, 2 spiral). Booleans are 0/1 and the switching function is 0 (sign)
+  or 1 (sat).
+- a plug-in law's own (controller.flight.Plugin), REAL32, last: each of its parameters by its
+  name upper-cased (the law's names are at most 16 characters, controller.flight.PARAM_NAME).
 - PX4's, by PX4's name, type and unit (PX4_PARAMS): each is a field of [vehicle] or [failsafe]
   and does what it does in PX4 (the field's doc says how here), or a read-only constant that
   says what this vehicle is (QGroundControl's setup checks read them).
@@ -18,6 +21,7 @@ casts). A value the configuration would refuse is refused.
 from __future__ import annotations
 
 import struct
+from collections.abc import Mapping
 from dataclasses import fields, replace
 from typing import Any, NamedTuple
 
@@ -26,7 +30,7 @@ from quadlink.common.schema import ConfigError, validate
 from quadlink.controller.params import BatteryConfig, Failsafe, PidGains, Table2, VehicleConfig
 
 REAL32, INT32 = mav.MAV_PARAM_TYPE_REAL32, mav.MAV_PARAM_TYPE_INT32
-CONTROLLER_CODES = ("hybrid", "pid")
+CONTROLLER_CODES = ("hybrid", "pid", "plugin")  # a Law's family
 SCENARIO_CODES = ("fixed-point", "takeoff", "spiral")
 SWITCHING_CODES = ("sign", "sat")
 ALIASES = {"attitude_filter_wn": "ATT_WN", "attitude_feedforward": "ATT_FF",
@@ -104,11 +108,11 @@ def _name(prefix: str, field: str) -> str:
     return name
 
 
-def parameter_names() -> list[str]:
-    """Every parameter, in the order of their indices."""
+def parameter_names(plugin: Mapping[str, float] | None = None) -> list[str]:
+    """Every parameter, in the order of their indices (plugin: a plug-in's parameters)."""
     names = [_name("QL_", f.name) for f in fields(Table2)]
     names += [_name("PID_", f.name) for f in fields(PidGains)]
-    return [*names, "QL_CTRL", "QL_SCENARIO", *PX4]
+    return [*names, "QL_CTRL", "QL_SCENARIO", *PX4, *(k.upper() for k in plugin or {})]
 
 
 def param_type(name: str) -> int:
@@ -147,8 +151,10 @@ def _px4_value(p: Px4Param, tables: dict[str, Any]) -> float:
 
 def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
            failsafe: Failsafe | None = None, vehicle: VehicleConfig | None = None,
-           battery: BatteryConfig | None = None) -> dict[str, float]:  # fmt: skip
-    """Every parameter's value (INT32 ones as numbers; to_wire encodes them)."""
+           battery: BatteryConfig | None = None, plugin: Mapping[str, float] | None = None
+           ) -> dict[str, float]:  # fmt: skip
+    """Every parameter's value, in the order of their indices (INT32 ones as numbers; to_wire
+    encodes them)."""
     out = {_name("QL_", f.name): _encode(getattr(gains, f.name), f.name) for f in fields(gains)}
     out.update({_name("PID_", f.name): float(getattr(pid, f.name)) for f in fields(pid)})
     out["QL_CTRL"] = float(CONTROLLER_CODES.index(controller))
@@ -156,6 +162,7 @@ def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
     tables = {"failsafe": failsafe or Failsafe(), "vehicle": vehicle or VehicleConfig(),
               "battery": battery or BatteryConfig()}  # fmt: skip
     out.update({p.name: _px4_value(p, tables) for p in PX4_PARAMS})
+    out.update({k.upper(): float(v) for k, v in (plugin or {}).items()})
     return out
 
 

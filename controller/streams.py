@@ -74,7 +74,8 @@ class Snapshot(NamedTuple):
     gps: Any  # its last HIL_GPS
     mission_count: int
     ref: Ref | None  # what the laws tracked in the last period
-    internals: tuple[float, ...] | None  # the laws' internals, in codec.DEBUG_FIELDS order
+    internals: tuple[tuple[str, float], ...]  # the law's internals by name, last period
+    debug: tuple[float, ...] | None  # the rest of QL_LAWS (codec.DEBUG_FIELDS[5:])
     last_u: tuple[float, ...]  # the last motor commands, 0..1
     g: float  # m/s^2
 
@@ -191,11 +192,19 @@ def position_target(x: Snapshot) -> Any:
 
 
 def laws(x: Snapshot) -> Any:
-    """DEBUG_FLOAT_ARRAY "QL_LAWS" (array 1), armed: the laws' internals, codec.DEBUG_FIELDS."""
-    if x.internals is None or not x.v.armed:
+    """Armed: a NAMED_VALUE_FLOAT per internal of the law (its name, time_boot_ms the sim
+    instant), then DEBUG_FLOAT_ARRAY "QL_LAWS" (array 1, codec.DEBUG_FIELDS: its slots 0-4 the
+    law's first five internals, zero where it has fewer; the hybrid laws' sigma1..xi2)."""
+    if x.debug is None or not x.v.armed:
         return None
-    data = [*x.internals, *([0.0] * (58 - len(x.internals)))]
-    return mavlink2.MAVLink_debug_float_array_message(round(x.t * 1e6), b"QL_LAWS", 1, data)
+    ms = round(x.t * 1e3) & 0xFFFFFFFF
+    out = [mavlink2.MAVLink_named_value_float_message(ms, name.encode(), value)
+           for name, value in x.internals]  # fmt: skip
+    first = [v for _, v in x.internals[:5]]
+    data = [*first, *([0.0] * (5 - len(first))), *x.debug]
+    data += [0.0] * (58 - len(data))
+    out.append(mavlink2.MAVLink_debug_float_array_message(round(x.t * 1e6), b"QL_LAWS", 1, data))
+    return out
 
 
 def _pose(x: Snapshot) -> tuple[tuple[float, float, float], tuple[float, ...], tuple[float, ...]]:

@@ -148,6 +148,7 @@ class VehicleProcess:
         self.s: tuple[float, ...] | None = None  # the latest state
         self.t = 0.0  # sim time of the latest state [s]
         self.c = None  # control state
+        self.overruns = 0  # a plug-in law's periods running longer than the period
         self.sensor_t: int | None = None  # the sensors waiting for their answer
         # The simulator's last HIL_SENSOR and HIL_GPS, for the streams that relay them.
         self.imu = self.gps = None
@@ -160,7 +161,9 @@ class VehicleProcess:
         self.schedule = streams.Schedule()
         self.boot = time.monotonic()
         self.after_ack: list[Callable[[], object]] = []  # what a command's ACK is followed by
-        self.internals: tuple[float, ...] | None = None  # the last period's, DEBUG_FIELDS
+        # The last period's: the law's internals by name, and what else QL_LAWS carries.
+        self.internals: tuple[tuple[str, float], ...] = ()
+        self.debug: tuple[float, ...] | None = None
         self.ref: Ref | None = None  # the last period's reference
         self.last_u: tuple[float, ...] = (0.0,) * 4  # the last motor command sent
         self.failsafe, self.battery_cfg = cfg.failsafe, cfg.battery
@@ -258,10 +261,30 @@ class VehicleProcess:
                 sp = sp._replace(thrust=flight.climb_thrust(self.laws, s, period.climb_rate))
             self.fly_attitude(t_us, s, sp)
             return
-        if self.c is None:
-            self.c = flight.control_init(self.laws, s, period.ref)
-        out, self.c = flight.control_step(self.laws, s, period.ref, self.c, dt)
+        law = self.laws
+        t0 = time.perf_counter()
+        out, self.c, self.laws, failed = flight.guarded_step(law, s, period.ref, self.c, dt)
+        if failed is None and law.family == "plugin":
+            over = time.perf_counter() - t0 > dt
+            self.overruns = self.overruns + 1 if over else 0
+            if self.overruns >= self.failsafe.law_overrun_periods:
+                failed = f"{self.overruns} periods running over the {dt * 1e3:g} ms period"
+                self.laws, self.c = flight.fallback_of(law), None
+        if failed is not None:
+            self.law_failed(law, failed, s)
         self.command_rotors(t_us, s, period.ref, out)
+
+    def law_failed(self, law: flight.Laws, why: str, s: tuple[float, ...]) -> None:
+        """A plug-in law failed: said (STATUSTEXT, log; the record has both), the built-in law
+        flying, and [failsafe] law_failure_action taken."""
+        action = self.failsafe.law_failure_action
+        self.overruns = 0
+        log.error("controller %s failed: %s; %s takes over, %s", law.kind, why, self.laws.kind,
+                  action)  # fmt: skip
+        self.statustext(mavlink2.MAV_SEVERITY_CRITICAL, f"Controller failed: {why}"[:50])
+        self.statustext(mavlink2.MAV_SEVERITY_CRITICAL,
+                        f"{self.laws.kind} took over: {action}")  # fmt: skip
+        self.v = commander.act(action, self.v, s, self.t, self.flight_cfg, self.safe_point(s))
 
     def health(self, s: tuple[float, ...], fence: geofence.Fence) -> commander.Health:
         """What the commander judges by, now."""
@@ -302,9 +325,18 @@ class VehicleProcess:
         it (flight.attitude_step), the mode's reference follows the vehicle, and the position
         laws start afresh (bumpless) when a position setpoint or a mode takes over."""
         self.v = modes.follow_attitude(self.v, sp, s, self.dt_us * 1e-6,
-                                       self.laws.gains.attitude_filter_wn)  # fmt: skip
+                                       self.laws.attitude_wn)  # fmt: skip
         w_prev = tuple(u * self.laws.rotors.omega_max for u in self.last_u)
-        out = flight.attitude_step(self.laws, s, *self.v.attitude_ref, sp.thrust, w_prev)  # type: ignore[misc]
+        jets = self.v.attitude_ref
+        assert jets is not None
+        try:
+            out = flight.attitude_step(self.laws, s, *jets, sp.thrust, w_prev)
+        except Exception as e:
+            if self.laws.family != "plugin":
+                raise
+            law, self.laws = self.laws, flight.fallback_of(self.laws)
+            out = flight.attitude_step(self.laws, s, *jets, sp.thrust, w_prev)
+            self.law_failed(law, flight.failure_text(e), s)
         self.c = None
         self.command_rotors(t_us, s, modes.reference(self.v, s, self.t), out)
 
@@ -312,8 +344,9 @@ class VehicleProcess:
         """Answer the sensors with this period's rotor commands; log the laws' internals; drain
         the battery by them."""
         self.ref = ref
-        self.internals = (*out.internals, *out.U_asked, *out.attitude_d, *out.w, *s[:6],
-                          ref.x[0], ref.y[0], ref.z[0], ref.psi[0])  # fmt: skip
+        self.internals = tuple(zip(self.laws.internals, out.internals, strict=False))
+        self.debug = (*out.U_asked, *out.attitude_d, *out.w, *s[:6], ref.x[0], ref.y[0],
+                      ref.z[0], ref.psi[0])  # fmt: skip
         w = tuple(0.0 if i + 1 in self.motors_off else wi for i, wi in enumerate(out.w))
         self.last_u = tuple(wi / self.laws.rotors.omega_max for wi in w)
         self.answer(t_us, self.last_u, True)
@@ -371,13 +404,13 @@ class VehicleProcess:
             self.v, self.s, self.t, ms_boot, self.home, self.autopilot,
             self.arming_refusal() is None, self.battery, self.battery_cfg,
             self.latched.battery_level, self.gps_off, self.imu, self.gps,
-            len(self.mission.items), self.ref, self.internals, self.last_u,
+            len(self.mission.items), self.ref, self.internals, self.debug, self.last_u,
             self.laws.p.g)  # fmt: skip
 
     def send_stream(self, mid: int, snap: streams.Snapshot | None = None) -> None:
         msg = streams.STREAMS[mid].encode(snap or self.snapshot())
-        if msg is not None:
-            self.vlink.send(msg)
+        for m in msg if isinstance(msg, list) else () if msg is None else (msg,):
+            self.vlink.send(m)
         if mid == HEARTBEAT_ID:
             self.shown = (self.v.armed, self.v.custom_mode)
 

@@ -28,6 +28,8 @@ if TYPE_CHECKING:
 
 def cmd_simulate(args: argparse.Namespace, cfg: Config) -> int:
     """Fly one scenario in process; write the time series, metrics and figures."""
+    from quadlink.controller.flight import VEHICLE_LAWS
+    from quadlink.controller.plugins import load_plugin
     from quadlink.output import metrics_table, write_run
     from quadlink.simulate import simulate
 
@@ -52,10 +54,10 @@ def cmd_simulate(args: argparse.Namespace, cfg: Config) -> int:
             bar.n = round(t, 3)
             bar.refresh()
 
+    plugin = load_plugin(args.controller, cfg.law)
     try:
-        run = simulate(
-            cfg, args.scenario, args.controller, args.disturbance, args.duration, progress
-        )
+        run = simulate(cfg, args.scenario, args.controller, args.disturbance, args.duration,
+                       progress, plugin=plugin)  # fmt: skip
     finally:
         if bar is not None:
             bar.close()
@@ -65,19 +67,32 @@ def cmd_simulate(args: argparse.Namespace, cfg: Config) -> int:
         f"{args.scenario} / {args.controller} / disturbance {run.disturbance}: "
         f"{t_end:g} s simulated, written to {out}/"
     )
+    if run.failure is not None:
+        print(f"the law failed at t = {run.failure[0]:.3f} s ({run.failure[1]}); "
+              f"{VEHICLE_LAWS} flew the rest")  # fmt: skip
     print(metrics_table(m))
     return 0
 
 
 def cmd_report(args: argparse.Namespace, cfg: Config) -> int:
     """Regenerate the reproduction report (Markdown) from fresh runs."""
+    from quadlink.controller.flight import CONTROLLERS
+    from quadlink.controller.plugins import load_laws, load_plugin
     from quadlink.report import write_report
 
+    plugin = None
+    if args.controller is not None:
+        if args.controller in CONTROLLERS:
+            raise ConfigError(f"--controller {args.controller}: the report flies the built-in "
+                              "laws anyway; name a plug-in")  # fmt: skip
+        load_laws(args.controller, cfg)  # it resolves and builds, or one line and exit 2
+        plugin = load_plugin(args.controller, cfg.law)
     path = write_report(
         cfg,
         Path(args.out),
         figures_dir=Path(args.figures) if args.figures else None,
         config_name=args.config or "defaults (config/paper.toml)",
+        plugin=plugin,
     )
     print(f"report written to {path}")
     return 0
@@ -143,7 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     from quadlink.bridge import cli as bridge_cli
     from quadlink.controller import cli as controller_cli
     from quadlink.controller.config import SCENARIOS
-    from quadlink.controller.flight import CONTROLLERS
+    from quadlink.controller.plugins import CONTROLLER_HELP
     from quadlink.sitl import cli as sitl_cli
     from quadlink.sitl.disturbances import KINDS
 
@@ -151,12 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = sub.add_parser("simulate", help="fly a paper scenario in process (plant + controller)")
     sim.add_argument("--scenario", choices=SCENARIOS, default="spiral")
-    sim.add_argument(
-        "--controller",
-        choices=CONTROLLERS,
-        default="hybrid",
-        help="hybrid (sign), hybrid-bl (boundary layer), pid (baseline)",
-    )
+    sim.add_argument("--controller", default="hybrid", metavar="LAW", help=CONTROLLER_HELP)
     sim.add_argument(
         "--disturbance",
         choices=KINDS,
@@ -190,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--config", default=None)
     rep.add_argument("--out", default="docs/reproduction.md")
     rep.add_argument("--figures", default=None, help="also write each run's figures here")
+    rep.add_argument("--controller", default=None, metavar="LAW",
+                     help="a plug-in law to fly beside the built-in ones")  # fmt: skip
     rep.set_defaults(func=cmd_report)
     return parser
 

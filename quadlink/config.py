@@ -3,8 +3,9 @@
 Tables: [plant] (Table 1), [rotor], [gains] (Table 2 and the hybrid controller's open choices),
 [pid], [sim], [disturbance], [scenario.fixed_point], [scenario.takeoff], [scenario.spiral], and
 an optional [controller_model] (Table 1 keys: the controller's nominal model, for mismatch
-studies; absent, the controller knows the plant). Every default equals the paper's tables;
-config/paper.toml writes them out. Unknown tables or keys and bad values raise ConfigError.
+studies; absent, the controller knows the plant), and an optional [law] (a plug-in law's own
+parameters, numbers by the law's names: controller.plugins). Every default equals the paper's
+tables; config/paper.toml writes them out. Unknown tables or keys and bad values raise ConfigError.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from math import inf
 from pathlib import Path
 from typing import Any
 
@@ -54,6 +56,7 @@ class Config:
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     controller_model: Table1 | None = None
+    law: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def nominal(self) -> Table1:
@@ -78,7 +81,7 @@ _SCENARIO_TABLES = {
 
 def config_from_dict(doc: Mapping[str, Any]) -> Config:
     """Config from a parsed TOML document; missing tables take the paper's defaults."""
-    known = [*_TABLES, "scenario", "controller_model"]
+    known = [*_TABLES, "scenario", "controller_model", "law"]
     unknown = sorted(set(doc) - set(known))
     if unknown:
         raise ConfigError(f"unknown table(s) {', '.join(map(repr, unknown))}; expected {known}")
@@ -100,7 +103,20 @@ def config_from_dict(doc: Mapping[str, Any]) -> Config:
         base = as_table(kw["plant"])
         base.update(doc["controller_model"])
         kw["controller_model"] = from_table(Table1, base, "controller_model")
+    kw["law"] = _law_table(doc.get("law", {}))
     return Config(**kw)
+
+
+def _law_table(table: Any) -> dict[str, float]:
+    """[law]: numbers (booleans as 0/1) by name; the law itself says which names it has."""
+    if not isinstance(table, Mapping):
+        raise ConfigError("[law] must be a table")
+    out = {}
+    for k, v in table.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or v != v or abs(v) == inf:
+            raise ConfigError(f"[law] {k} = {v!r}: must be a finite number (or true/false)")
+        out[k] = float(v)
+    return out
 
 
 def load_config(path: str | Path | None) -> Config:
@@ -149,4 +165,6 @@ def config_to_toml(cfg: Config) -> str:
             line = f"{k} = {value(v)}"
             out.append(f"{line:<40} # {note}" if note else line)
         out.append("")
+    if cfg.law:
+        out += ["[law]", *(f"{k} = {v!r}" for k, v in cfg.law.items()), ""]
     return "\n".join(out)

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from quadlink.bridge.record import read_frames
-from quadlink.common.mavlink_codec import DEBUG_FIELDS
+from quadlink.common.mavlink_codec import DEBUG_FIELDS, ql_laws_fields
 from quadlink.controller.metrics import AXES, Metrics, run_metrics
 from quadlink.controller.references import fixed_point
-from quadlink.simulate import COLUMNS, Run
+from quadlink.simulate import HEAD, TAIL, Run, columns
 
 UNITS = {"x": "m", "y": "m", "z": "m", "psi": "rad"}
 
@@ -79,7 +79,7 @@ def write_csv(run: Run, path: Path) -> None:
     """The run's log, one row per control period, with a header of column names."""
     with path.open("w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(COLUMNS)
+        w.writerow(run.columns)
         w.writerows(run.log.tolist())
 
 
@@ -135,17 +135,25 @@ def write_figures(run: Run, out: Path, rotor_max: float | None = None) -> list[P
         axes[-1].set_xlabel("t [s]")
         save(fig, name)
 
+    def figure(names: tuple[str, ...], unit: str, name: str) -> None:
+        fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.3 * len(names) + 0.5),
+                                 sharex=True, squeeze=False)  # fmt: skip
+        for ax, a in zip(axes[:, 0], names, strict=True):
+            shade(ax)
+            ax.plot(t, run[a])
+            ax.set_ylabel(a + unit)
+            ax.grid(True)
+        axes[-1, 0].set_xlabel("t [s]")
+        save(fig, name)
+
     tracking(("x", "y", "z"), "m", "positions.png")
     tracking(("phi", "theta", "psi"), "rad", "euler_angles.png")
 
-    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    for ax, i in zip(axes, (1, 2, 3), strict=True):
-        shade(ax)
-        ax.plot(t, run[f"sigma{i}"])
-        ax.set_ylabel(f"sigma{i} [m/s]")
-        ax.grid(True)
-    axes[-1].set_xlabel("t [s]")
-    save(fig, "sliding_surfaces.png")
+    internals = run.columns[len(HEAD) : -len(TAIL)]
+    if internals[:3] == ("sigma1", "sigma2", "sigma3"):  # the paper's Figs. 10-11
+        figure(("sigma1", "sigma2", "sigma3"), " [m/s]", "sliding_surfaces.png")
+    elif internals:
+        figure(internals[:6], "", "internals.png")
 
     fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     units = ("N", "N", "N", "N m")
@@ -197,22 +205,31 @@ def write_run(run: Run, out: Path, rotor_max: float | None = None, figures: bool
 def run_from_record(path: Path) -> Run:
     """The flight in a record (quadlink.bridge.record) as a Run, so the in-process runner's
     figures draw it: one row per DEBUG_FLOAT_ARRAY "QL_LAWS" from the vehicle, which carries
-    the laws' internals, rotor speeds, state and reference of one sim instant (its time_usec;
-    t = 0 at the first). Columns a record does not carry are NaN."""
-    rows = []
+    the rotor speeds, state and reference of one sim instant (its time_usec; t = 0 at the
+    first), with the law's internals by the names of the NAMED_VALUE_FLOATs of that instant (a
+    record without them: QL_LAWS's first five slots, the hybrid laws'). Columns a record does
+    not carry are NaN."""
+    found, named, names = [], {}, {}
     for _, _, m in read_frames(path, lambda t: t.endswith("/vehicle/rx")):
-        if m.get_type() != "DEBUG_FLOAT_ARRAY" or m.name != "QL_LAWS":
-            continue
-        laws = dict(zip(DEBUG_FIELDS, m.data, strict=False))
-        row = dict.fromkeys(COLUMNS, float("nan"))
+        kind = m.get_type()
+        if kind == "NAMED_VALUE_FLOAT":
+            named[m.name] = (m.time_boot_ms, m.value)
+            names.setdefault(m.name, None)
+        elif kind == "DEBUG_FLOAT_ARRAY" and m.name == "QL_LAWS":
+            found.append((m.time_usec * 1e-6, ql_laws_fields(m.data, m.time_usec, named)))
+    if not found:
+        raise ValueError(f"{path}: no QL_LAWS frames from the vehicle")
+    cols = columns(tuple(names) or DEBUG_FIELDS[:5])
+    rows = []
+    for t, laws in found:
+        row = dict.fromkeys(cols, float("nan"))
         row.update({k: v for k, v in laws.items() if k in row and not k.startswith("U")})
         for i in range(1, 5):
             row[f"U{i}"] = row[f"U{i}_cmd"] = laws[f"U{i}"]
-        row["t"] = m.time_usec * 1e-6
-        rows.append([row[c] for c in COLUMNS])
-    if not rows:
-        raise ValueError(f"{path}: no QL_LAWS frames from the vehicle")
+        row["t"] = t
+        rows.append([row[c] for c in cols])
     log_ = np.array(rows)
     log_[:, 0] -= log_[0, 0]
     dt = float(np.median(np.diff(log_[:, 0]))) if len(rows) > 1 else 0.0
-    return Run("record", "from the vehicle", "unknown", fixed_point(0, 0, 0, 0), dt, log_, None)
+    return Run("record", "from the vehicle", "unknown", fixed_point(0, 0, 0, 0), dt, log_, None,
+               cols)  # fmt: skip

@@ -1,5 +1,6 @@
 """The reproduction report: the paper's three scenarios x {hybrid, hybrid with boundary layer,
-PID} x {no disturbance, Table 3}, with the metrics set beside the paper's claims. I/O shell.
+PID, and a plug-in law if one is named} x {no disturbance, Table 3}, with the metrics set
+beside the paper's claims. I/O shell.
 
 `quadlink report` regenerates docs/reproduction.md. Every number in it comes from the runs made
 while writing it; the prose around the numbers states the definitions and the reasons.
@@ -14,6 +15,7 @@ from pathlib import Path
 from quadlink.common.schema import with_overrides
 from quadlink.config import Config
 from quadlink.controller.config import SCENARIOS
+from quadlink.controller.flight import Plugin
 from quadlink.controller.metrics import Metrics
 from quadlink.output import fmt, metrics_of, write_figures
 from quadlink.simulate import simulate
@@ -43,14 +45,19 @@ class Row:
     metrics: Metrics
 
 
-def run_matrix(cfg: Config, figures_dir: Path | None = None) -> list[Row]:
-    """Fly every (scenario, controller, disturbance) of the report."""
+def run_matrix(cfg: Config, figures_dir: Path | None = None, plugin: Plugin | None = None
+               ) -> list[Row]:  # fmt: skip
+    """Fly every (scenario, controller, disturbance) of the report, plugin's law too."""
     rows = []
     for scenario in SCENARIOS:
-        for controller in CONTROLLER_NAMES:
+        for controller in [*CONTROLLER_NAMES, *([plugin.name] if plugin else [])]:
             for dist in DISTURBANCES:
-                run = simulate(cfg, scenario, controller, dist)
-                rows.append(Row(scenario, controller, dist, metrics_of(run)))
+                run = simulate(cfg, scenario, controller, dist, plugin=plugin)
+                label = controller
+                if run.failure is not None:
+                    t, why = run.failure
+                    label = f"{controller} (failed at {t:.2f} s: {why}; hybrid-bl flew on)"
+                rows.append(Row(scenario, label, dist, metrics_of(run)))
                 if figures_dir is not None:
                     out = figures_dir / f"{scenario}_{controller}_{dist}"
                     out.mkdir(parents=True, exist_ok=True)
@@ -80,7 +87,7 @@ def _table(rows: list[Row], scenario: str) -> list[str]:
         xyz = ("x", "y", "z")
         dev = max((ax[a].max_disturbed_deviation for a in xyz), default=math.nan)
         out.append(
-            f"| {CONTROLLER_NAMES[r.controller]} | {r.disturbance} | "
+            f"| {CONTROLLER_NAMES.get(r.controller, r.controller)} | {r.disturbance} | "
             + " / ".join(fmt(ax[a].settling_2) for a in xyz)
             + " | "
             + " / ".join(fmt(ax[a].settling_5) for a in xyz)
@@ -242,10 +249,15 @@ def render(cfg: Config, rows: list[Row], config_name: str, sweep: list[tuple] | 
 
 
 def write_report(
-    cfg: Config, path: Path, figures_dir: Path | None = None, config_name: str = "defaults"
+    cfg: Config,
+    path: Path,
+    figures_dir: Path | None = None,
+    config_name: str = "defaults",
+    plugin: Plugin | None = None,
 ) -> Path:
-    """Run the matrix and write the Markdown report to `path`."""
-    rows = run_matrix(cfg, figures_dir)
+    """Run the matrix (plugin's law beside the built-in ones) and write the Markdown report to
+    `path`."""
+    rows = run_matrix(cfg, figures_dir, plugin)
     sweep = run_sweep(cfg)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(render(cfg, rows, config_name, sweep))

@@ -14,25 +14,39 @@ import numpy as np
 
 from quadlink.common.schema import ConfigError
 from quadlink.controller.config import ControllerSettings
-from quadlink.controller.flight import CONTROLLERS, control_init, control_step, make_laws
+from quadlink.controller.flight import (
+    CONTROLLERS,
+    HybridLaws,
+    Plugin,
+    guarded_step,
+    make_laws,
+)
 from quadlink.controller.references import Trajectory
 from quadlink.sitl.disturbances import make_disturbance
 from quadlink.sitl.dynamics import State
 from quadlink.sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds
 from quadlink.sitl.plant import plant_advance
 
-__all__ = ["COLUMNS", "CONTROLLERS", "Run", "simulate"]
+__all__ = ["COLUMNS", "CONTROLLERS", "Run", "columns", "simulate"]
 
-# Columns of Run.log, one row per control period (state at its start, what was applied over it).
-COLUMNS = (
+# Columns of Run.log, one row per control period (state at its start, what was applied over it):
+# HEAD, the law's internals by name (the hybrid laws': sigma1..3, xi1, xi2), then TAIL.
+HEAD = (
     "t", "x", "y", "z", "phi", "theta", "psi", "x_dot", "y_dot", "z_dot",
     "phi_dot", "theta_dot", "psi_dot",
     "x_d", "y_d", "z_d", "psi_d", "phi_d", "theta_d",
     "U1", "U2", "U3", "U4", "U1_cmd", "U2_cmd", "U3_cmd", "U4_cmd",
     "w1", "w2", "w3", "w4",
-    "sigma1", "sigma2", "sigma3", "xi1", "xi2",
-    "d1", "d2", "d3", "thrust_scale", "rp_scale", "yaw_scale",
 )  # fmt: skip
+TAIL = ("d1", "d2", "d3", "thrust_scale", "rp_scale", "yaw_scale")
+
+
+def columns(internals: tuple[str, ...]) -> tuple[str, ...]:
+    """Run.log's columns for a law with these internals."""
+    return (*HEAD, *internals, *TAIL)
+
+
+COLUMNS = columns(HybridLaws.internals)  # the paper's laws'
 
 
 @dataclass(frozen=True)
@@ -44,11 +58,15 @@ class Run:
     disturbance: str
     trajectory: Trajectory
     dt: float
-    log: np.ndarray  # shape (N, len(COLUMNS))
+    log: np.ndarray  # shape (N, len(columns))
     t_disturbance: tuple[float, float] | None  # window in which a disturbance acts, if any
+    columns: tuple[str, ...] = COLUMNS
+    # When the law failed and why (flight.LawFailure, or what it raised); the built-in
+    # VEHICLE_LAWS flew the rest.
+    failure: tuple[float, str] | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
-        return self.log[:, COLUMNS.index(name)]
+        return self.log[:, self.columns.index(name)]
 
 
 def simulate(
@@ -59,8 +77,11 @@ def simulate(
     duration_s: float | None = None,
     progress: Callable[[float], None] | None = None,
     trajectory: Trajectory | None = None,
+    plugin: Plugin | None = None,
 ) -> Run:
-    """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid").
+    """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid", or
+    plugin's name: controller.plugins.load_plugin). A plug-in that fails (flight.guarded_step)
+    hands over to the built-in flight.VEHICLE_LAWS, which flies the rest (Run.failure).
 
     `trajectory` replaces the scenario's reference (the scenario still gives the initial state
     and, without duration_s, the duration), for example a `controller.references.waypoints`.
@@ -87,17 +108,22 @@ def simulate(
     s = State(x=initial[0], y=initial[1], z=initial[2], psi=initial[3])
     w = (0.0, 0.0, 0.0, 0.0)
     try:
-        laws = make_laws(controller, p_ctrl, gains, cfg.pid, rotors)
+        laws = make_laws(controller, p_ctrl, gains, cfg.pid, rotors, plugin)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    c = control_init(laws, s, traj.r(0.0))
+    c = None  # engaged at the first period
+    cols = columns(laws.internals)
+    gone = (float("nan"),) * len(laws.internals)  # its internals once another law flies
+    failure = None
     rows = []
     every = max(1, n_steps // 100)
     for k in range(n_steps):
         t_us = k * dt_us
         t = t_us * 1e-6
         ref = traj.r(t)
-        out, c = control_step(laws, s, ref, c, dt)
+        out, c, laws, failed = guarded_step(laws, s, ref, c, dt)
+        if failed is not None:
+            failure = (t, failed)
         a = out.allocation
         w_cmd = a.w
         s0 = s
@@ -105,7 +131,7 @@ def simulate(
         U = inputs_from_rotor_speeds(w_cmd, p, af)
         rows.append((
             t, *s0, ref.x[0], ref.y[0], ref.z[0], ref.psi[0], *out.attitude_d[:2],
-            *U, *out.U_asked, *w_cmd, *out.internals, *d(t),
+            *U, *out.U_asked, *w_cmd, *(out.internals if failure is None else gone), *d(t),
             a.thrust_scale, a.rp_scale, a.yaw_scale,
         ))  # fmt: skip
         if progress is not None and k % every == 0:
@@ -115,4 +141,4 @@ def simulate(
         window = (cfg.disturbance.t_on, cfg.disturbance.t_off)
     elif kind != "none":
         window = (0.0, t_end)
-    return Run(scenario, controller, kind, traj, dt, np.array(rows), window)
+    return Run(scenario, controller, kind, traj, dt, np.array(rows), window, cols, failure)

@@ -26,7 +26,8 @@ from quadlink.common.schema import ConfigError
 from quadlink.common.shell import stop_on_signals
 from quadlink.config import Config
 from quadlink.controller import mission as ms
-from quadlink.controller.flight import CONTROLLERS, VEHICLE_LAWS
+from quadlink.controller.flight import VEHICLE_LAWS
+from quadlink.controller.plugins import CONTROLLER_HELP, load_laws
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 READY_TIMEOUT_S = 30.0
@@ -103,6 +104,7 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
     from quadlink.missions import MissionFileError, Plan, read_lists
 
     i = cfg.sitl.instance if args.instance is None else args.instance
+    load_laws(args.controller, cfg)  # it resolves and builds, before any process starts
     try:
         plan = read_lists(Path(args.mission)) if args.mission else Plan(default_mission(), [], [])
         items = plan.mission
@@ -248,9 +250,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         action="store_true",
         help="lockstep as fast as it goes (default: real time, for people)",
     )
-    up.add_argument("--controller", default=VEHICLE_LAWS, choices=CONTROLLERS,
-                    help=f"default {VEHICLE_LAWS}: the paper's laws with the boundary layer (with "
-                    "sign() the spiral saturates the rotors 38 %% of the time)")  # fmt: skip
+    up.add_argument("--controller", default=VEHICLE_LAWS, metavar="LAW",
+                    help=f"{CONTROLLER_HELP}; default {VEHICLE_LAWS}: the paper's laws with the "
+                    "boundary layer (with sign() the spiral saturates the rotors 38 %% of the "
+                    "time)")  # fmt: skip
     up.add_argument("--config", default=None, help="TOML file for every process")
     up.add_argument("--instance", type=int, default=None)
     up.add_argument("--out", default="out/up", help="record, figures and logs go here")

@@ -52,7 +52,7 @@ def test_simulate_writes_series_metrics_and_figures(tmp_path):
         (("simulate", "--scenario", "loop"), "invalid choice: 'loop'"),
         (("simulate", "--duration", "-1"), "-1 s: must be a finite number > 0"),
         (("simulate", "--duration", "nan"), "must be a finite number > 0"),
-        (("simulate", "--controller", "lqr"), "invalid choice: 'lqr'"),
+        (("simulate", "--controller", "lqr"), "controller 'lqr': not a built-in"),
     ],
 )
 def test_bad_arguments_are_one_line_and_exit_2(args, needle):

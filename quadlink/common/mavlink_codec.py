@@ -11,7 +11,7 @@ Units on the wire: degE7 (lat, lon), mm (alt), cm/s (HIL velocities), hPa (press
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from math import atan2, degrees, hypot, isfinite
 from typing import Any, NamedTuple
 
@@ -50,6 +50,19 @@ MAV_MODE_FLAG_SAFETY_ARMED = mav.MAV_MODE_FLAG_SAFETY_ARMED
 DEBUG_FIELDS = ("sigma1", "sigma2", "sigma3", "xi1", "xi2", "U1", "U2", "U3", "U4", "phi_d",
                 "theta_d", "psi_d", "w1", "w2", "w3", "w4", "x", "y", "z", "phi", "theta", "psi",
                 "x_d", "y_d", "z_d", "psi_d")  # fmt: skip
+
+
+def ql_laws_fields(data: Sequence[float], time_usec: int, named: Mapping[str, tuple[int, float]]
+                   ) -> dict[str, float]:  # fmt: skip
+    """QL_LAWS's data by DEBUG_FIELDS; when the vehicle names its law's internals
+    (NAMED_VALUE_FLOAT; `named`: each name's latest (time_boot_ms, value)), those of its
+    instant in place of the first five slots."""
+    fields = dict(zip(DEBUG_FIELDS, data, strict=False))
+    if not named:  # a vehicle that names nothing: the hybrid laws' slots
+        return fields
+    ms = (time_usec // 1000) & 0xFFFFFFFF
+    own = {k: v for k, (t_ms, v) in named.items() if t_ms == ms}
+    return {**own, **{k: v for k, v in fields.items() if k not in DEBUG_FIELDS[:5]}}
 
 
 def clip_int16(v: int) -> tuple[int, bool]:

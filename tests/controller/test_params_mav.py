@@ -23,7 +23,7 @@ def test_every_gain_is_a_distinct_short_parameter():
 @pytest.mark.parametrize(
     ("name", "value", "needle"),
     [("QL_M3", -1.0, "gains.M3 = -1.0"), ("QL_LAMBDA1", float("nan"), "finite"),
-     ("QL_CTRL", 3.0, "0..1"), ("QL_SWITCHING", 0.5, "0..1"), ("PID_K_ATT", -2.0, "pid.k_att")],
+     ("QL_CTRL", 3.0, "0..2"), ("QL_SWITCHING", 0.5, "0..1"), ("PID_K_ATT", -2.0, "pid.k_att")],
 )  # fmt: skip
 def test_values_the_configuration_refuses_are_refused(name, value, needle):
     with pytest.raises(ConfigError, match=needle.replace(".", r"\.").replace("(", r"\(")):

@@ -25,7 +25,7 @@ DISARMED = modes.Vehicle()
 def snap(v=DISARMED, s=S, **changes) -> streams.Snapshot:
     x = streams.Snapshot(v, s, 12.5, 1234, HOME, mavlink2.MAV_AUTOPILOT_PX4, True,
                          battery.Battery(voltage=16.0), BatteryConfig(), battery.CHARGE_OK,
-                         False, None, None, 0, None, None, (0.5,) * 4, 9.81)  # fmt: skip
+                         False, None, None, 0, None, (), None, (0.5,) * 4, 9.81)  # fmt: skip
     return x._replace(**changes)
 
 
@@ -37,13 +37,32 @@ def wire(msg):
 def test_each_row_is_the_message_it_names_and_encodes_it():
     for mid, st in streams.STREAMS.items():
         assert getattr(mavlink_dev, f"MAVLINK_MSG_ID_{st.name}") == mid
-    full = snap(ref=fixed_point(1.0, 2.0, 3.0, 0.0).r(0.0), internals=(0.0,) * 26,
+    full = snap(ref=fixed_point(1.0, 2.0, 3.0, 0.0).r(0.0), debug=(0.0,) * 21,
                 v=modes.Vehicle(armed=True))  # fmt: skip
     for st in streams.STREAMS.values():
         if st.name in ("GPS_RAW_INT", "HIGHRES_IMU", "SCALED_IMU"):
             continue  # relays of the simulator's messages: below
         msg = st.encode(full)
+        msg = msg[-1] if isinstance(msg, list) else msg  # QL_LAWS after its named values
         assert msg is not None and wire(msg).get_type() == st.name
+
+
+def test_the_laws_internals_go_by_name_beside_ql_laws_of_the_same_instant():
+    internals = (("ex", 0.5), ("ey", -0.25), ("ez", 1.0), ("a", 2.0), ("b", 3.0), ("c", 4.0))
+    debug = tuple(float(i) for i in range(21))
+    msgs = [wire(m) for m in streams.laws(snap(internals=internals, debug=debug,
+                                                v=modes.Vehicle(armed=True)))]  # fmt: skip
+    named, ql = msgs[:-1], msgs[-1]
+    assert [(m.get_type(), m.name, m.value) for m in named] == [
+        ("NAMED_VALUE_FLOAT", n, pytest.approx(v)) for n, v in internals
+    ]
+    assert {m.time_boot_ms for m in named} == {ql.time_usec // 1000} == {12500}
+    assert (ql.name, ql.array_id) == ("QL_LAWS", 1)
+    # Slots 0-4: the first five internals; then codec.DEBUG_FIELDS[5:]; the rest zero.
+    assert list(ql.data[:26]) == pytest.approx([0.5, -0.25, 1.0, 2.0, 3.0, *debug])
+    assert not any(ql.data[26:])
+    pid = [wire(m) for m in streams.laws(snap(debug=debug, v=modes.Vehicle(armed=True)))]
+    assert len(pid) == 1 and list(pid[0].data[:5]) == [0.0] * 5  # a law without internals
 
 
 def test_nothing_is_sent_of_what_is_not_there_yet():
