@@ -32,12 +32,13 @@ RUN cd /app && python -c "import tomllib; print(*tomllib.load(open('pyproject.to
     && useradd --create-home --uid 1000 quadlink \
     && mkdir -p /config && chown quadlink /out /config
 
-# Then the project (no dev extra here): what .dockerignore lets in, in one step, since every step
-# costs seconds on the classic builder. The compiled kernels (the plant's, sitl.kernel, and the
+# Then the project (no dev extra here) and the example plug-in law (examples/pd-law: `--controller
+# pd`), what .dockerignore lets in, in one step, since every step costs seconds on the classic
+# builder. The compiled kernels (the plant's, sitl.kernel, and the
 # hybrid laws', controller.kernel) are compiled here, once, into numba's cache: a simulator or
 # controller container then starts in a fraction of a second instead of compiling for seconds.
 COPY . /app/
-RUN cd /app && python -m pip install --no-deps --no-build-isolation . \
+RUN cd /app && python -m pip install --no-deps --no-build-isolation . examples/pd-law \
     && (cd / && python -c "from quadlink.sitl import kernel, period, truth; print('plant:', kernel.warm(), truth.warm(), period.warm())" \
         && python -c "from quadlink.controller import kernel; print('laws:', kernel.warm())") \
     && cp config/compose.toml /config/quadlink.toml \

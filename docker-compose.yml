@@ -57,7 +57,10 @@ services:
 
   controller:
     <<: *quadlink
-    command: ["controller", "--vehicle", "--host", "sitl", "--gcs", "bridge:14590"]
+    # QUADLINK_CONTROLLER: the law flown, a built-in (hybrid-bl, hybrid, pid) or a plug-in the
+    # image has (pd, examples/pd-law); README "Bring your own controller" adds yours.
+    command: ["controller", "--vehicle", "--host", "sitl", "--gcs", "bridge:14590",
+              "--controller", "${QUADLINK_CONTROLLER:-hybrid-bl}"]
     networks: [default, hil]
     depends_on:
       sitl:

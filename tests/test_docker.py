@@ -6,6 +6,7 @@ image, built as compose builds it and run (marked docker): it installs what the 
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import tomllib
@@ -39,9 +40,14 @@ def test_the_compose_file_matches_the_compose_specification():
     assert all(SERVICES[n].get("profiles") == ["monitor"] for n in ("foxglove", "monitor"))
 
 
+def substituted(arg: str) -> str:
+    """An argument as compose passes it with the variable unset: ${NAME:-default} -> default."""
+    return re.sub(r"\$\{\w+:-([^}]*)\}", r"\1", arg)
+
+
 @pytest.mark.parametrize("name", sorted(QUADLINK))
 def test_every_service_runs_a_real_quadlink_command(name):
-    command = QUADLINK[name]["command"]
+    command = [substituted(a) for a in QUADLINK[name]["command"]]
     build_parser().parse_args(command)  # every argument as the CLI reads it (exit 2 if not)
     run = subprocess.run([sys.executable, "-m", "quadlink", command[0], "--help"],
                          capture_output=True, text=True, timeout=60)  # fmt: skip
@@ -67,6 +73,7 @@ def test_ports_and_key_expressions_agree_with_the_code():
     assert f"--udp-bound {cfg.bridge.vehicle_port_base}" in " ".join(
         s["bridge"]["healthcheck"]["test"])  # fmt: skip
     ctl = b["controller"]["command"]
+    assert ctl[ctl.index("--controller") + 1] == "${QUADLINK_CONTROLLER:-hybrid-bl}"
     assert ctl[ctl.index("--gcs") + 1] == f"bridge:{cfg.bridge.vehicle_port_base}"
     assert ctl[ctl.index("--host") + 1] == "sitl" and cfg.sitl.bind == "0.0.0.0"
     assert f"--tcp-connected {cfg.sitl.port_base}" in " ".join(
@@ -151,6 +158,8 @@ def test_the_image_installs_what_the_tests_install(image):
     listed = json.loads(docker(*python, "-m", "pip", "list", "--format=json"))
     have = {canonicalize_name(d["name"]): d["version"] for d in listed}
     assert have.pop("quadlink", None) == project["version"]
+    example = tomllib.loads((ROOT / "examples/pd-law/pyproject.toml").read_text())["project"]
+    assert have.pop(example["name"], None) == example["version"]  # `--controller pd`
     for tool in ("pip", "setuptools", "wheel"):  # the image's build tools, not the project's
         have.pop(tool, None)
     want = runtime_closure(project["dependencies"])
@@ -178,3 +187,6 @@ def test_the_image_installs_what_the_tests_install(image):
     assert check[0] == "CMD"
     build_parser().parse_args(check[2:])  # a real quadlink command line
     docker("run", "--rm", "--entrypoint", check[1], image, *check[2:])  # exits 0: healthy
+    flown = docker("run", "--rm", image, "simulate", "--controller", "pd", "--duration", "1",
+                   "--no-figures", "--quiet")  # fmt: skip
+    assert "spiral / pd / disturbance none: 1 s simulated" in flown  # the example plug-in
