@@ -7,7 +7,9 @@ simulator's own round trip (its HIL_SENSOR out to the answer in), p50 / p99 in m
 Then the full loop with the real controller process (`quadlink controller`, hybrid laws with
 the boundary layer, the spiral, ODOMETRY state) against the same simulator: simulated seconds
 per wall second from the difference of a long and a 1 s flight (so start-up does not count),
-and the simulator's round trip with the controller's compute in it.
+and the simulator's round trip with the controller's compute in it; and the same full loop
+flying the example plug-in law (pd, examples/pd-law: pure Python, through controller.plugins)
+beside it.
 DESIGN.md's targets: >= 20x real time required, 30x the aim; round trip <= 150 / 400 us.
 
 --baseline REV measures the tree of git revision REV too, alternated with this one in the same
@@ -37,6 +39,7 @@ from quadlink.config import Config
 from tests.sitl.px4_client import Px4LikeClient, SitlProcess
 
 ROOT = Path(__file__).resolve().parents[1]
+PLUGIN = "pd"  # the example plug-in law, examples/pd-law (scripts/_venv.sh installs it)
 
 
 def tree_of(rev: str, into: Path) -> Path:
@@ -60,7 +63,7 @@ def measure(seconds: float, tree: Path, tmp: Path) -> dict[str, float]:
     p = Config().plant
     u = sqrt(p.m * p.g / (4 * p.kt)) / Config().rotor.omega_max
     steps = round(seconds * 250)
-    proc = SitlProcess(tmp, env=env, cwd=tmp)
+    proc = SitlProcess(tmp, env=env, cwd=tmp, timeout_s=180.0)  # a cold numba cache
     try:
         c = Px4LikeClient(proc.port)
         c.fly(50, lambda s, latest: (u,) * 4)  # warm up
@@ -81,15 +84,8 @@ def measure(seconds: float, tree: Path, tmp: Path) -> dict[str, float]:
         wall = time.perf_counter() - t_start
         c.close()
         rt = last_round_trip(proc, 0)
-        walls = []
-        for flight_s in (1.0, 1.0 + seconds):
-            t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "quadlink", "controller", "--port-base",
-                            str(proc.port), "--scenario", "spiral", "--controller",
-                            "hybrid-bl", "--duration", str(flight_s)], check=True,
-                           capture_output=True, timeout=300, env=env, cwd=tmp)  # fmt: skip
-            walls.append(time.perf_counter() - t0)
-        loop_rt = last_round_trip(proc, 1)
+        loop, loop_rt = full_loop(proc, "hybrid-bl", seconds, 1, env, tmp)
+        plugin, plugin_rt = full_loop(proc, PLUGIN, seconds, 4, env, tmp)
     finally:
         proc.close()
     return {
@@ -97,9 +93,29 @@ def measure(seconds: float, tree: Path, tmp: Path) -> dict[str, float]:
         "cycle p50": float(np.percentile(cycle, 50)),
         "cycle p99": float(np.percentile(cycle, 99)),
         "rt p50": rt[0], "rt p99": rt[1],
-        "loop": seconds / (walls[1] - walls[0]),
-        "loop rt p50": loop_rt[0], "loop rt p99": loop_rt[1],
+        "loop": loop, "loop rt p50": loop_rt[0], "loop rt p99": loop_rt[1],
+        "plugin": plugin, "plugin rt p50": plugin_rt[0], "plugin rt p99": plugin_rt[1],
     }  # fmt: skip
+
+
+def full_loop(proc: SitlProcess, law: str, seconds: float, peers_before: int, env: dict,
+              tmp: Path) -> tuple[float, tuple[float, float]]:  # fmt: skip
+    """The controller process flying the spiral with `law` against proc: simulated seconds per
+    wall second (a 1 s flight's wall subtracted from a 1 + seconds one: start-up does not
+    count; a first 1 s flight fills numba's cache) and the simulator's round trip of the long
+    flight; NaN where the tree has no such law (a baseline from before plug-ins)."""
+    walls = []
+    for flight_s in (1.0, 1.0, 1.0 + seconds):
+        t0 = time.perf_counter()
+        run = subprocess.run([sys.executable, "-m", "quadlink", "controller", "--port-base",
+                              str(proc.port), "--scenario", "spiral", "--controller", law,
+                              "--duration", str(flight_s)], capture_output=True, timeout=300,
+                             env=env, cwd=tmp)  # fmt: skip
+        if run.returncode == 2:  # the law does not resolve in this tree: nothing flew
+            return float("nan"), (float("nan"), float("nan"))
+        run.check_returncode()
+        walls.append(time.perf_counter() - t0)
+    return seconds / (walls[2] - walls[1]), last_round_trip(proc, peers_before + 2)
 
 
 ROWS = (
@@ -111,6 +127,10 @@ ROWS = (
     ("full loop, sitl + controller, spiral, hybrid-bl [x real time] (>= 20x, aim 30x)", "loop"),
     ("round trip with the controller's compute, p50 [us]", "loop rt p50"),
     ("round trip with the controller's compute, p99 [us]", "loop rt p99"),
+    (f"full loop, the same with the plug-in law {PLUGIN} (examples/pd-law) [x real time]",
+     "plugin"),
+    ("round trip with the plug-in's compute, p50 [us]", "plugin rt p50"),
+    ("round trip with the plug-in's compute, p99 [us]", "plugin rt p99"),
 )
 
 
@@ -134,7 +154,7 @@ def main() -> None:
     print(f"{'':84s}" + "".join(f"{n:>14s}" for n in names))
     for label, key in ROWS:
         values = [statistics.median(r[key] for r in runs[n]) for n in names]
-        fmt = "{:14.1f}" if key in ("lockstep", "loop") else "{:14.0f}"
+        fmt = "{:14.1f}" if key in ("lockstep", "loop", "plugin") else "{:14.0f}"
         print(f"{label:84s}" + "".join(fmt.format(v) for v in values))
 
 
