@@ -127,8 +127,10 @@ ROWS = (
     ("full loop, sitl + controller, spiral, hybrid-bl [x real time] (>= 20x, aim 30x)", "loop"),
     ("round trip with the controller's compute, p50 [us]", "loop rt p50"),
     ("round trip with the controller's compute, p99 [us]", "loop rt p99"),
-    (f"full loop, the same with the plug-in law {PLUGIN} (examples/pd-law) [x real time]",
-     "plugin"),
+    (
+        f"full loop, the same with the plug-in law {PLUGIN} (examples/pd-law) [x real time]",
+        "plugin",
+    ),
     ("round trip with the plug-in's compute, p50 [us]", "plugin rt p50"),
     ("round trip with the plug-in's compute, p99 [us]", "plugin rt p99"),
 )

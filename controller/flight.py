@@ -298,6 +298,14 @@ def fallback_of(law: Laws) -> Laws:
     return make_laws(VEHICLE_LAWS, law.p, law.gains, law.pid, law.rotors, law.plugin)
 
 
+def overran(count: int, elapsed: float, dt: float, limit: int) -> tuple[int, str | None]:
+    """A plug-in's periods in a row that took longer than dt [s] to compute, counting this one
+    (elapsed [s]), and why it failed once `limit` ran over (None until then)."""
+    count = count + 1 if elapsed > dt else 0
+    return count, (f"{count} periods running over the {dt * 1e3:g} ms period"
+                   if count >= limit else None)  # fmt: skip
+
+
 def guarded_step(law: Laws, s: tuple[float, ...], ref: Ref, c: Any, dt: float
                  ) -> tuple[ControlOutput, Any, Laws, str | None]:  # fmt: skip
     """control_step (engaging the law first when c is None), a plug-in's failure caught: what

@@ -4,12 +4,15 @@ table (PX4's mavlink_receiver: one handle_message_<NAME> per message). I/O shell
 A handler takes the vehicle process and the decoded message. Each row also says whom the
 message must be addressed to: anyone (None), this system or a broadcast ("system", by
 target_system 0), or this system only ("only"). Messages of the mission protocol (MISSION_*)
-go to controller.mission_link; the rest are dropped. A handler's failure on one message (a bug)
-is logged and reported, and neither the flight nor the next message is lost.
+go to controller.mission_link; the rest are dropped. What the handlers keep of the steering
+messages (setpoints, sticks, a target, a ground station's heartbeat) is Inputs. A handler's
+failure on one message (a bug) is logged and reported, and neither the flight nor the next
+message is lost.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -29,6 +32,20 @@ if TYPE_CHECKING:
     from quadlink.controller.vehicle import VehicleProcess
 
 log = logging.getLogger("quadlink.vehicle")
+
+
+@dataclasses.dataclass
+class Inputs:
+    """What ground stations steer with, each with when it came [s, time.monotonic]."""
+
+    setpoint: Setpoint | AttitudeSetpoint | None = None  # offboard
+    setpoint_wall: float = -math.inf
+    manual: tuple[float, float, float, float] | None = None  # MANUAL_CONTROL's x, y, z, r
+    manual_wall: float = -math.inf
+    target: follow.Target | None = None  # FOLLOW_TARGET's, for AUTO.FOLLOW_TARGET
+    target_wall: float = -math.inf
+    follow_bearing: float | None = None
+    gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
 
 
 def heartbeat(vp: VehicleProcess, m: Any) -> None:

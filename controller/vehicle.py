@@ -46,7 +46,6 @@ from quadlink.controller import (
     calibration,
     commander,
     flight,
-    follow,
     geofence,
     hil,
     mission_link,
@@ -108,20 +107,6 @@ class VehicleLink:
 
 
 @dataclasses.dataclass
-class Inputs:
-    """What ground stations steer with, each with when it came [s, time.monotonic]."""
-
-    setpoint: modes.Setpoint | modes.AttitudeSetpoint | None = None  # offboard
-    setpoint_wall: float = -math.inf
-    manual: tuple[float, float, float, float] | None = None  # MANUAL_CONTROL's x, y, z, r
-    manual_wall: float = -math.inf
-    target: follow.Target | None = None  # FOLLOW_TARGET's, for AUTO.FOLLOW_TARGET
-    target_wall: float = -math.inf
-    follow_bearing: float | None = None
-    gcs_heartbeat_wall: float | None = None  # None: no ground station seen yet
-
-
-@dataclasses.dataclass
 class SimLink:
     """What the vehicle knows of its simulator link [s, time.monotonic]."""
 
@@ -155,7 +140,7 @@ class VehicleProcess:
         self.offsets = calibration.NONE  # what PREFLIGHT_CALIBRATION found, applied to
         self.cal: calibration.Run | None = None  # HIL_SENSOR as it comes; one under way
         self.sim = SimLink(heard_wall=time.monotonic())
-        self.inputs = Inputs()
+        self.inputs = receiver.Inputs()
         self.latched = commander.Latched()
         self.poller = Poller(cfg.sitl.spin_us * 1e-6)  # a lockstep simulator's sensors
         self.schedule = streams.Schedule()
@@ -261,14 +246,12 @@ class VehicleProcess:
                 sp = sp._replace(thrust=flight.climb_thrust(self.laws, s, period.climb_rate))
             self.fly_attitude(t_us, s, sp)
             return
-        law = self.laws
-        t0 = time.perf_counter()
+        law, t0 = self.laws, time.perf_counter()
         out, self.c, self.laws, failed = flight.guarded_step(law, s, period.ref, self.c, dt)
         if failed is None and law.family == "plugin":
-            over = time.perf_counter() - t0 > dt
-            self.overruns = self.overruns + 1 if over else 0
-            if self.overruns >= self.failsafe.law_overrun_periods:
-                failed = f"{self.overruns} periods running over the {dt * 1e3:g} ms period"
+            self.overruns, failed = flight.overran(self.overruns, time.perf_counter() - t0, dt,
+                                                   self.failsafe.law_overrun_periods)  # fmt: skip
+            if failed is not None:
                 self.laws, self.c = flight.fallback_of(law), None
         if failed is not None:
             self.law_failed(law, failed, s)

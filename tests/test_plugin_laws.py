@@ -184,6 +184,15 @@ def test_rotor_speeds_a_law_allocates_itself_are_held_to_the_rotors_range():
     assert out.U[0] == pytest.approx(CFG.nominal.kt * (2 * 700.0**2 + r.omega_max**2))
 
 
+def test_a_law_fails_when_its_periods_run_over_in_a_row_not_now_and_then():
+    count, why = 0, None
+    for elapsed in (0.005, 0.005, 0.001, *(0.005,) * 9):  # one on time: the count restarts
+        count, why = flight.overran(count, elapsed, 0.004, 10)
+        assert why is None
+    count, why = flight.overran(count, 0.005, 0.004, 10)
+    assert count == 10 and why == "10 periods running over the 4 ms period"
+
+
 def test_a_law_that_fails_mid_flight_hands_over_to_the_built_in_law(tmp_path, monkeypatch):
     """In process: the law raises from 2 m up on the way to the fixed point; Run.failure says
     when and why, and hybrid-bl, engaged where it failed, flies the rest to the point."""
