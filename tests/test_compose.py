@@ -155,11 +155,12 @@ def test_every_service_is_healthy_runs_as_non_root_and_writes_only_out(stack):
         changed = [line.split(" ", 1)[1] for line in diff if line.strip()]
         assert all(p == "/out" or p.startswith("/out/") for p in changed), (service, changed)
     assert "plant: compiled by numba" in stack.logs("sitl")  # from the image's cache
-    assert "hybrid laws: compiled by numba" in stack.logs("controller")
+    assert "hybrid-bl laws: compiled by numba" in stack.logs("controller")
     # The image runs what the tests ran: every package it has at constraints.txt's version.
+    # quadlink and the example plug-in law (examples/pd-law) are the project's own.
     freeze = subprocess.run(["docker", "exec", stack.container("sitl"), "python", "-m", "pip",
-                             "freeze", "--exclude", "quadlink"], capture_output=True, text=True,
-                            check=True).stdout.split()  # fmt: skip
+                             "freeze", "--exclude", "quadlink", "--exclude", "quadlink-pd-law"],
+                            capture_output=True, text=True, check=True).stdout.split()  # fmt: skip
     pins = {ln for ln in (ROOT / "constraints.txt").read_text().splitlines() if "==" in ln}
     tools = ("setuptools==", "wheel==", "pip==")  # the image's build tools, not the project's
     assert "numba==" in " ".join(freeze)
