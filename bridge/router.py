@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from quadlink.bridge.params import BridgeConfig, parse_endpoint, parse_host_port
 from quadlink.bridge.routing import LinkStats, TokenBucket, destinations
 from quadlink.common.faults import FaultLog
+from quadlink.common.shell import resolved
 from quadlink.common.wire import dialect, header, is_bad, receiver
 
 log = logging.getLogger("quadlink.bridge")
@@ -129,10 +130,11 @@ class Router:
         cfg = self.cfg
         if kind == "udp":
             ep = Endpoint(name, kind, _udp("0.0.0.0", 0))
-            ep.links[(host, port)] = Link(
+            addr = resolved(host, port)  # the key its replies arrive under
+            ep.links[addr] = Link(
                 name,
                 ep,
-                addr=(host, port),
+                addr=addr,
                 permanent=True,
                 bucket=TokenBucket(cfg.max_rx_rate, FLOOD_BURST),
             )

@@ -39,6 +39,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.common.frames import Home
 from quadlink.common.poll import Poller
+from quadlink.common.shell import resolved
 from quadlink.common.version import VERSION
 from quadlink.common.wire import pack
 from quadlink.controller import (
@@ -76,7 +77,7 @@ class VehicleLink:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("0.0.0.0", 0))
         self.sock.setblocking(False)
-        self.peers: list[tuple[str, int]] = [target]
+        self.peers: list[tuple[str, int]] = [resolved(*target)]
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
         self.mav.robust_parsing = True
 

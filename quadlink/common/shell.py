@@ -1,6 +1,6 @@
 """What every process's command line does the same way: one-line usage errors, durations as
-arguments, log lines on stderr named by role (quadlink.sitl, quadlink.vehicle, ...), and a stop
-on SIGINT or SIGTERM. I/O shell."""
+arguments, log lines on stderr named by role (quadlink.sitl, quadlink.vehicle, ...), a stop on
+SIGINT or SIGTERM, and the addresses it is given, looked up once. I/O shell."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import argparse
 import logging
 import math
 import signal
+import socket
 import sys
 from collections.abc import Callable
 from typing import NoReturn
@@ -51,3 +52,16 @@ def stop_on_signals(on_stop: Callable[[], object] | None = None) -> list[str]:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, handler)
     return stopped
+
+
+def resolved(host: str, port: int) -> tuple[str, int]:
+    """(host, port) with host as its IPv4 address, looked up once. A name handed to sendto is
+    looked up again for every datagram (under compose, a query to Docker's DNS each time, on
+    the sender's loop), and a peer's replies come from its address, not its name, so a peer
+    configured by name and then heard from was sent every frame twice. A name that does not
+    resolve yet stays a name (sendto keeps trying it)."""
+    try:
+        return socket.gethostbyname(host), port
+    except OSError as e:
+        logging.getLogger("quadlink").warning("%s does not resolve (%s): sending by name", host, e)
+        return host, port
