@@ -3,6 +3,7 @@ vehicle (sitl + controller processes) with a pymavlink ground station."""
 
 from __future__ import annotations
 
+import os
 from dataclasses import replace
 
 import pytest
@@ -32,6 +33,23 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         wall = item.get_closest_marker("wall") or item.get_closest_marker("docker")
         item.add_marker(pytest.mark.xdist_group("wall" if wall else "cpu"))
+
+
+# The CPU-bound worker runs niced (its subprocesses inherit it): the wall-clock group's flights
+# must keep real time, the lockstep ones only lose minutes. Under Docker's cgroup v1 default
+# (cpu.shares 1024 for all containers together, as much as one busy process of the host's), the
+# compose stack otherwise got a fraction of a core beside the lockstep flights and diverged.
+CPU_GROUP_NICE = 10
+_niced = False
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    global _niced
+    if _niced or "PYTEST_XDIST_WORKER" not in os.environ:
+        return
+    if not (item.get_closest_marker("wall") or item.get_closest_marker("docker")):
+        os.nice(CPU_GROUP_NICE)
+        _niced = True
 
 
 @pytest.fixture
