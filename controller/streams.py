@@ -194,12 +194,17 @@ def position_target(x: Snapshot) -> Any:
 def laws(x: Snapshot) -> Any:
     """Armed: a NAMED_VALUE_FLOAT per internal of the law (its name, time_boot_ms the sim
     instant), then DEBUG_FLOAT_ARRAY "QL_LAWS" (array 1, codec.DEBUG_FIELDS: its slots 0-4 the
-    law's first five internals, zero where it has fewer; the hybrid laws' sigma1..xi2)."""
+    law's first five internals, zero where it has fewer; the hybrid laws' sigma1..xi2). The
+    named values only where QL_LAWS's slots do not already say it: a law whose internals are
+    DEBUG_FIELDS' own names (the hybrid laws) or that has none (the PID) sends QL_LAWS alone,
+    which a monitor asking it at 250 Hz then gets without five more messages a period."""
     if x.debug is None or not x.v.armed:
         return None
     ms = round(x.t * 1e3) & 0xFFFFFFFF
-    out = [mavlink2.MAVLink_named_value_float_message(ms, name.encode(), value)
-           for name, value in x.internals]  # fmt: skip
+    names = tuple(name for name, _ in x.internals)
+    out = ([] if names == codec.DEBUG_FIELDS[:len(names)] else
+           [mavlink2.MAVLink_named_value_float_message(ms, name.encode(), value)
+            for name, value in x.internals])  # fmt: skip
     first = [v for _, v in x.internals[:5]]
     data = [*first, *([0.0] * (5 - len(first))), *x.debug]
     data += [0.0] * (58 - len(data))

@@ -266,8 +266,11 @@ def test_the_vehicle_flies_a_plug_in_with_its_parameters_and_internals_on_mavlin
         gcs.text(lambda t: "PD_KD_Z" in t and "pd_kd_z must be finite and >= 0" in t, 0)
         assert gcs.param_set("PD_KP_XY", 6.0).param_value == 6.0
         assert gcs.param_set("QL_CTRL", 0.0).param_value == 0.0  # the hybrid laws, in the air
-        gcs.next("NAMED_VALUE_FLOAT", 3.0, lambda m: m.name == "sigma3")
+        gcs.next("DEBUG_FLOAT_ARRAY", 3.0)
+        since = len(gcs.seen)  # QL_LAWS's slots name the hybrid laws' internals: no named values
         time.sleep(1.0)
+        gcs.next("DEBUG_FLOAT_ARRAY", 3.0)
+        assert not [m for m in gcs.seen[since:] if m.get_type() == "NAMED_VALUE_FLOAT"]
         assert abs(gcs.next("LOCAL_POSITION_NED").z + 2.5) < 0.3
         assert gcs.param_set("QL_CTRL", 2.0).param_value == 2.0
         gcs.next("NAMED_VALUE_FLOAT", 3.0, lambda m: m.name == "tilt_d")

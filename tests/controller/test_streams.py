@@ -63,6 +63,9 @@ def test_the_laws_internals_go_by_name_beside_ql_laws_of_the_same_instant():
     assert not any(ql.data[26:])
     pid = [wire(m) for m in streams.laws(snap(debug=debug, v=modes.Vehicle(armed=True)))]
     assert len(pid) == 1 and list(pid[0].data[:5]) == [0.0] * 5  # a law without internals
+    hybrid = tuple(zip(("sigma1", "sigma2", "sigma3", "xi1", "xi2"), (0.1,) * 5, strict=True))
+    alone = streams.laws(snap(internals=hybrid, debug=debug, v=modes.Vehicle(armed=True)))
+    assert [wire(m).get_type() for m in alone] == ["DEBUG_FLOAT_ARRAY"]  # its slots name them
 
 
 def test_nothing_is_sent_of_what_is_not_there_yet():
