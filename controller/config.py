@@ -12,6 +12,7 @@ from quadlink.common.schema import ConfigError, param
 from quadlink.controller.params import (
     BatteryConfig,
     Failsafe,
+    GeometricGains,
     PidGains,
     Table2,
     VehicleConfig,
@@ -76,6 +77,7 @@ class ControllerSettings(SimulatorSettings, Protocol):
 
     gains: Table2
     pid: PidGains
+    geometric: GeometricGains
     failsafe: Failsafe
     vehicle: VehicleConfig
     battery: BatteryConfig

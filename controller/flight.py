@@ -1,7 +1,7 @@
 """One control period of the vehicle: the law (any controller.law.Law), then the allocation
-of what it asked to rotor speeds; the built-in laws, the paper's hybrid laws and the PID
-baseline, as Laws; and a user's law (a plug-in, controller.plugins finds it) behind the same
-protocol, its every output checked. Pure.
+of what it asked to rotor speeds; the built-in laws, the paper's hybrid laws, the PID
+baseline and the geometric law on SE(3), as Laws; and a user's law (a plug-in,
+controller.plugins finds it) behind the same protocol, its every output checked. Pure.
 
 The in-process runner (quadlink.simulate) and the controller process (controller.hil,
 controller.vehicle) all call control_step, so they fly the same code and their trajectories
@@ -18,15 +18,16 @@ from typing import Any, NamedTuple
 
 from quadlink.controller import kernel
 from quadlink.controller.allocation import Allocation, allocate
+from quadlink.controller.geometric import attitude_law, euler_attitude, geometric_step
 from quadlink.controller.law import Law, LawOutput
 from quadlink.controller.laws import HybridState, Jet, attitude_laws, hybrid_init, hybrid_step
-from quadlink.controller.params import PidGains, Table2
+from quadlink.controller.params import GeometricGains, PidGains, Table2
 from quadlink.controller.pid import PidState, pid_attitude, pid_step
 from quadlink.controller.references import Ref
 from quadlink.sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds, w_r_of
 from quadlink.sitl.params import Rotors, Table1
 
-CONTROLLERS = ("hybrid", "hybrid-bl", "pid")
+CONTROLLERS = ("hybrid", "hybrid-bl", "pid", "geometric")
 # What a vehicle flies unless told otherwise (`quadlink controller --vehicle`, `quadlink up`): it
 # hovers and lands, and with sign() a hover 3 cm off its point is flown bang-bang (theta_d
 # +-0.32 rad) and touches down tilted. The boundary layer does neither.
@@ -44,7 +45,7 @@ class Plugin(NamedTuple):
 
 
 class _Tables(NamedTuple):
-    """What a law holds besides its code: its name, the nominal model, both built-in laws' gain
+    """What a law holds besides its code: its name, the nominal model, the built-in laws' gain
     tables (QL_CTRL switches between them in flight, each keeping its own), the rotors, and the
     plug-in named at the start, if any (QL_CTRL switches to it too)."""
 
@@ -54,6 +55,7 @@ class _Tables(NamedTuple):
     pid: PidGains
     rotors: Rotors
     plugin: Plugin | None = None
+    geo: GeometricGains = GeometricGains()
 
 
 class HybridLaws(_Tables):
@@ -130,6 +132,36 @@ class PidLaws(_Tables):
         return pid_attitude(s, phi_d[:2], theta_d[:2], psi_d[:2], self.p, self.pid)  # type: ignore[arg-type]
 
 
+class GeometricLaws(_Tables):
+    """The geometric tracking controller on SE(3) (controller.geometric) as a Law: stateless,
+    its gains [geometric]."""
+
+    __slots__ = ()
+    internals = ("Psi", "ex")
+    family = "geometric"
+
+    @property
+    def name(self) -> str:
+        return self.kind
+
+    @property
+    def attitude_wn(self) -> float:
+        return self.geo.att_wn
+
+    def engage(self, s: tuple[float, ...], ref: Ref) -> tuple[()]:
+        return ()
+
+    def step(self, s: tuple[float, ...], ref: Ref, c: tuple[()], dt: float
+             ) -> tuple[LawOutput, tuple[()]]:  # fmt: skip
+        U1, U2, U3, U4, phi_d, theta_d, psi_d, Psi, ex = geometric_step(s, ref, self.p, self.geo)
+        return LawOutput((U1, U2, U3, U4), (phi_d, theta_d, psi_d), (Psi, ex)), c
+
+    def attitude(self, s: tuple[float, ...], phi_d: Jet, theta_d: Jet, psi_d: Jet, w_r: float
+                 ) -> tuple[float, float, float]:  # fmt: skip
+        U2, U3, U4, _ = attitude_law(s, *euler_attitude(phi_d, theta_d, psi_d), self.p, self.geo)
+        return U2, U3, U4
+
+
 class LawFailure(Exception):
     """A law's period gave nothing the vehicle can fly (the message says why)."""
 
@@ -150,7 +182,7 @@ class PluginLaw:
 
     def __init__(self, tables: _Tables, law: Any) -> None:
         self.tables, self.law = tables, law
-        self.kind, self.p, self.gains, self.pid, self.rotors, self.plugin = tables
+        self.kind, self.p, self.gains, self.pid, self.rotors, self.plugin, self.geo = tables
         self.name = str(law.name)
         self.internals = tuple(law.internals)
         self.params = dict(getattr(law, "params", {}))
@@ -218,7 +250,7 @@ def checked(out: Any, n_internals: int, p: Table1, r: Rotors) -> LawOutput:
                      Allocation(w, scale, 1.0, 1.0))  # type: ignore[arg-type]  # fmt: skip
 
 
-Laws = HybridLaws | PidLaws | PluginLaw
+Laws = HybridLaws | PidLaws | GeometricLaws | PluginLaw
 
 
 class ControlOutput(NamedTuple):
@@ -232,15 +264,15 @@ class ControlOutput(NamedTuple):
 
 
 def make_laws(kind: str, p: Table1, gains: Table2, pid: PidGains, rotors: Rotors,
-              plugin: Plugin | None = None) -> Laws:  # fmt: skip
+              plugin: Plugin | None = None, geo: GeometricGains | None = None) -> Laws:  # fmt: skip
     """The law `kind` names: a built-in ("hybrid-bl" is the hybrid laws with the boundary layer,
     paper-notes 9) or, when it is plugin's name, the plug-in built by its factory; ValueError
     (one line, naming the law) if it cannot be."""
-    tables = _Tables(kind, p, gains, pid, rotors, plugin)
+    tables = _Tables(kind, p, gains, pid, rotors, plugin, geo or GeometricGains())
     if kind == "hybrid-bl":
         return HybridLaws(*tables._replace(gains=replace(gains, switching="sat")))
     if kind in CONTROLLERS:
-        return (PidLaws if kind == "pid" else HybridLaws)(*tables)
+        return {"pid": PidLaws, "geometric": GeometricLaws}.get(kind, HybridLaws)(*tables)
     if plugin is None or kind != plugin.name:
         raise ValueError(f"unknown controller {kind!r}; expected one of {list(CONTROLLERS)} or "
                          "a plug-in (controller.plugins)")  # fmt: skip
@@ -295,7 +327,7 @@ def control_step(law: Law, s: tuple[float, ...], ref: Ref, c: Any, dt: float
 
 def fallback_of(law: Laws) -> Laws:
     """What takes over from a plug-in that failed: the built-in VEHICLE_LAWS, on its tables."""
-    return make_laws(VEHICLE_LAWS, law.p, law.gains, law.pid, law.rotors, law.plugin)
+    return make_laws(VEHICLE_LAWS, law.p, law.gains, law.pid, law.rotors, law.plugin, law.geo)
 
 
 def overran(count: int, elapsed: float, dt: float, limit: int) -> tuple[int, str | None]:

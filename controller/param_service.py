@@ -32,7 +32,7 @@ def values(vp: VehicleProcess) -> dict[str, float]:
     laws = vp.laws
     return params_mav.values(laws.gains, laws.pid, laws.family, vp.scenario_name, vp.failsafe,
                              vp.vehicle_cfg, vp.battery_cfg,
-                             laws.plugin.params if laws.plugin else None)  # fmt: skip
+                             laws.plugin.params if laws.plugin else None, laws.geo)  # fmt: skip
 
 
 def apply(vp: VehicleProcess, name: str, value: float) -> None:
@@ -53,27 +53,29 @@ def apply(vp: VehicleProcess, name: str, value: float) -> None:
             plugin.factory(laws.p, laws.rotors, dict(plugin.params))
         except Exception as e:
             raise ConfigError(f"{name}: {e}") from None
-        built = _laws(name, plugin.name, laws, laws.gains, laws.pid, plugin)
+        tables = params_mav.Tables(laws.gains, laws.pid, laws.family, vp.scenario_name, laws.geo)
+        built = _laws(name, plugin.name, laws, tables, plugin)
         if laws.family == "plugin":
             vp.laws, vp.c = built, None  # engaged afresh at the next period
         else:
-            vp.laws = make_laws(laws.kind, laws.p, laws.gains, laws.pid, laws.rotors, plugin)
+            vp.laws = _laws(name, laws.kind, laws, tables, plugin)
         return
-    gains, pid_gains, ctrl, scen = params_mav.apply(
-        name, value, laws.gains, laws.pid, laws.family, vp.scenario_name)  # fmt: skip
+    t = params_mav.apply(name, value, params_mav.Tables(
+        laws.gains, laws.pid, laws.family, vp.scenario_name, laws.geo))  # fmt: skip
+    ctrl, scen = t.controller, t.scenario
     if ctrl == "plugin" and plugin is None:
         raise ConfigError(f"{name} = 2: no plug-in law was named at the start (--controller)")
     kind = plugin.name if ctrl == "plugin" else ctrl  # type: ignore[union-attr]
-    vp.laws = _laws(name, kind, laws, gains, pid_gains, plugin)
+    vp.laws = _laws(name, kind, laws, t, plugin)
     if vp.laws.kind != laws.kind:
         vp.c = None  # the other law starts afresh (the hybrid one bumpless)
     if scen != vp.scenario_name:
         vp.scenario_name, vp.scenario = scen, vp.cfg.scenario(scen)[0]
 
 
-def _laws(name: str, kind: str, laws: Any, gains: Any, pid: Any, plugin: Any) -> Any:
+def _laws(name: str, kind: str, laws: Any, t: params_mav.Tables, plugin: Any) -> Any:
     try:
-        return make_laws(kind, laws.p, gains, pid, laws.rotors, plugin)
+        return make_laws(kind, laws.p, t.gains, t.pid, laws.rotors, plugin, t.geo)
     except ValueError as e:
         raise ConfigError(f"{name}: {e}") from None
 

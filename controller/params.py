@@ -67,6 +67,25 @@ class PidGains:
 
 
 @dataclass(frozen=True, slots=True)
+class GeometricGains:
+    """The geometric law on SE(3) (controller/geometric.py): gains as bandwidths (K = wn^2,
+    2 zeta wn) and the limits Lee's model leaves out; the module says how they were chosen."""
+
+    pos_wn_xy: float = param(2.5, "rad/s", lo=0.0, lo_open=True)
+    pos_zeta_xy: float = param(1.0, "1", lo=0.0, lo_open=True)
+    pos_wn_z: float = param(3.0, "rad/s", lo=0.0, lo_open=True)
+    pos_zeta_z: float = param(1.0, "1", lo=0.0, lo_open=True)
+    att_wn: float = param(15.0, "rad/s", lo=0.0, lo_open=True)  # roll and pitch
+    att_zeta: float = param(1.0, "1", lo=0.0, lo_open=True)
+    yaw_wn: float = param(4.0, "rad/s", lo=0.0, lo_open=True)
+    yaw_zeta: float = param(1.0, "1", lo=0.0, lo_open=True)
+    a_max: float = param(15.0, "m/s^2", lo=0.0, lo_open=True,
+                         doc="the position feedback's acceleration, in norm")  # fmt: skip
+    tilt_max_deg: float = param(70.0, "deg", lo=0.0, lo_open=True, hi=89.0)
+    a_z_min: float = param(1.0, "m/s^2", lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True, slots=True)
 class Failsafe:
     """[failsafe]: what the vehicle does when its ground station goes silent while armed."""
 

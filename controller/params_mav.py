@@ -1,12 +1,12 @@
 """The vehicle's MAVLink parameters: names, types, values, validation. Pure.
 
 Two families:
-- quadlink's own, REAL32: every field of [gains] (Table 2 and the hybrid controller's open
-  choices) is QL_<FIELD> and every field of [pid] PID_<FIELD>, upper case, at most 16 characters
-  (a few are abbreviated, see ALIASES); QL_CTRL picks the law (0 hybrid, 1 PID, 2 the plug-in
-  the vehicle was started with) and QL_SCENARIO what AUTO.MISSION flies without a mission (0
-  fixed point, 1 take-off, 2 spiral). Booleans are 0/1 and the switching function is 0 (sign)
-  or 1 (sat).
+- quadlink's own, REAL32: every field of [gains] (Table 2 and the hybrid controller's open choices)
+  is QL_<FIELD>, every field of [pid] PID_<FIELD> and every field of [geometric] GEO_<FIELD>,
+  upper case, at most 16 characters (a few are abbreviated, see ALIASES); QL_CTRL picks the law (0
+  hybrid, 1 PID, 2 the plug-in the vehicle was started with, 3 geometric) and QL_SCENARIO what
+  AUTO.MISSION flies without a mission (0 fixed point, 1 take-off, 2 spiral). Booleans are 0/1 and
+  the switching function is 0 (sign) or 1 (sat).
 - a plug-in law's own (controller.flight.Plugin), REAL32, last: each of its parameters by its
   name upper-cased (the law's names are at most 16 characters, controller.flight.PARAM_NAME).
 - PX4's, by PX4's name, type and unit (PX4_PARAMS): each is a field of [vehicle] or [failsafe]
@@ -27,10 +27,17 @@ from typing import Any, NamedTuple
 
 from quadlink.common import mavlink_enums as mav
 from quadlink.common.schema import ConfigError, validate
-from quadlink.controller.params import BatteryConfig, Failsafe, PidGains, Table2, VehicleConfig
+from quadlink.controller.params import (
+    BatteryConfig,
+    Failsafe,
+    GeometricGains,
+    PidGains,
+    Table2,
+    VehicleConfig,
+)
 
 REAL32, INT32 = mav.MAV_PARAM_TYPE_REAL32, mav.MAV_PARAM_TYPE_INT32
-CONTROLLER_CODES = ("hybrid", "pid", "plugin")  # a Law's family
+CONTROLLER_CODES = ("hybrid", "pid", "plugin", "geometric")  # a Law's family
 SCENARIO_CODES = ("fixed-point", "takeoff", "spiral")
 SWITCHING_CODES = ("sign", "sat")
 ALIASES = {"attitude_filter_wn": "ATT_WN", "attitude_feedforward": "ATT_FF",
@@ -112,6 +119,7 @@ def parameter_names(plugin: Mapping[str, float] | None = None) -> list[str]:
     """Every parameter, in the order of their indices (plugin: a plug-in's parameters)."""
     names = [_name("QL_", f.name) for f in fields(Table2)]
     names += [_name("PID_", f.name) for f in fields(PidGains)]
+    names += [_name("GEO_", f.name) for f in fields(GeometricGains)]
     return [*names, "QL_CTRL", "QL_SCENARIO", *PX4, *(k.upper() for k in plugin or {})]
 
 
@@ -151,12 +159,14 @@ def _px4_value(p: Px4Param, tables: dict[str, Any]) -> float:
 
 def values(gains: Table2, pid: PidGains, controller: str, scenario: str,
            failsafe: Failsafe | None = None, vehicle: VehicleConfig | None = None,
-           battery: BatteryConfig | None = None, plugin: Mapping[str, float] | None = None
-           ) -> dict[str, float]:  # fmt: skip
+           battery: BatteryConfig | None = None, plugin: Mapping[str, float] | None = None,
+           geo: GeometricGains | None = None) -> dict[str, float]:  # fmt: skip
     """Every parameter's value, in the order of their indices (INT32 ones as numbers; to_wire
     encodes them)."""
     out = {_name("QL_", f.name): _encode(getattr(gains, f.name), f.name) for f in fields(gains)}
     out.update({_name("PID_", f.name): float(getattr(pid, f.name)) for f in fields(pid)})
+    geo = geo or GeometricGains()
+    out.update({_name("GEO_", f.name): float(getattr(geo, f.name)) for f in fields(geo)})
     out["QL_CTRL"] = float(CONTROLLER_CODES.index(controller))
     out["QL_SCENARIO"] = float(SCENARIO_CODES.index(scenario))
     tables = {"failsafe": failsafe or Failsafe(), "vehicle": vehicle or VehicleConfig(),
@@ -207,16 +217,29 @@ def _code(value: float, codes: tuple[str, ...], name: str) -> str:
     return codes[int(value)]
 
 
-def apply(name: str, value: float, gains: Table2, pid: PidGains, controller: str,
-          scenario: str) -> tuple[Table2, PidGains, str, str]:  # fmt: skip
-    """The configuration with one parameter set; ConfigError (naming it) if refused."""
+class Tables(NamedTuple):
+    """What quadlink's own parameters set: the gain tables, the law and the scenario."""
+
+    gains: Table2
+    pid: PidGains
+    controller: str  # one of CONTROLLER_CODES
+    scenario: str  # one of SCENARIO_CODES
+    geo: GeometricGains = GeometricGains()
+
+
+_PREFIXES = {"QL_": ("gains", "gains"), "PID_": ("pid", "pid"), "GEO_": ("geo", "geometric")}
+
+
+def apply(name: str, value: float, t: Tables) -> Tables:
+    """The tables with one parameter set; ConfigError (naming it) if refused."""
     if value != value or value in (float("inf"), float("-inf")):
         raise ConfigError(f"{name} = {value}: must be a finite number")
     if name == "QL_CTRL":
-        return gains, pid, _code(value, CONTROLLER_CODES, name), scenario
+        return t._replace(controller=_code(value, CONTROLLER_CODES, name))
     if name == "QL_SCENARIO":
-        return gains, pid, controller, _code(value, SCENARIO_CODES, name)
-    for prefix, obj in (("QL_", gains), ("PID_", pid)):
+        return t._replace(scenario=_code(value, SCENARIO_CODES, name))
+    for prefix, (attr, table) in _PREFIXES.items():
+        obj = getattr(t, attr)
         for f in fields(obj):
             if _name(prefix, f.name) != name:
                 continue
@@ -229,10 +252,8 @@ def apply(name: str, value: float, gains: Table2, pid: PidGains, controller: str
                 new = value
             changed = replace(obj, **{f.name: new})
             try:
-                validate(changed, "gains" if prefix == "QL_" else "pid")
+                validate(changed, table)
             except ConfigError as e:
                 raise ConfigError(f"{name}: {e}") from None
-            if prefix == "QL_":
-                return changed, pid, controller, scenario  # type: ignore[return-value]
-            return gains, changed, controller, scenario  # type: ignore[return-value]
+            return t._replace(**{attr: changed})
     raise KeyError(name)

@@ -20,7 +20,8 @@ from quadlink.controller.flight import CONTROLLERS, Laws, Plugin, make_laws
 
 GROUP = "quadlink.controllers"
 CONTROLLER_HELP = (
-    "hybrid (the paper's, sign()), hybrid-bl (boundary layer), pid (baseline), "
+    "hybrid (the paper's, sign()), hybrid-bl (boundary layer), pid (baseline), geometric "
+    "(Lee et al.'s SE(3) law), "
     f"a plug-in registered under {GROUP}, or package.module:factory"
 )
 
@@ -67,6 +68,6 @@ def load_laws(name: str, cfg: ControllerSettings) -> Laws:
     checked: ConfigError (one line) otherwise, before anything starts."""
     plugin = load_plugin(name, cfg.law)
     try:
-        return make_laws(name, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor, plugin)
+        return make_laws(name, cfg.nominal, cfg.gains, cfg.pid, cfg.rotor, plugin, cfg.geometric)
     except ValueError as e:
         raise ConfigError(str(e)) from None

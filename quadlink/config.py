@@ -1,11 +1,12 @@
 """One configuration for every quadlink process: a TOML file read into frozen dataclasses.
 
 Tables: [plant] (Table 1), [rotor], [gains] (Table 2 and the hybrid controller's open choices),
-[pid], [sim], [disturbance], [scenario.fixed_point], [scenario.takeoff], [scenario.spiral], and
-an optional [controller_model] (Table 1 keys: the controller's nominal model, for mismatch
-studies; absent, the controller knows the plant), and an optional [law] (a plug-in law's own
-parameters, numbers by the law's names: controller.plugins). Every default equals the paper's
-tables; config/paper.toml writes them out. Unknown tables or keys and bad values raise ConfigError.
+[pid], [geometric] (the SE(3) law's), [sim], [disturbance], [scenario.fixed_point],
+[scenario.takeoff], [scenario.spiral], and an optional [controller_model] (Table 1 keys: the
+controller's nominal model, for mismatch studies; absent, the controller knows the plant), and an
+optional [law] (a plug-in law's own parameters, numbers by the law's names: controller.plugins).
+Every default equals the paper's tables; config/paper.toml writes them out. Unknown tables or keys
+and bad values raise ConfigError.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from quadlink.controller.config import FixedPointScenario, SpiralScenario, Takeo
 from quadlink.controller.params import (
     BatteryConfig,
     Failsafe,
+    GeometricGains,
     PidGains,
     Table2,
     VehicleConfig,
@@ -43,6 +45,7 @@ class Config:
     rotor: Rotors = field(default_factory=Rotors)
     gains: Table2 = field(default_factory=Table2)
     pid: PidGains = field(default_factory=PidGains)
+    geometric: GeometricGains = field(default_factory=GeometricGains)
     sim: SimConfig = field(default_factory=SimConfig)
     disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     fixed_point: FixedPointScenario = field(default_factory=FixedPointScenario)
@@ -69,7 +72,8 @@ class Config:
 
 
 _TABLES = {
-    "plant": Table1, "rotor": Rotors, "gains": Table2, "pid": PidGains, "sim": SimConfig,
+    "plant": Table1, "rotor": Rotors, "gains": Table2, "pid": PidGains,
+    "geometric": GeometricGains, "sim": SimConfig,
     "disturbance": DisturbanceConfig, "sitl": SitlConfig, "sensor_noise": SensorNoise,
     "failsafe": Failsafe, "vehicle": VehicleConfig, "battery": BatteryConfig,
     "bridge": BridgeConfig, "zenoh": ZenohConfig,

@@ -1,6 +1,6 @@
 """The reproduction report: the paper's three scenarios x {hybrid, hybrid with boundary layer,
-PID, and a plug-in law if one is named} x {no disturbance, Table 3}, with the metrics set
-beside the paper's claims. I/O shell.
+PID, the geometric law on SE(3), and a plug-in law if one is named} x {no disturbance, Table 3},
+with the metrics set beside the paper's claims. I/O shell.
 
 `quadlink report` regenerates docs/reproduction.md. Every number in it comes from the runs made
 while writing it; the prose around the numbers states the definitions and the reasons.
@@ -24,6 +24,7 @@ CONTROLLER_NAMES = {
     "hybrid": "hybrid, sign()",
     "hybrid-bl": "hybrid, boundary layer",
     "pid": "cascaded PID",
+    "geometric": "geometric, SE(3)",
 }
 DISTURBANCES = ("none", "table3")
 
@@ -214,6 +215,7 @@ def render(cfg: Config, rows: list[Row], config_name: str, sweep: list[tuple] | 
         "- Rotor speeds are limited here (the paper has no limit); the allocation keeps roll "
         "and pitch first, then thrust, then yaw (controller/allocation.py).",
     ]
+    paragraphs += _geometric_section(cfg, rows)
     lines = []
     for para in paragraphs:
         if (
@@ -246,6 +248,43 @@ def render(cfg: Config, rows: list[Row], config_name: str, sweep: list[tuple] | 
             )
         lines.append("")
     return "\n".join(lines)
+
+
+def _geometric_section(cfg: Config, rows: list[Row]) -> list[str]:
+    """The reference law beside the paper's: what it is and how it compares (nothing when the
+    rows hold no geometric flights with and without Table 3)."""
+    have = {(r.scenario, r.controller, r.disturbance) for r in rows}
+    need = {(s, c, d) for s in ("fixed-point", "spiral") for c in ("geometric", "hybrid-bl")
+            for d in DISTURBANCES}  # fmt: skip
+    if not need <= have:
+        return []
+    g = cfg.geometric
+    fp, fp3 = (_get(rows, "fixed-point", "geometric", d) for d in DISTURBANCES)
+    sp, sp3 = (_get(rows, "spiral", "geometric", d) for d in DISTURBANCES)
+    bl3 = _get(rows, "fixed-point", "hybrid-bl", "table3")
+
+    def dev(m: Metrics) -> float:
+        return _pos_max(m, "max_disturbed_deviation")
+
+    return [
+        "## The field's reference law: geometric control on SE(3)",
+        "- Lee, Leok and McClamroch (CDC 2010), the baseline RotorPy ships and most quadrotor "
+        "papers compare against (controller/geometric.py): thrust direction from the commanded "
+        "force, attitude error on SO(3), the moment with its feed-forward, the reference's "
+        "body rates and their derivative from its jerk and snap. Gains as bandwidths "
+        f"([geometric]): position {g.pos_wn_xy:g} rad/s (z {g.pos_wn_z:g}), attitude "
+        f"{g.att_wn:g} rad/s, yaw {g.yaw_wn:g} rad/s, critically damped; the position "
+        f"feedback limited to {g.a_max:g} m/s^2 and {g.tilt_max_deg:g} degrees of tilt.",
+        f"- Fixed point: x, y, z settle within 2 % in {fmt(_pos_max(fp, 'settling_2'))} s "
+        f"(overshoot {fmt(_pos_max(fp, 'overshoot_pct'), '.1f')} %), yaw in "
+        f"{fmt(fp.axes['psi'].settling_2)} s. Spiral RMSE after 5 s "
+        f"{fmt(_pos_max(sp, 'rmse_after_transient'), '.3f')} m, "
+        f"{fmt(_pos_max(sp3, 'rmse_after_transient'), '.3f')} m under Table 3.",
+        f"- It has no integral action, so Table 3's steps move it by about d / K_p: max "
+        f"deviation {fmt(dev(fp3), '.3f')} m at the fixed point, against "
+        f"{fmt(dev(bl3), '.3f')} m for the hybrid laws with the boundary layer, whose "
+        "adaptive estimates xi1, xi2 and switching gains M > D reject it.",
+    ]
 
 
 def write_report(

@@ -79,9 +79,10 @@ def simulate(
     trajectory: Trajectory | None = None,
     plugin: Plugin | None = None,
 ) -> Run:
-    """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid", or
-    plugin's name: controller.plugins.load_plugin). A plug-in that fails (flight.guarded_step)
-    hands over to the built-in flight.VEHICLE_LAWS, which flies the rest (Run.failure).
+    """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid",
+    "geometric", or plugin's name: controller.plugins.load_plugin). A plug-in that fails
+    (flight.guarded_step) hands over to the built-in flight.VEHICLE_LAWS, which flies the rest
+    (Run.failure).
 
     `trajectory` replaces the scenario's reference (the scenario still gives the initial state
     and, without duration_s, the duration), for example a `controller.references.waypoints`.
@@ -108,7 +109,7 @@ def simulate(
     s = State(x=initial[0], y=initial[1], z=initial[2], psi=initial[3])
     w = (0.0, 0.0, 0.0, 0.0)
     try:
-        laws = make_laws(controller, p_ctrl, gains, cfg.pid, rotors, plugin)
+        laws = make_laws(controller, p_ctrl, gains, cfg.pid, rotors, plugin, cfg.geometric)
     except ValueError as e:
         raise ConfigError(str(e)) from None
     c = None  # engaged at the first period

@@ -45,6 +45,7 @@ PURE = {
     "quadlink.controller.calibration", "quadlink.controller.commander",
     "quadlink.controller.setpoints", "quadlink.controller.commands",
     "quadlink.controller.shaping", "quadlink.common.flight_modes", "quadlink.controller.law",
+    "quadlink.controller.geometric",
     "quadlink.bridge.routing", "quadlink.bridge.params",
     "quadlink.simulate",
 }  # fmt: skip

@@ -90,7 +90,7 @@ def test_a_law_is_found_by_its_entry_point_and_as_module_colon_factory():
 
 
 @pytest.mark.parametrize(("name", "says"), [
-    ("lqr", "not a built-in (hybrid, hybrid-bl, pid), not an entry point of "
+    ("lqr", "not a built-in (hybrid, hybrid-bl, pid, geometric), not an entry point of "
             "quadlink.controllers (installed: pd"),
     ("no_such_module:make", "cannot import no_such_module: ModuleNotFoundError"),
     ("quadlink_pd_law:nothing", "quadlink_pd_law has no nothing"),

@@ -19,9 +19,10 @@ from quadlink.report import Row, render, write_report
 from quadlink.simulate import Run, simulate
 
 XYZ = ("x", "y", "z")
-NAMES = {"hybrid, sign()": "hybrid", "hybrid, boundary layer": "hybrid-bl", "cascaded PID": "pid"}
-ROW = re.compile(r"\| (hybrid, sign\(\)|hybrid, boundary layer|cascaded PID) \| (none|table3) "
-                 r"\| (.*) \|")  # fmt: skip
+NAMES = {"hybrid, sign()": "hybrid", "hybrid, boundary layer": "hybrid-bl", "cascaded PID": "pid",
+         "geometric, SE(3)": "geometric"}  # fmt: skip
+ROW = re.compile(r"\| (hybrid, sign\(\)|hybrid, boundary layer|cascaded PID|geometric, SE\(3\)) "
+                 r"\| (none|table3) \| (.*) \|")  # fmt: skip
 SWEEP_ROW = re.compile(r"\| (\d+) \| (sign|sat) \| (.*) \|")
 TRANSIENT_S = 5.0  # "RMSE of the tracking error over t >= 5 s"
 
@@ -152,21 +153,25 @@ def check_row(cells: list[str], f: Flown) -> None:
 @pytest.fixture(scope="module")
 def flown() -> dict[tuple[str, str], Flown]:
     cfg = Config()
-    return {(s, c): Flown(simulate(cfg, s, c, "none")) for s in ("fixed-point", "spiral")
-            for c in ("hybrid", "hybrid-bl", "pid")}  # fmt: skip
+    out = {(s, c, "none"): Flown(simulate(cfg, s, c, "none")) for s in ("fixed-point", "spiral")
+           for c in ("hybrid", "hybrid-bl", "pid", "geometric")}  # fmt: skip
+    for s in ("fixed-point", "spiral"):  # what the geometric law's section compares
+        for c in ("hybrid-bl", "geometric"):
+            out[s, c, "table3"] = Flown(simulate(cfg, s, c, "table3"))
+    return out
 
 
 @pytest.fixture(scope="module")
 def report(flown) -> str:
-    rows = [Row(s, c, "none", metrics_of(f.run)) for (s, c), f in flown.items()]
+    rows = [Row(s, c, d, metrics_of(f.run)) for (s, c, d), f in flown.items()]
     return render(Config(), rows, "defaults")
 
 
 def test_the_tables_say_what_each_flight_did(flown, report):
     rows = matrix(report)
-    assert set(rows) == {(s, c, "none") for s, c in flown}
-    for (s, c), f in flown.items():
-        check_row(rows[s, c, "none"], f)
+    assert set(rows) == set(flown)
+    for key, f in flown.items():
+        check_row(rows[key], f)
     # The fixed point's distances to go are all nonzero (to (15, 8, 5, 1) from the origin); the
     # spiral starts on its y and z references (0 at t = 0), so only x has a step to measure.
     assert "-" not in " / ".join(rows["fixed-point", "hybrid", "none"][:4]).split(" / ")
@@ -178,7 +183,7 @@ def test_report_states_the_settling_bound_and_the_verdicts(flown, report):
     k = cfg.gains
     bound = math.log(50.0) / k.lambda3
     assert f"ln(50)/lambda3 = {bound:.2f} s" in report and f"{bound:.2f}" == "3.91"
-    fp = {c: flown["fixed-point", c] for c in ("hybrid", "hybrid-bl", "pid")}
+    fp = {c: flown["fixed-point", c, "none"] for c in ("hybrid", "hybrid-bl", "pid")}
     # The bound holds in the flights: while sigma keeps the sign of e, |e| >= |e(0)| exp(-lambda t),
     # so sign()'s x, y, z and the boundary layer's altitude reach 2 % no sooner than ln(50)/lambda.
     for a, lam in zip(XYZ, (k.lambda1, k.lambda2, k.lambda3), strict=True):
@@ -211,7 +216,7 @@ def test_report_states_the_settling_bound_and_the_verdicts(flown, report):
     m = re.search(r"The PID's yaw settles in (\S+) s against the hybrid's (\S+) s", report)
     assert m and agrees(m[1], fp["pid"].settling("psi", 0.02), 2)
     assert agrees(m[2], fp["hybrid"].settling("psi", 0.02), 2)
-    sp, sp_bl = flown["spiral", "hybrid"], flown["spiral", "hybrid-bl"]
+    sp, sp_bl = flown["spiral", "hybrid", "none"], flown["spiral", "hybrid-bl", "none"]
     m = re.search(r"RMSE is (\S+) m \(worst axis\) with sign\(\) and (\S+) m with the boundary "
                   r"layer; the rotors are saturated (\S+) % and (\S+) % of the flight and the tilt "
                   r"peaks at (\S+) and (\S+) degrees", report)  # fmt: skip
@@ -224,6 +229,24 @@ def test_report_states_the_settling_bound_and_the_verdicts(flown, report):
     assert worst(sp_bl.rmse(a) for a in XYZ) < 0.1 < worst(sp.rmse(a) for a in XYZ)
 
 
+def test_report_says_what_the_geometric_law_did(flown, report):
+    """The geometric law's section: its settling, overshoot, yaw and spiral tracking, and its
+    deviation under Table 3 beside the hybrid laws', each what the flight it names did."""
+    fp, sp = flown["fixed-point", "geometric", "none"], flown["spiral", "geometric", "none"]
+    m = re.search(r"Fixed point: x, y, z settle within 2 % in (\S+) s \(overshoot (\S+) %\), yaw "
+                  r"in (\S+) s\. Spiral RMSE after 5 s (\S+) m, (\S+) m under Table 3\.",
+                  report)  # fmt: skip
+    assert m, "the geometric law's numbers"
+    assert agrees(m[1], worst(fp.settling(a, 0.02) for a in XYZ), 2)
+    assert agrees(m[2], worst(fp.overshoot(a) for a in XYZ), 1)
+    assert agrees(m[3], fp.settling("psi", 0.02), 2)
+    assert agrees(m[4], worst(sp.rmse(a) for a in XYZ), 3)
+    assert agrees(m[5], worst(flown["spiral", "geometric", "table3"].rmse(a) for a in XYZ), 3)
+    m = re.search(r"max deviation (\S+) m at the fixed point, against (\S+) m", report)
+    assert m and agrees(m[1], flown["fixed-point", "geometric", "table3"].deviation(), 3)
+    assert agrees(m[2], flown["fixed-point", "hybrid-bl", "table3"].deviation(), 3)
+
+
 @pytest.mark.slow
 def test_report_regenerates_with_every_run(tmp_path):
     """The whole report, written as `quadlink report` writes it: every row of the matrix (the
@@ -234,7 +257,7 @@ def test_report_regenerates_with_every_run(tmp_path):
     for heading in ("## fixed-point", "## takeoff", "## spiral", "## The paper's claims"):
         assert heading in text
     rows = matrix(text)
-    assert len(rows) == 3 * 3 * 2
+    assert len(rows) == 3 * 4 * 2
     for (scenario, controller, dist), cells in rows.items():
         f = Flown(simulate(cfg, scenario, controller, dist))
         check_row(cells, f)

@@ -292,7 +292,8 @@ def test_a_geofence_breach_returns_home(tmp_path):
 def test_streams_and_a_parameter_set_in_flight_changes_the_laws(stack):
     """ATTITUDE_QUATERNION, VFR_HUD, MISSION_CURRENT unasked; POSITION_TARGET_LOCAL_NED is the
     laws' reference. QL_CTRL = 1 in the air switches to the PID (its internals are zero) and
-    the vehicle keeps its altitude; QL_CTRL = 0 brings the hybrid laws back."""
+    the vehicle keeps its altitude, QL_CTRL = 3 to the geometric law (its Psi and |e_x| come as
+    NAMED_VALUE_FLOAT), which keeps it too; QL_CTRL = 0 brings the hybrid laws back."""
     from quadlink.common.mavlink_codec import DEBUG_FIELDS
 
     gcs = stack
@@ -316,5 +317,9 @@ def test_streams_and_a_parameter_set_in_flight_changes_the_laws(stack):
     gcs.next(laws, 3.0, lambda m: not any(internals(m)))  # the PID: none
     time.sleep(1.0)
     assert abs(gcs.next("LOCAL_POSITION_NED").z + 2.5) < 0.3  # still holding 2.5 m
+    assert gcs.param_set("QL_CTRL", 3.0).param_value == 3.0
+    gcs.next("NAMED_VALUE_FLOAT", 3.0, lambda m: m.name == "ex")
+    time.sleep(1.0)
+    assert abs(gcs.next("LOCAL_POSITION_NED").z + 2.5) < 0.1  # the geometric law holds it
     assert gcs.param_set("QL_CTRL", 0.0).param_value == 0.0
     gcs.next(laws, 3.0, lambda m: any(internals(m)))

@@ -8,7 +8,7 @@ from quadlink.common.schema import ConfigError
 from quadlink.config import Config
 from quadlink.controller.flight import control_init, control_step, make_laws
 from quadlink.controller.params import PidGains, Table2
-from quadlink.controller.params_mav import apply, parameter_names, values
+from quadlink.controller.params_mav import Tables, apply, parameter_names, values
 from quadlink.controller.references import fixed_point
 from quadlink.sitl.dynamics import State
 
@@ -23,11 +23,12 @@ def test_every_gain_is_a_distinct_short_parameter():
 @pytest.mark.parametrize(
     ("name", "value", "needle"),
     [("QL_M3", -1.0, "gains.M3 = -1.0"), ("QL_LAMBDA1", float("nan"), "finite"),
-     ("QL_CTRL", 3.0, "0..2"), ("QL_SWITCHING", 0.5, "0..1"), ("PID_K_ATT", -2.0, "pid.k_att")],
+     ("QL_CTRL", 4.0, "0..3"), ("QL_SWITCHING", 0.5, "0..1"), ("PID_K_ATT", -2.0, "pid.k_att"),
+     ("GEO_ATT_WN", 0.0, "geometric.att_wn")],
 )  # fmt: skip
 def test_values_the_configuration_refuses_are_refused(name, value, needle):
     with pytest.raises(ConfigError, match=needle.replace(".", r"\.").replace("(", r"\(")):
-        apply(name, value, Table2(), PidGains(), "hybrid", "spiral")
+        apply(name, value, Tables(Table2(), PidGains(), "hybrid", "spiral"))
 
 
 def test_a_gain_change_in_hover_moves_the_commands_only_a_little():
@@ -50,7 +51,8 @@ def test_a_gain_change_in_hover_moves_the_commands_only_a_little():
         return k.lambda3 * e6 + k.M3 * max(-1.0, min(1.0, sigma3 / k.boundary_layer))
 
     for name, value in (("QL_LAMBDA3", 1.2), ("QL_M3", 4.8)):
-        gains, pid, kind, _ = apply(name, value, laws.gains, laws.pid, "hybrid", "spiral")
+        t = apply(name, value, Tables(laws.gains, laws.pid, "hybrid", "spiral"))
+        gains, pid, kind = t.gains, t.pid, t.controller
         changed = make_laws(kind, cfg.plant, gains, pid, cfg.rotor)
         after, _ = control_step(changed, s, ref, c, 0.004)
         dw = [a - b for a, b in zip(after.w, before.w, strict=True)]
