@@ -350,9 +350,12 @@ def hybrid_init(s: tuple[float, ...], ref: Ref, p: Table1, k: Table2) -> HybridS
     """
     phi, theta, phi_dot, theta_dot = s[3], s[4], s[9], s[10]
     phi_ff, theta_ff = _feedforward(ref, p, k)
-    return HybridState(
-        f_phi=(phi - phi_ff[0], phi_dot - phi_ff[1], -phi_ff[2]),
-        f_theta=(theta - theta_ff[0], theta_dot - theta_ff[1], -theta_ff[2]),
+    return HybridState(  # positional: numba (quadlink.batch) compiles no keyword arguments
+        0.0,
+        0.0,
+        (phi - phi_ff[0], phi_dot - phi_ff[1], -phi_ff[2]),
+        (theta - theta_ff[0], theta_dot - theta_ff[1], -theta_ff[2]),
+        0.0,
     )
 
 

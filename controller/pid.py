@@ -15,7 +15,7 @@ hybrid laws. Each velocity integral is clamped to +-integral_limit / ki_vel (ant
 
 from __future__ import annotations
 
-from math import hypot, radians
+from math import radians, sqrt
 from typing import NamedTuple
 
 from quadlink.controller.laws import attitude_from_acceleration, limit_tilt, thrust, wrap_pi
@@ -73,7 +73,7 @@ def pid_step(
     vx = rx[1] + k.kp_pos_xy * (rx[0] - x)
     vy = ry[1] + k.kp_pos_xy * (ry[0] - y)
     vz = rz[1] + k.kp_pos_z * (rz[0] - z)
-    v_xy = hypot(vx, vy)
+    v_xy = sqrt(vx * vx + vy * vy)  # not hypot: CPython's and the C library's differ (laws)
     if v_xy > k.vel_max_xy:
         vx, vy = vx * k.vel_max_xy / v_xy, vy * k.vel_max_xy / v_xy
     vz = min(k.vel_max_up, max(-k.vel_max_down, vz))

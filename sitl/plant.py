@@ -45,8 +45,14 @@ def rotor_step(w: Rotor4, w_cmd: Rotor4, h: float, r: Rotors) -> Rotor4:
     c = clip_rotors(w_cmd, r)
     if r.tau <= 0.0:
         return c
-    a = exp(-h / r.tau)
-    return tuple(ci + (wi - ci) * a for wi, ci in zip(w, c, strict=True))  # type: ignore[return-value]
+    return lag4(w, c, exp(-h / r.tau))
+
+
+def lag4(w: Rotor4, c: Rotor4, a: float) -> Rotor4:
+    """c + (w - c) a, rotor by rotor: the exact first-order response over a step, a = exp(-h /
+    tau) (written out, as quadlink.batch compiles it)."""
+    return (c[0] + (w[0] - c[0]) * a, c[1] + (w[1] - c[1]) * a, c[2] + (w[2] - c[2]) * a,
+            c[3] + (w[3] - c[3]) * a)  # fmt: skip
 
 
 def disturbance_samples(d: Disturbance, t: float, h: float, n: int) -> list[float]:
@@ -88,9 +94,14 @@ _COS_TIP_OVER = cos(TIP_OVER)
 def _stopped(s: Sequence[float]) -> State:
     """s on the ground plane, every rate zero: level on its legs, or as it fell beyond
     TIP_OVER."""
+    return State(*stopped(s))
+
+
+def stopped(s: Sequence[float]) -> tuple[float, ...]:
+    """_stopped's state as a plain tuple (quadlink.batch compiles this)."""
     if cos(s[3]) * cos(s[4]) >= _COS_TIP_OVER:  # cos of the tilt of the body z axis
-        return State(s[0], s[1], 0.0, 0.0, 0.0, s[5])
-    return State(s[0], s[1], 0.0, s[3], s[4], s[5])
+        return (s[0], s[1], 0.0, 0.0, 0.0, s[5], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    return (s[0], s[1], 0.0, s[3], s[4], s[5], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 
 def plant_step(

@@ -53,10 +53,10 @@ def cache_dir() -> Path:
     return root / sources_hash()
 
 
-def njit(fn: Callable, *callees: Callable) -> Callable | None:
+def njit(fn: Callable, *callees: Callable, parallel: bool = False) -> Callable | None:
     """fn compiled in nopython mode and cached under cache_dir(), or None without JIT. Each of
     callees, a plain Python function fn calls, is made callable from compiled code (and stays
-    the same Python function elsewhere)."""
+    the same Python function elsewhere). parallel: numba's, for fn's prange loops."""
     if not JIT:
         return None
     for callee in callees:
@@ -64,7 +64,7 @@ def njit(fn: Callable, *callees: Callable) -> Callable | None:
     was = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = str(cache_dir())  # read once, as the dispatcher finds its cache
     try:
-        return numba.njit(cache=True)(fn)
+        return numba.njit(cache=True, parallel=parallel)(fn)
     finally:
         numba.config.CACHE_DIR = was
 
