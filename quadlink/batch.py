@@ -14,8 +14,8 @@ Per vehicle, beside simulate's one configuration: Table 1 of the plant and of th
 model, the motor lag tau, the law's gains, a Table 3-like window (d, t_on, t_off) added to a
 sampled disturbance (a random or Dryden process's samples, linearly interpolated as
 sitl.disturbances.GaussMarkov does, through the wind's drag for Dryden), and white sensor noise
-on the state the law sees (noise_sigma; counter-based, so a vehicle's noise depends only on its
-seed, never on which thread or worker flew it: gauss()).
+on the state the law sees (sigma; counter-based, so a vehicle's noise depends only on its
+seed, never on which thread or worker flew it: quadlink.common.noise).
 
 Why compiled and parallel: the research bench (quadlink tune, quadlink sweep) flies thousands of
 vehicles; simulate flies one at about 3 x 10^4 physics steps per second (bench/bench_batch.py).
@@ -27,12 +27,12 @@ from __future__ import annotations
 from collections import namedtuple
 from collections.abc import Callable
 from dataclasses import astuple, fields, replace
-from math import cos, exp, floor, log, radians, sin, sqrt
+from math import cos, exp, floor, radians, sin
 from typing import NamedTuple
 
 import numpy as np
 
-from quadlink.common import compiled
+from quadlink.common import compiled, noise
 from quadlink.controller import allocation, geometric, laws, pid
 from quadlink.controller.config import ControllerSettings
 from quadlink.controller.kernel import Table2Tuple, gains_array
@@ -56,35 +56,6 @@ LOG_COLUMNS = ("x", "y", "z", "phi", "theta", "psi", "x_dot", "y_dot", "z_dot", 
 # The gain tables as namedtuples: the attribute access the laws do compiles on them.
 PidTuple = namedtuple("PidTuple", [f.name for f in fields(PidGains)])  # type: ignore[misc]
 GeoTuple = namedtuple("GeoTuple", [f.name for f in fields(GeometricGains)])  # type: ignore[misc]
-
-
-# ---------------------------------------------------------------- counter-based noise
-_M32 = 0xFFFFFFFF
-
-
-def _h32(x: int) -> int:
-    """A 32-bit integer hash (Wellons' lowbias32: xor-shift, multiply). Every product's low 32
-    bits are kept, which int64 arithmetic that wraps (numba's) and Python's exact integers
-    agree on, so the compiled and the Python path give the same words."""
-    x &= _M32
-    x ^= x >> 16
-    x = (x * 0x7FEB352D) & _M32
-    x ^= x >> 15
-    x = (x * 0x846CA68B) & _M32
-    return x ^ (x >> 16)
-
-
-def gauss(seed: int, k: int, j: int) -> float:
-    """A standard normal number for (seed >= 0, period k, channel j): Box-Muller of two uniform
-    numbers of 53 bits, each from two words hashed from the counter. The same in Python and
-    compiled, whatever the order in which numbers are asked for."""
-    base = _h32(_h32(_h32(seed) ^ (seed >> 32)) ^ k)
-    j4 = 4 * j
-    w0, w1 = _h32(base ^ _h32(j4)), _h32(base ^ _h32(j4 + 1))
-    w2, w3 = _h32(base ^ _h32(j4 + 2)), _h32(base ^ _h32(j4 + 3))
-    u1 = ((w0 >> 5) * 67108864 + (w1 >> 6) + 1) / 9007199254740992.0  # (0, 1]
-    u2 = ((w2 >> 5) * 67108864 + (w3 >> 6)) / 9007199254740992.0
-    return sqrt(-2.0 * log(u1)) * cos(6.283185307179586 * u2)
 
 
 # ---------------------------------------------------------------- the disturbance of a vehicle
@@ -245,8 +216,8 @@ def fly(law: int, X: np.ndarray, P: np.ndarray, Pn: np.ndarray, tau: np.ndarray,
     W_end = np.zeros((N, 4))
     logged = log.shape[0] > 0
     for i in prange(N):
-        fly_one(law, X[i], P[i], Pn[i], tau[i], G[i], refs, DW[i], DS[i], d_dt, WIND[i], sigma,
-                seeds[i], rotor, dt_us, h_us, n_sub, log[i] if logged else log[0:0, 0],
+        fly_one(law, X[i], P[i], Pn[i], tau[i], G[i], refs, DW[i], DS[i], d_dt, WIND[i],
+                sigma[i], seeds[i], rotor, dt_us, h_us, n_sub, log[i] if logged else log[0:0, 0],
                 W_end[i])  # fmt: skip
     return W_end
 
@@ -269,7 +240,7 @@ def fly_one(law: int, x: np.ndarray, pa: np.ndarray, pna: np.ndarray, tau: float
                        (r[10], r[11], r[12], r[13], r[14]), (r[15], r[16], r[17]))  # fmt: skip
         seen = s
         if sigma[12] > 0.0:  # sensor noise on what the law sees
-            n = [s[j] + sigma[j] * gauss(seed, k, j) for j in range(12)]
+            n = [s[j] + sigma[j] * noise.gauss(seed, k, j) for j in range(12)]
             seen = (n[0], n[1], n[2], n[3], n[4], n[5], n[6], n[7], n[8], n[9], n[10], n[11])
         U, a = law_step(law, seen, ref, c, k == 0, dt, pn, g, af, lo * lo, hi * hi)
         if log.shape[0] > 0:
@@ -288,7 +259,8 @@ def fly_one(law: int, x: np.ndarray, pa: np.ndarray, pna: np.ndarray, tau: float
 
 KERNEL: Callable | None = compiled.njit(
     fly,
-    fly_one, disturbance_at, _stage, _rk4, _steps, advance, _hybrid_gains, law_step, gauss, _h32,
+    fly_one, disturbance_at, _stage, _rk4, _steps, advance, _hybrid_gains, law_step,
+    noise.gauss, noise._h32,
     eq1_rhs, table1_of, airframe_of, plant.clip4, plant.lag4, plant.rests, plant.stopped,
     plant.on_ground,
     mixing.inputs_from_rotor_speeds, mixing.w_r_of, mixing.split_inverse, mixing._norm2,
@@ -347,7 +319,7 @@ class Fleet(NamedTuple):
     DS: np.ndarray  # (N, S, 3) sampled disturbance or gusts; S = 0: none
     d_dt: float  # s, the samples' spacing
     WIND: np.ndarray  # (N, 7) disturbance_at's wind
-    sigma: np.ndarray  # (13,) sensor noise std on each state (12), then 1.0 if any
+    sigma: np.ndarray  # (N, 13) sensor noise std on each state (12), then 1.0 if any
     seeds: np.ndarray  # (N,) int64 the noise's seed per vehicle
 
 
@@ -356,7 +328,7 @@ def uniform(law: str, n: int, x0: tuple[float, ...], p: Table1, pn: Table1, tau:
     """n identical vehicles without disturbance or noise (fields to replace as needed)."""
     return Fleet(law, np.tile(np.asarray(x0, float), (n, 1)), np.tile(as_array(p), (n, 1)),
                  np.tile(as_array(pn), (n, 1)), np.full(n, tau), np.tile(g, (n, 1)),
-                 np.zeros((n, 5)), np.zeros((n, 0, 3)), 1.0, np.zeros((n, 7)), np.zeros(13),
+                 np.zeros((n, 5)), np.zeros((n, 0, 3)), 1.0, np.zeros((n, 7)), np.zeros((n, 13)),
                  np.zeros(n, dtype=np.int64))  # fmt: skip
 
 

@@ -55,9 +55,15 @@ def cmd_simulate(args: argparse.Namespace, cfg: Config) -> int:
             bar.refresh()
 
     plugin = load_plugin(args.controller, cfg.law)
+    kind, d, noise = args.disturbance, None, None
+    if args.sweep_seed is not None:  # quadlink sweep's vehicle of that seed, alone
+        from quadlink.sweep import replay
+
+        cfg, d, noise = replay(cfg, cfg.sweep, args.sweep_root, args.sweep_seed)
+        kind = "table3"
     try:
-        run = simulate(cfg, args.scenario, args.controller, args.disturbance, args.duration,
-                       progress, plugin=plugin)  # fmt: skip
+        run = simulate(cfg, args.scenario, args.controller, kind, args.duration, progress,
+                       plugin=plugin, d=d, noise=noise)  # fmt: skip
     finally:
         if bar is not None:
             bar.close()
@@ -93,6 +99,8 @@ def cmd_report(args: argparse.Namespace, cfg: Config) -> int:
         figures_dir=Path(args.figures) if args.figures else None,
         config_name=args.config or "defaults (config/paper.toml)",
         plugin=plugin,
+        tuned=Path(args.tuned) if args.tuned else None,
+        sweep_seeds=args.seeds,
     )
     print(f"report written to {path}")
     return 0
@@ -154,7 +162,7 @@ def add_mission_parser(sub: argparse._SubParsersAction) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The `quadlink` argument parser."""
-    from quadlink import up
+    from quadlink import sweep, tune, up
     from quadlink.bridge import cli as bridge_cli
     from quadlink.controller import cli as controller_cli
     from quadlink.controller.config import SCENARIOS
@@ -183,6 +191,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", default="out/simulate", help="output directory")
     sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.add_argument(
+        "--sweep-seed",
+        type=int,
+        default=None,
+        metavar="N",
+        help="fly quadlink sweep's seed N: its plant, wind, window and noise",
+    )
+    sim.add_argument("--sweep-root", type=int, default=2026, help="that sweep's --root")
     sim.set_defaults(func=cmd_simulate)
 
     sitl_cli.add_parsers(sub)
@@ -202,7 +218,20 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--figures", default=None, help="also write each run's figures here")
     rep.add_argument("--controller", default=None, metavar="LAW",
                      help="a plug-in law to fly beside the built-in ones")  # fmt: skip
+    rep.add_argument(
+        "--tuned",
+        default="config/tuned.toml",
+        help="the tuned profile's section from this file ('' for none)",
+    )
+    rep.add_argument(
+        "--seeds",
+        type=int,
+        default=1000,
+        help="the robustness section's seeds per law (0 for none)",
+    )
     rep.set_defaults(func=cmd_report)
+    tune.add_parser(sub)
+    sweep.add_parser(sub)
     return parser
 
 

@@ -1,12 +1,12 @@
 """One configuration for every quadlink process: a TOML file read into frozen dataclasses.
 
 Tables: [plant] (Table 1), [rotor], [gains] (Table 2 and the hybrid controller's open choices),
-[pid], [geometric] (the SE(3) law's), [sim], [disturbance], [scenario.fixed_point],
-[scenario.takeoff], [scenario.spiral], and an optional [controller_model] (Table 1 keys: the
-controller's nominal model, for mismatch studies; absent, the controller knows the plant), and an
-optional [law] (a plug-in law's own parameters, numbers by the law's names: controller.plugins).
-Every default equals the paper's tables; config/paper.toml writes them out. Unknown tables or keys
-and bad values raise ConfigError.
+[pid], [geometric] (the SE(3) law's), [sweep] (quadlink sweep's uncertainty), [sim], [disturbance],
+[scenario.fixed_point], [scenario.takeoff], [scenario.spiral], and an optional [controller_model]
+(Table 1 keys: the controller's nominal model, for mismatch studies; absent, the controller knows
+the plant), and an optional [law] (a plug-in law's own parameters, numbers by the law's names:
+controller.plugins). Every default equals the paper's tables; config/paper.toml writes them out.
+Unknown tables or keys and bad values raise ConfigError.
 """
 
 from __future__ import annotations
@@ -35,6 +35,7 @@ from quadlink.sitl.config import SimConfig, SitlConfig
 from quadlink.sitl.disturbances import DisturbanceConfig
 from quadlink.sitl.params import Rotors, Table1
 from quadlink.sitl.sensors import SensorNoise
+from quadlink.uncertainty import Uncertainty
 
 
 @dataclass(frozen=True, slots=True)
@@ -58,6 +59,7 @@ class Config:
     battery: BatteryConfig = field(default_factory=BatteryConfig)
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
+    sweep: Uncertainty = field(default_factory=Uncertainty)
     controller_model: Table1 | None = None
     law: Mapping[str, float] = field(default_factory=dict)
 
@@ -76,7 +78,7 @@ _TABLES = {
     "geometric": GeometricGains, "sim": SimConfig,
     "disturbance": DisturbanceConfig, "sitl": SitlConfig, "sensor_noise": SensorNoise,
     "failsafe": Failsafe, "vehicle": VehicleConfig, "battery": BatteryConfig,
-    "bridge": BridgeConfig, "zenoh": ZenohConfig,
+    "bridge": BridgeConfig, "zenoh": ZenohConfig, "sweep": Uncertainty,
 }  # fmt: skip
 _SCENARIO_TABLES = {
     "fixed_point": FixedPointScenario, "takeoff": TakeoffScenario, "spiral": SpiralScenario,

@@ -9,7 +9,7 @@ while writing it; the prose around the numbers states the definitions and the re
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from quadlink.common.schema import with_overrides
@@ -34,6 +34,10 @@ PAPER_SETTLING_S = 3.5
 PID_SETTLING_S = 5.5
 PID_OVERSHOOT_PCT = (3.0, 5.0)
 SWEEP_WN = (10.0, 15.0, 20.0, 25.0, 30.0)
+TUNE_COMMAND = (
+    "quadlink tune --law hybrid-bl --seed 1 --maxiter 80 --popsize 8 --out config/tuned.toml"
+)
+ROBUSTNESS_SEEDS = 1000
 
 
 @dataclass(frozen=True)
@@ -287,17 +291,146 @@ def _geometric_section(cfg: Config, rows: list[Row]) -> list[str]:
     ]
 
 
+# Why each change from Table 2 keeps the theorems (or what the paper leaves open it is).
+WHY = {
+    "lambda1": "a sliding-surface slope: any lambda > 0 leaves e_dot = -lambda e on sigma = 0 "
+               "(Eqs. 12, 18); the larger slope shortens the ln(50)/lambda bound on settling",
+    "lambda3": "Theorem 1's slope: any lambda3 > 0 leaves e6 = -lambda3 e5 on sigma3 = 0 "
+               "(Eq. 6); ln(50)/lambda3 falls below 3.5 s once lambda3 > 1.12",
+    "M1": "Theorem 2's switching gain: M1 > D1 = 2 m/s^2 (Table 3) still holds",
+    "M2": "Theorem 3's: M2 > D2 = 0.8 m/s^2 still holds",
+    "M3": "Theorem 1's: M3 > D3 = 3 m/s^2 still holds, so V3_dot <= -(M3 - D3)|sigma3| (Eq. 8)",
+    "gamma": "the adaptive estimates' decay (paper-notes 6): gamma > 0 keeps V1_dot = -M|sigma| "
+             "+ d sigma - gamma xi^2 negative outside a ball (Theorems 2, 3)",
+    "boundary_layer": "paper-notes 9: outside the layer the laws are the theorems' (reaching "
+                      "as Eq. 8 says); inside, sigma settles within width D / M",
+    "kp_phi": "Eqs. 27, 30: kp > 0 and kd > 0 keep V4 = (kp e^2 + e_dot^2) / 2 decreasing "
+              "(V4_dot = -kd e_dot^2, paper-notes 8)",
+    "kd_phi": "(with kp_phi) kd > 0: V4_dot = -kd e8^2 <= 0",
+    "kp_psi": "Eq. 31 likewise: kp_psi, kd_psi > 0 keep its V decreasing",
+    "kd_psi": "(with kp_psi) kd_psi > 0",
+    "attitude_filter_wn": "not in the theorems (paper-notes 7's choice): the attitude "
+                          "reference's filter bandwidth, kept below the attitude loop's reach",
+    "tilt_max_deg": "not in the theorems (paper-notes 7's limit): under Table 3 the spiral "
+                    "needs more tilt than 70 degrees (d3 lifts it while d1 adds to the "
+                    "centripetal demand); thrust stays within the rotors' limit",
+}  # fmt: skip
+WHY["lambda2"], WHY["kp_theta"], WHY["kd_theta"] = WHY["lambda1"], WHY["kp_phi"], WHY["kd_phi"]
+TUNED_RUNS = tuple((s, d) for s in ("fixed-point", "spiral", "takeoff") for d in DISTURBANCES)
+
+
+def tuned_section(base: Config, tuned: Config, name: str, command: str) -> list[str]:
+    """The tuned profile against the issue 23 targets, each change from Table 2 justified."""
+    from quadlink.research import Targets
+
+    m = {(s, d): metrics_of(simulate(tuned, s, "hybrid-bl", d)) for s, d in TUNED_RUNS}
+    t = Targets()
+    fp, fp3 = m["fixed-point", "none"], m["fixed-point", "table3"]
+    sp, sp3 = m["spiral", "none"], m["spiral", "table3"]
+    settle = max(_pos_max(x, "settling_2") for x in (fp, fp3))
+    psi = max(x.axes["psi"].settling_2 for x in (fp, fp3))
+    over = max(_pos_max(x, "overshoot_pct") for x in (fp, fp3))
+    dev = _pos_max(fp3, "max_disturbed_deviation")
+    chat = max(x.chattering[0] for x in m.values())
+    sat = max(100.0 * x.saturated_fraction for x in m.values())
+    rmse, rmse3 = (_pos_max(x, "rmse_after_transient") for x in (sp, sp3))
+    checks = [  # (what, wanted, value, limit, format)
+        ("fixed point, 2 % settling on x, y, z (worst; the paper's claim)",
+         f"<= {t.settling_s:g} s", settle, t.settling_s, ".2f"),
+        ("fixed point, yaw 2 % settling", f"<= {t.psi_settling_s:g} s", psi,
+         t.psi_settling_s, ".2f"),
+        ("fixed point, overshoot (worst axis)", f"<= {t.overshoot_pct:g} %", over,
+         t.overshoot_pct, ".2f"),
+        ("fixed point, max deviation while Table 3 acts", f"<= {t.deviation_m:g} m", dev,
+         t.deviation_m, ".3f"),
+        ("chattering TV(U1), worst of the six runs", f"<= {t.chattering:g} N/s", chat,
+         t.chattering, ".2f"),
+        ("spiral, RMSE after 5 s (worst axis)", f"<= {t.spiral_rmse_m:g} m", rmse,
+         t.spiral_rmse_m, ".4f"),
+        ("spiral under Table 3, RMSE after 5 s", f"<= {t.spiral_rmse_disturbed_m:g} m", rmse3,
+         t.spiral_rmse_disturbed_m, ".4f"),
+        ("rotor saturation, worst of the six runs [% of periods]", "none", sat, 0.0, ".2f"),
+    ]  # fmt: skip
+    out = [
+        "## A tuned profile that meets the paper's claims",
+        "",
+        f"`{name}`, written by `{command}` (differential evolution over the hybrid laws' gains, "
+        "the population of each generation flown as one batch; quadlink/tune.py), flown here "
+        "with the boundary layer (hybrid-bl) on this plant. The paper's structure is kept: "
+        "adaptive SMC for position (Theorems 1-3), the Lyapunov attitude laws (Eqs. 27, 30, 31).",
+        "",
+        "| target | wanted | tuned | met |",
+        "|---|---|---|---|",
+    ]
+    for label, want, v, lim, spec in checks:
+        ok = v <= lim if lim > 0 else v == 0.0
+        out.append(f"| {label} | {want} | {fmt(v, spec)} | {'yes' if ok else 'no'} |")
+    out += [
+        "",
+        "Each change from Table 2 (the paper's gains) and the condition it keeps:",
+        "",
+        "| gain | Table 2 | tuned | why it keeps the theorems |",
+        "|---|---|---|---|",
+    ]
+    for f in fields(base.gains):
+        a, b = getattr(base.gains, f.name), getattr(tuned.gains, f.name)
+        if a != b and f.name != "switching":
+            out.append(f"| {f.name} | {a:g} | {b:.4g} | {WHY.get(f.name, '')} |")
+    sw = tuned.gains.switching
+    out += ["", f"switching: {sw} (hybrid-bl: sat(sigma / width), paper-notes 9).", ""]
+    rows = [Row(s, "hybrid-bl, tuned", d, x) for (s, d), x in m.items()]
+    for s in dict.fromkeys(s for s, _ in TUNED_RUNS):
+        out += [f"### {s}, tuned profile", "", *_table(rows, s), ""]
+    return out
+
+
+def robustness_section(results: dict, header: str, figures: str) -> list[str]:
+    """quadlink sweep's table and plots."""
+    from quadlink import sweep
+
+    scen = sorted({s for s, _ in results})
+    pics = [f"![{k} {s}]({figures}/{k}_{s}.png)" for s in scen for k in ("box", "envelope")]
+    return ["## How robust is each law (quadlink sweep)", "",
+            f"`{header}`", "",
+            "Each seed is one vehicle, the same for every law (plant within the [sweep] "
+            "spreads, the controller knowing only the nominal one; a motor lag; a Table 3-like "
+            "window of random size inside a Dryden wind; sensor noise). success: not lost and "
+            f"within {sweep.SUCCESS_M:g} m on x, y, z over the last second. Each cell is p50 / "
+            "p95 / worst.", "", *sweep.table(results), "", *pics, ""]  # fmt: skip
+
+
 def write_report(
     cfg: Config,
     path: Path,
     figures_dir: Path | None = None,
     config_name: str = "defaults",
     plugin: Plugin | None = None,
+    tuned: Path | None = None,
+    sweep_seeds: int = 0,
 ) -> Path:
     """Run the matrix (plugin's law beside the built-in ones) and write the Markdown report to
-    `path`."""
+    `path`; with `tuned`, the tuned profile's section; with sweep_seeds, the robustness one
+    (its plots in path's folder, sweep/)."""
     rows = run_matrix(cfg, figures_dir, plugin)
     sweep = run_sweep(cfg)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(render(cfg, rows, config_name, sweep))
+    text = render(cfg, rows, config_name, sweep)
+    if tuned is not None:
+        from quadlink.config import load_config
+
+        text += "\n" + "\n".join(tuned_section(cfg, load_config(tuned), str(tuned),
+                                              TUNE_COMMAND))  # fmt: skip
+    if sweep_seeds > 0:
+        from quadlink import sweep as mc
+
+        laws = ["hybrid-bl", "geometric", "pid"]
+        res = mc.run_sweep(cfg, laws, ["fixed-point", "spiral"], sweep_seeds, 2026)
+        figs = path.parent / "sweep"
+        mc.write(res, figs, cfg.sim.control_dt_us * 1e-6, "")
+        header = (
+            f"quadlink sweep --laws {','.join(laws)} --scenarios fixed-point,spiral "
+            f"--seeds {sweep_seeds} --root 2026"
+        )
+        text += "\n" + "\n".join(robustness_section(res, header, "sweep"))
+    path.write_text(text)
     return path

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from quadlink.common.noise import noisy
 from quadlink.common.schema import ConfigError
 from quadlink.controller.config import ControllerSettings
 from quadlink.controller.flight import (
@@ -22,7 +23,7 @@ from quadlink.controller.flight import (
     make_laws,
 )
 from quadlink.controller.references import Trajectory
-from quadlink.sitl.disturbances import make_disturbance
+from quadlink.sitl.disturbances import Disturbance, make_disturbance
 from quadlink.sitl.dynamics import State
 from quadlink.sitl.mixing import AIRFRAMES, inputs_from_rotor_speeds
 from quadlink.sitl.plant import plant_advance
@@ -78,6 +79,8 @@ def simulate(
     progress: Callable[[float], None] | None = None,
     trajectory: Trajectory | None = None,
     plugin: Plugin | None = None,
+    d: Disturbance | None = None,
+    noise: tuple[tuple[float, ...], int] | None = None,
 ) -> Run:
     """Fly `scenario` with `controller` ("hybrid", "hybrid-bl": boundary layer, "pid",
     "geometric", or plugin's name: controller.plugins.load_plugin). A plug-in that fails
@@ -86,6 +89,9 @@ def simulate(
 
     `trajectory` replaces the scenario's reference (the scenario still gives the initial state
     and, without duration_s, the duration), for example a `controller.references.waypoints`.
+    `d` replaces the disturbance `disturbance` names (which then only labels the run);
+    noise = (sigma (12), seed) offsets the state the law sees by common.noise.noisy, as
+    quadlink.batch does (quadlink sweep's replay of one seed).
     """
     traj, initial, t_end = cfg.scenario(scenario)
     if trajectory is not None:
@@ -96,7 +102,8 @@ def simulate(
         t_end = duration_s
     kind = cfg.disturbance.kind if disturbance is None else disturbance
     p, p_ctrl, rotors = cfg.plant, cfg.nominal, cfg.rotor
-    d = make_disturbance(cfg.disturbance, p, kind)
+    if d is None:
+        d = make_disturbance(cfg.disturbance, p, kind)
     gains = cfg.gains
 
     h_us = cfg.sim.physics_dt_us
@@ -122,7 +129,8 @@ def simulate(
         t_us = k * dt_us
         t = t_us * 1e-6
         ref = traj.r(t)
-        out, c, laws, failed = guarded_step(laws, s, ref, c, dt)
+        seen = s if noise is None else noisy(s, noise[0], noise[1], k)
+        out, c, laws, failed = guarded_step(laws, seen, ref, c, dt)
         if failed is not None:
             failure = (t, failed)
         a = out.allocation

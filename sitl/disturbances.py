@@ -83,6 +83,16 @@ def window(d: D3, t_on: float, t_off: float) -> Disturbance:
     return d_of_t
 
 
+def summed(a: Disturbance, b: Disturbance) -> Disturbance:
+    """a(t) + b(t), component by component (a Table 3-like window in a gusty wind)."""
+
+    def d_of_t(t: float) -> D3:
+        x, y = a(t), b(t)
+        return (x[0] + y[0], x[1] + y[1], x[2] + y[2])
+
+    return d_of_t
+
+
 def constant(d: D3) -> Disturbance:
     """d(t) = d."""
     return lambda t: d

@@ -45,7 +45,8 @@ PURE = {
     "quadlink.controller.calibration", "quadlink.controller.commander",
     "quadlink.controller.setpoints", "quadlink.controller.commands",
     "quadlink.controller.shaping", "quadlink.common.flight_modes", "quadlink.controller.law",
-    "quadlink.controller.geometric",
+    "quadlink.controller.geometric", "quadlink.common.noise", "quadlink.batch",
+    "quadlink.uncertainty",
     "quadlink.bridge.routing", "quadlink.bridge.params",
     "quadlink.simulate",
 }  # fmt: skip

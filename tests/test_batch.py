@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from quadlink import batch
-from quadlink.common import compiled
+from quadlink.common import compiled, noise
 from quadlink.config import Config
 from quadlink.simulate import simulate
 
@@ -75,7 +75,7 @@ def test_the_thread_count_changes_nothing():
     cfg = Config()
     cfg = replace(cfg, fixed_point=replace(cfg.fixed_point, duration_s=3.0))
     fleet, refs = batch.configured(cfg, "fixed-point", "geometric", "table3", n=16)
-    fleet = fleet._replace(sigma=np.array([0.01] * 12 + [1.0]), seeds=np.arange(16))
+    fleet = fleet._replace(sigma=np.tile([0.01] * 12 + [1.0], (16, 1)), seeds=np.arange(16))
     args = (refs, cfg.rotor, cfg.sim.control_dt_us, cfg.sim.physics_dt_us, cfg.sim.substeps)
     was = numba.get_num_threads()
     try:
@@ -90,12 +90,12 @@ def test_the_thread_count_changes_nothing():
 
 
 def test_the_noise_is_standard_normal_and_the_same_in_python_and_compiled():
-    z = np.array([batch.gauss(7, k, j) for k in range(4000) for j in range(12)])
+    z = np.array([noise.gauss(7, k, j) for k in range(4000) for j in range(12)])
     assert abs(z.mean()) < 0.02 and abs(z.std() - 1.0) < 0.02
-    assert batch.gauss(7, 3, 2) != batch.gauss(8, 3, 2) != batch.gauss(7, 4, 2)
+    assert noise.gauss(7, 3, 2) != noise.gauss(8, 3, 2) != noise.gauss(7, 4, 2)
     if compiled.JIT:
         import numba
 
-        compiled_gauss = numba.njit(batch.gauss)
-        assert all(compiled_gauss(s, k, j) == batch.gauss(s, k, j)
+        compiled_gauss = numba.njit(noise.gauss)
+        assert all(compiled_gauss(s, k, j) == noise.gauss(s, k, j)
                    for s in (0, 5, 2**40) for k in (0, 9, 12345) for j in range(12))  # fmt: skip

@@ -276,3 +276,39 @@ def test_report_regenerates_with_every_run(tmp_path):
         assert agrees(cells[1], worst(fp.rmse(a) for a in XYZ), 3), (m[0], cells[1])
         assert agrees(cells[2], worst(sp.rmse(a) for a in XYZ), 3), (m[0], cells[2])
         assert agrees(cells[3], sp.saturated_pct(), 1), (m[0], cells[3])
+
+
+def test_the_tuned_section_says_what_the_profile_did_and_why_each_gain_changed(tmp_path):
+    """Every target row is what the tuned flight did, 'yes' exactly where it met the target;
+    every gain that differs from Table 2 is listed with its reason."""
+    from quadlink.config import load_config
+    from quadlink.report import WHY, tuned_section
+
+    prof = tmp_path / "t.toml"
+    prof.write_text('[gains]\nswitching = "sat"\nlambda3 = 2.0\nM3 = 6.0\nkp_psi = 9.0\n'
+                    "kd_psi = 6.0\n")  # fmt: skip
+    tuned = load_config(prof)
+    text = "\n".join(tuned_section(Config(), tuned, "t.toml", "quadlink tune ..."))
+    fp = Flown(simulate(tuned, "fixed-point", "hybrid-bl", "none"))
+    m = re.search(r"\| fixed point, yaw 2 % settling \| <= 2 s \| (\S+) \| (yes|no) \|", text)
+    assert m and agrees(m[1], fp.settling("psi", 0.02), 2)
+    assert (m[2] == "yes") == (fp.settling("psi", 0.02) <= 2.0)
+    for name in ("lambda3", "M3", "kp_psi", "kd_psi"):
+        assert re.search(rf"^\| {name} \| \S+ \| \S+ \| {re.escape(WHY[name])} \|$", text, re.M)
+    assert "| lambda1 |" not in text  # unchanged: not listed
+    rows = {ln.split(" | ")[1] for ln in text.splitlines() if ln.startswith("| hybrid-bl, tuned")}
+    assert rows == {"none", "table3"}
+
+
+def test_the_robustness_section_is_the_sweeps_table(tmp_path):
+    from quadlink import sweep
+    from quadlink.report import robustness_section
+
+    cfg = Config()
+    cfg = cfg.__class__(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__},
+                           "fixed_point": cfg.fixed_point.__class__(duration_s=6.0)})  # fmt: skip
+    res = sweep.run_sweep(cfg, ["geometric"], ["fixed-point"], 4, 2026, chunk=2, progress=False)
+    text = "\n".join(robustness_section(res, "quadlink sweep ...", "sweep"))
+    for line in sweep.table(res):
+        assert line in text
+    assert "![box fixed-point](sweep/box_fixed-point.png)" in text
