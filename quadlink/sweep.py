@@ -1,5 +1,6 @@
 """`quadlink sweep`: Monte Carlo robustness of any set of laws over seeded uncertainty (the
-plant's mass, inertia, thrust, drag-torque and drag coefficients, the motor lag), Dryden wind,
+plant's mass, inertia, thrust, drag-torque and drag coefficients, centre of mass, the motor
+lag), Dryden wind,
 Table 3-like disturbance magnitudes and sensor noise ([sweep], Uncertainty). Each seed is one
 vehicle: the same vehicle for every law and scenario (common random numbers), flown by
 quadlink.batch (a plug-in's by quadlink.simulate), measured as the report measures a flight.
@@ -52,6 +53,7 @@ class Draw(NamedTuple):
     wind_dir: float  # rad
     table3_scale: float
     noise_scale: float
+    com: tuple[float, float]  # m, body x and y
 
 
 def draw(u: Uncertainty, root: int, i: int) -> Draw:
@@ -66,7 +68,8 @@ def draw(u: Uncertainty, root: int, i: int) -> Draw:
                 float(r.uniform(0.0, u.motor_tau_max_s)), float(r.uniform(0.0, u.w20_max_m_s)),
                 float(r.uniform(0.5, u.mean_wind_max_m_s)), float(r.uniform(0.0, 2.0 * math.pi)),
                 float(r.uniform(0.0, u.table3_scale_max)),
-                float(r.uniform(0.0, u.noise_scale_max)))  # fmt: skip
+                float(r.uniform(0.0, u.noise_scale_max)),
+                tuple(float(c) for c in r.uniform(-u.com_m, u.com_m, 2)))  # type: ignore[arg-type]  # fmt: skip
 
 
 def plant_of(p: Table1, d: Draw) -> Table1:
@@ -75,7 +78,7 @@ def plant_of(p: Table1, d: Draw) -> Table1:
     return replace(p, m=p.m * d.mass, Ix=p.Ix * d.inertia[0], Iy=p.Iy * d.inertia[1],
                    Iz=p.Iz * d.inertia[2], kt=p.kt * d.thrust, kb=p.kb * d.drag_torque,
                    k1=p.k1 * k[0], k2=p.k2 * k[1], k3=p.k3 * k[2], k4=p.k4 * k[3],
-                   k5=p.k5 * k[4], k6=p.k6 * k[5])  # fmt: skip
+                   k5=p.k5 * k[4], k6=p.k6 * k[5], com_x=d.com[0], com_y=d.com[1])  # fmt: skip
 
 
 def sigma_of(u: Uncertainty, d: Draw) -> tuple[float, ...]:

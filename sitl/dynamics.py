@@ -9,6 +9,11 @@ w_r      w_r        Eq. 3 rotor speed combination                    rad/s
 d1..d3   d          disturbance accelerations (Table 3)              m/s^2
 others   p.*        Table 1 (sitl.params.Table1)
 
+Centre of mass (not in the paper, whose model has it at the rotors' centre; Table 1's com_x,
+com_y default 0): with it at r_c = (com_x, com_y, 0) in the body, the thrust U1 b3 acts at -r_c
+from it and moments the body by -r_c x U1 e3 = U1 (-com_y, com_x, 0); the laws' model leaves it
+out (it is the paper's), so it is a disturbance to them.
+
 Rotor spin directions (paper-notes 2): Eq. 2's yaw row gives rotors 2 and 4 a positive reaction
 torque about +z, so rotors 2 and 4 spin about -z (clockwise seen from above) and rotors 1 and 3
 about +z (counter-clockwise). Eq. 3 counts 2 and 4 positive, so the rotors' angular momentum
@@ -74,12 +79,14 @@ def eq1_rhs(
         + GYRO_SIGN * Jr * theta_dot * w_r  # paper-notes 2: theta_dot was missing
         + l * U2
         - l * p.k4 * phi_dot
+        - U1 * p.com_y  # thrust off the centre of mass (module docstring); 0 in the paper
     ) / Ix
     theta_ddot = (
         phi_dot * psi_dot * (Iz - Ix)  # paper-notes 3: phi_dot psi_dot, not theta_dot psi_dot
         - GYRO_SIGN * Jr * phi_dot * w_r  # paper-notes 2: over Iy, not Ix
         + l * U3
         - l * p.k5 * theta_dot
+        + U1 * p.com_x
     ) / Iy  # paper-notes 4: the drag term over Iy, not Ix
     psi_ddot = (
         phi_dot * theta_dot * (Ix - Iy) + p.C * U4 - l * p.k6 * psi_dot

@@ -40,10 +40,12 @@ def as_array(p: Table1) -> np.ndarray:
 def table1_of(a: np.ndarray) -> tuple:
     """Table1Tuple of as_array's array, written out as compiled code needs it."""
     return Table1Tuple(a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11],
-                       a[12], a[13], a[14], a[15])  # fmt: skip
+                       a[12], a[13], a[14], a[15], a[16], a[17])  # fmt: skip
 
 
-assert len(Table1Tuple._fields) == 16, "table1_of lists every field of Table 1"
+# Table 1's length in the kernels' arrays: what follows it is laid out from here.
+T1 = len(Table1Tuple._fields)
+assert T1 == 18, "table1_of lists every field of Table 1"
 
 
 def airframe_array(af: Airframe) -> tuple[float, ...]:

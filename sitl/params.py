@@ -12,6 +12,7 @@ kb       kb       drag-torque coefficient (paper-notes 10)             N m/(rad/
 k1..k3   k1..k3   translational drag                                   N s/m
 k4..k6   k4..k6   rotational drag, enters as l k_i / I                 N s
 C        C        moment coefficient of U4 (Eq. 1, psi row)            1
+-        com_x/y  centre of mass off the rotors' centre, body x, y     m   (not in the paper)
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ class Table1:
     k5: float = param(0.12, "N s", lo=0.0)
     k6: float = param(0.12, "N s", lo=0.0)
     C: float = param(1.0, "1", lo=0.0, lo_open=True)
+    # Not in the paper (0: its model): the thrust then acts off the centre of mass and
+    # moments the body (sitl.dynamics); quadlink sweep varies it.
+    com_x: float = param(0.0, "m", lo=-0.1, hi=0.1, doc="centre of mass along body x")
+    com_y: float = param(0.0, "m", lo=-0.1, hi=0.1, doc="centre of mass along body y")
 
 
 @dataclass(frozen=True, slots=True)

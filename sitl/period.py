@@ -23,12 +23,12 @@ from quadlink.common import compiled, frames
 from quadlink.common.frames import Readings, Vec3, WireState
 from quadlink.sitl import kernel, mixing, plant, sensors, truth
 from quadlink.sitl.dynamics import State
-from quadlink.sitl.kernel import airframe_array, airframe_of, as_array, table1_of
+from quadlink.sitl.kernel import T1, airframe_array, airframe_of, as_array, table1_of
 from quadlink.sitl.params import Rotors, Table1
 
-# k: Table 1 (16), the airframe's rows (12), omega_min, omega_max [rad/s], h [s], n, the ground
+# k: Table 1 (T1), the airframe's rows (12), omega_min, omega_max [rad/s], h [s], n, the ground
 # (1 or 0), the magnetic field in NED [gauss] (3), the home altitude [m AMSL].
-K_LEN = 37
+K_LEN = T1 + 21
 # x: the state (12), the rotor command [rad/s] (4), d(t) at each step's start, midpoint and end
 # (9 a step), d(t) at the period's end (3). The result, R_LEN floats: 1.0 if the period was
 # flown here (0.0: fly it in Python), the state (12), the rotor speeds (4), the wire state
@@ -40,14 +40,14 @@ def period_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     """One control period in the air: plant_advance's tau = 0 path, then truth_of and
     true_readings at the new time, laid out as K_LEN and R_LEN say."""
     p = table1_of(k)
-    af = airframe_of(k[16:28])
-    h, n, ground = k[30], int(k[31]), k[32] == 1.0
-    w = plant.clip4((x[12], x[13], x[14], x[15]), k[28], k[29])
+    af = airframe_of(k[T1 : T1 + 12])
+    h, n, ground = k[T1 + 14], int(k[T1 + 15]), k[T1 + 16] == 1.0
+    w = plant.clip4((x[12], x[13], x[14], x[15]), k[T1 + 12], k[T1 + 13])
     U1, U2, U3, U4 = mixing.inputs_from_rotor_speeds(w, p, af)
     y = np.empty(12 + 9 * n)
     y[:12] = x[:12]
     y[12:] = x[16 : 16 + 9 * n]
-    out = kernel.rk4_steps(y, U1, U2, U3, U4, mixing.w_r_of(w, af), h, n, k[:16])
+    out = kernel.rk4_steps(y, U1, U2, U3, U4, mixing.w_r_of(w, af), h, n, k[:T1])
     r = np.zeros(R_LEN)
     if ground and (x[2] <= 0.0 or not plant.stays_aloft(out[:, 2])):
         return r  # the ground acts: plant._steps flies it
@@ -57,7 +57,7 @@ def period_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     b = 16 + 9 * n
     acc = plant.acceleration_at(s, w, (x[b], x[b + 1], x[b + 2]), p, ground, af)
     wire = frames.to_wire(s, acc, p.g)
-    rd = sensors.true_readings(wire, (k[33], k[34], k[35]), k[36])
+    rd = sensors.true_readings(wire, (k[T1 + 17], k[T1 + 18], k[T1 + 19]), k[T1 + 20])
     for i in range(12):
         r[1 + i] = s[i]
     for i in range(4):

@@ -16,21 +16,21 @@ import numpy as np
 from quadlink.common import compiled, frames
 from quadlink.common.frames import WireState
 from quadlink.sitl import dynamics, mixing, plant
-from quadlink.sitl.kernel import airframe_array, airframe_of, as_array, table1_of
+from quadlink.sitl.kernel import T1, airframe_array, airframe_of, as_array, table1_of
 from quadlink.sitl.params import Rotors, Table1
 
 X_LEN = 19  # x: the state (12), the rotor speeds (4), the disturbance d(t) (3)
-K_LEN = 29  # k: Table 1 (16), the airframe's roll, pitch and yaw rows (12), the ground (1 or 0)
+K_LEN = T1 + 13  # k: Table 1 (T1), the airframe's roll, pitch and yaw rows (12), the ground
 W_LEN = 22  # a WireState, flat: p_ned, v_ned, a_ned (3 each), q (4), euler, omega, force (3 each)
 
 
 def truth_of(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     """to_wire of the state and its acceleration, flat (put_wire)."""
     p = table1_of(k)
-    af = airframe_of(k[16:28])
+    af = airframe_of(k[T1 : T1 + 12])
     s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
     acc = plant.acceleration_at(s, (x[12], x[13], x[14], x[15]), (x[16], x[17], x[18]), p,
-                                k[28] == 1.0, af)  # fmt: skip
+                                k[T1 + 12] == 1.0, af)  # fmt: skip
     out = np.empty(W_LEN)
     put_wire(out, 0, frames.to_wire(s, acc, p.g))
     return out

@@ -141,3 +141,16 @@ def test_rotor_commands_are_clipped_to_the_limits(table1):
 
     assert rotor_step((0.0,) * 4, (-5.0, 2000.0, 300.0, 1000.0), 1e-3, Rotors()) == (
         0.0, 1000.0, 300.0, 1000.0)  # fmt: skip
+
+
+def test_a_centre_of_mass_off_the_rotors_centre_tips_a_hover_by_its_lever(table1):
+    """At hover, thrust m g acting 1 cm off the centre of mass (body y, then x): the roll (then
+    pitch) acceleration is the lever's moment over the inertia, -m g com_y / Ix (m g com_x /
+    Iy), and nothing else moves; the offset in the other sense mirrors it."""
+    U1 = table1.m * table1.g
+    for com_x, com_y in ((0.0, 0.01), (0.01, 0.0), (0.0, -0.01)):
+        p = replace(table1, com_x=com_x, com_y=com_y)
+        d = eq1_rhs(State(z=5.0), U1, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), p)
+        assert d[9] == pytest.approx(-U1 * com_y / p.Ix, rel=1e-12)
+        assert d[10] == pytest.approx(U1 * com_x / p.Iy, rel=1e-12)
+        assert d[6:9] == pytest.approx((0.0, 0.0, 0.0), abs=1e-12) and d[11] == 0.0
