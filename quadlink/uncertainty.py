@@ -22,8 +22,13 @@ class Uncertainty:
     mean_wind_max_m_s: float = param(5.0, "m/s", lo=0.5, doc="mean wind from U(0.5, max)")
     table3_scale_max: float = param(1.5, "1", lo=0.0, doc="Table 3's d times U(0, max)")
     noise_scale_max: float = param(1.0, "1", lo=0.0, doc="sensor noise times U(0, max)")
-    com_m: float = param(0.01, "m", lo=0.0, hi=0.1,
-                         doc="centre of mass off the rotors' centre, U(-max, max) on x and y")
+    com_m: float = param(
+        0.01,
+        "m",
+        lo=0.0,
+        hi=0.1,
+        doc="centre of mass off the rotors' centre, U(-max, max) on x and y",
+    )
     # Standard deviations at scale 1, white at the control rate: a motion-capture or RTK-grade
     # position and velocity, an attitude estimate and a MEMS gyro's rate noise.
     noise_pos_m: float = param(0.01, "m", lo=0.0)
