@@ -35,9 +35,17 @@ from quadlink.sitl.params import Rotors, Table1
 
 # Table 2 as a namedtuple: the attribute access the laws do (k.M1, k.switching) compiles on it.
 Table2Tuple = namedtuple("Table2Tuple", [f.name for f in fields(Table2)])  # type: ignore[misc]
-assert Table2Tuple._fields.index("switching") == 7 and len(Table2Tuple._fields) == 19, (
-    "hybrid_period rebuilds Table 2 field by field"
+T2 = len(Table2Tuple._fields)  # Table 2's length in the arrays
+assert Table2Tuple._fields.index("switching") == 7 and T2 == 20, (
+    "table2_of rebuilds Table 2 field by field"
 )
+
+
+def table2_of(g: np.ndarray) -> tuple:
+    """Table2Tuple of gains_array's array, written out as compiled code needs it."""
+    return Table2Tuple(g[0], g[1], g[2], g[3], g[4], g[5], g[6],
+                       "sat" if g[7] == 1.0 else "sign", g[8], g[9], g[10], g[11], g[12],
+                       g[13], g[14], g[15], g[16], g[17], g[18] == 1.0, g[19])  # fmt: skip
 
 
 def gains_array(k: Table2) -> np.ndarray:
@@ -48,8 +56,9 @@ def gains_array(k: Table2) -> np.ndarray:
 
 # The float64 arrays hybrid_period takes and gives, by offset.
 X_LEN = 39  # x: the state (12), the reference (x, y, z: 5 each; psi: 3), HybridState (9)
-K_LEN = T1 + 46  # k: Table 1 (T1), Table 2 (19), the filter (Ad by rows, Bd), the airframe's roll,
-#             pitch and yaw rows (12), then lo, hi [(rad/s)^2] and dt [s]
+# k: Table 1 (T1), Table 2 (T2), the filter (Ad by rows, Bd: 12), the airframe's roll, pitch and
+# yaw rows (12), then lo, hi [(rad/s)^2] and dt [s]
+K_LEN = T1 + T2 + 27
 R_LEN = 31  # result: HybridOutput (15), HybridState but w_r (8), Allocation (7), w_r (1)
 
 
@@ -58,20 +67,17 @@ def hybrid_period(x: np.ndarray, k: np.ndarray) -> np.ndarray:
     laws (hybrid_filtered), allocation (allocate_squared) and Eq. 3 of the speeds allocated,
     on arrays laid out as X_LEN, K_LEN and R_LEN say."""
     p = table1_of(k)
-    g = k[T1 : T1 + 19]
-    gains = Table2Tuple(g[0], g[1], g[2], g[3], g[4], g[5], g[6],
-                        "sat" if g[7] == 1.0 else "sign", g[8], g[9], g[10], g[11], g[12],
-                        g[13], g[14], g[15], g[16], g[17], g[18] == 1.0)  # fmt: skip
-    f = k[T1 + 19 : T1 + 31]
+    gains = table2_of(k[T1 : T1 + T2])
+    f = k[T1 + T2 : T1 + T2 + 12]
     F = ((f[0], f[1], f[2]), (f[3], f[4], f[5]), (f[6], f[7], f[8])), (f[9], f[10], f[11])
-    af = airframe_of(k[T1 + 31 : T1 + 43])
+    af = airframe_of(k[T1 + T2 + 12 : T1 + T2 + 24])
     s = (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11])
     ref = Ref((x[12], x[13], x[14], x[15], x[16]), (x[17], x[18], x[19], x[20], x[21]),
               (x[22], x[23], x[24], x[25], x[26]), (x[27], x[28], x[29]))  # fmt: skip
     c = laws.HybridState(x[30], x[31], (x[32], x[33], x[34]), (x[35], x[36], x[37]), x[38])
-    out, c_next = laws.hybrid_filtered(s, ref, c, k[T1 + 45], p, gains, F)
-    al = allocation.allocate_squared(out.U1, out.U2, out.U3, out.U4, p, af, k[T1 + 43],
-                                     k[T1 + 44])  # fmt: skip
+    out, c_next = laws.hybrid_filtered(s, ref, c, k[T1 + T2 + 26], p, gains, F)
+    al = allocation.allocate_squared(out.U1, out.U2, out.U3, out.U4, p, af, k[T1 + T2 + 24],
+                                     k[T1 + T2 + 25])  # fmt: skip
     r = np.empty(R_LEN)
     for i in range(15):
         r[i] = out[i]
@@ -87,8 +93,10 @@ def hybrid_period(x: np.ndarray, k: np.ndarray) -> np.ndarray:
 
 KERNEL: Callable | None = compiled.njit(
     hybrid_period,
-    table1_of, airframe_of, laws.hybrid_filtered, laws.switch, laws.altitude_law, laws.thrust,
-    laws.position_law, laws.limit_tilt, laws.attitude_from_acceleration, laws._add, laws._atan2,
+    table1_of, table2_of, airframe_of, laws.hybrid_filtered, laws.switch, laws.altitude_law,
+    laws.thrust,
+    laws.position_law, laws.limit_tilt, laws.limit_thrust, laws.attitude_from_acceleration,
+    laws._add, laws._atan2,
     laws.attitude_feedforward, laws._feedforward, laws.filter_apply, laws.wrap_pi,
     laws.attitude_laws, allocation.allocate_squared, allocation._max_scale,
     mixing.split_inverse, mixing._norm2, mixing.w_r_of,

@@ -144,6 +144,18 @@ def limit_tilt(a_x: float, a_y: float, a_z: float, tilt_max: float) -> tuple[flo
     return a_x, a_y
 
 
+def limit_thrust(a_x: float, a_y: float, a_z: float, a_max: float) -> tuple[float, float]:
+    """Scale the horizontal demand so |(a_x, a_y, a_z)| <= a_max, keeping its direction; the
+    vertical keeps what it asks (none is left for the horizontal when a_z >= a_max)."""
+    a_h = sqrt(a_x * a_x + a_y * a_y)
+    room = a_max * a_max - a_z * a_z
+    a_h_max = sqrt(room) if room > 0.0 else 0.0
+    if a_h > a_h_max:
+        s = a_h_max / a_h
+        return a_x * s, a_y * s
+    return a_x, a_y
+
+
 def attitude_from_acceleration(
     a_x: float, a_y: float, a_z: float, psi: float
 ) -> tuple[float, float]:
@@ -385,6 +397,8 @@ def hybrid_filtered(
     )
     tilt_max = radians(k.tilt_max_deg)
     a_x, a_y = limit_tilt(v1, v2, a_z, tilt_max)
+    if k.thrust_max > 0.0:
+        a_x, a_y = limit_thrust(a_x, a_y, a_z, k.thrust_max / p.m)
     psi_d = ref.psi
     phi_c, theta_c = attitude_from_acceleration(a_x, a_y, a_z, psi)
     phi_ff, theta_ff = _feedforward(ref, p, k)

@@ -42,6 +42,9 @@ class Table2:
     # the feedback remainder through a critically damped third-order filter of bandwidth wn.
     attitude_filter_wn: float = param(20.0, "rad/s", lo=0.0, lo_open=True)
     attitude_feedforward: bool = param(True)
+    # paper-notes 7: the most thrust the position laws ask; the horizontal demand gives way to
+    # the vertical, as PX4's position controller gives it what the vertical leaves. 0: none.
+    thrust_max: float = param(0.0, "N", lo=0.0, doc="0: no limit (the paper's)")
 
 
 @dataclass(frozen=True, slots=True)

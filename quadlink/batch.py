@@ -35,7 +35,7 @@ import numpy as np
 from quadlink.common import compiled, noise
 from quadlink.controller import allocation, geometric, laws, pid
 from quadlink.controller.config import ControllerSettings
-from quadlink.controller.kernel import Table2Tuple, gains_array
+from quadlink.controller.kernel import T2, gains_array, table2_of
 from quadlink.controller.params import GeometricGains, PidGains, Table2
 from quadlink.controller.references import Trajectory
 from quadlink.sitl import mixing, plant
@@ -160,25 +160,19 @@ def advance(s: tuple, w: tuple, w_cmd: tuple, t_us: int, h_us: int, n: int, p: t
 
 
 # ---------------------------------------------------------------- the law of a vehicle
-def _hybrid_gains(g: np.ndarray) -> tuple:
-    return Table2Tuple(g[0], g[1], g[2], g[3], g[4], g[5], g[6],
-                       "sat" if g[7] == 1.0 else "sign", g[8], g[9], g[10], g[11], g[12],
-                       g[13], g[14], g[15], g[16], g[17], g[18] == 1.0)  # fmt: skip
-
-
 def law_step(law: int, s: tuple, ref: laws.Ref, c: np.ndarray, first: bool, dt: float,
              p: tuple, g: np.ndarray, af: tuple, lo2: float, hi2: float
              ) -> tuple[tuple, allocation.Allocation]:  # fmt: skip
     """One period of built-in law `law` (LAW_CODES) on state s: (U asked, allocation); c, the
     law's state, is updated in place (engaged first when `first`)."""
     if law == 0:
-        k = _hybrid_gains(g)
+        k = table2_of(g[:T2])
         if first:
             c0 = laws.hybrid_init(s, ref, p, k)
             c[0], c[1], c[8] = c0.xi1, c0.xi2, c0.w_r
             c[2], c[3], c[4] = c0.f_phi
             c[5], c[6], c[7] = c0.f_theta
-        f = g[19:31]
+        f = g[T2 : T2 + 12]
         F = ((f[0], f[1], f[2]), (f[3], f[4], f[5]), (f[6], f[7], f[8])), (f[9], f[10], f[11])
         hs = laws.HybridState(c[0], c[1], (c[2], c[3], c[4]), (c[5], c[6], c[7]), c[8])
         out, nx = laws.hybrid_filtered(s, ref, hs, dt, p, k, F)
@@ -259,14 +253,15 @@ def fly_one(law: int, x: np.ndarray, pa: np.ndarray, pna: np.ndarray, tau: float
 
 KERNEL: Callable | None = compiled.njit(
     fly,
-    fly_one, disturbance_at, _stage, _rk4, _steps, advance, _hybrid_gains, law_step,
+    fly_one, disturbance_at, _stage, _rk4, _steps, advance, table2_of, law_step,
     noise.gauss, noise._h32,
     eq1_rhs, table1_of, airframe_of, plant.clip4, plant.lag4, plant.rests, plant.stopped,
     plant.on_ground,
     mixing.inputs_from_rotor_speeds, mixing.w_r_of, mixing.split_inverse, mixing._norm2,
     allocation.allocate_squared, allocation._max_scale,
     laws.hybrid_init, laws.hybrid_filtered, laws.switch, laws.altitude_law, laws.thrust,
-    laws.position_law, laws.limit_tilt, laws.attitude_from_acceleration, laws._add, laws._atan2,
+    laws.position_law, laws.limit_tilt, laws.limit_thrust, laws.attitude_from_acceleration,
+    laws._add, laws._atan2,
     laws.attitude_feedforward, laws._feedforward, laws.filter_apply, laws.wrap_pi,
     laws.attitude_laws, pid.pid_step, pid.pid_attitude, pid._clamp,
     geometric.geometric_step, geometric.attitude_law, geometric.reference_rates,

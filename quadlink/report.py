@@ -315,6 +315,11 @@ WHY = {
                     "needs more tilt than 70 degrees (d3 lifts it while d1 adds to the "
                     "centripetal demand); thrust stays within the rotors' limit",
 }  # fmt: skip
+WHY["thrust_max"] = (
+    "not in the theorems (paper-notes 7's limits): the position laws ask at most "
+    "this thrust, the horizontal giving way to the vertical as PX4's position "
+    "controller does, so the allocation need not cut what they ask"
+)
 WHY["lambda2"], WHY["kp_theta"], WHY["kd_theta"] = WHY["lambda1"], WHY["kp_phi"], WHY["kd_phi"]
 TUNED_RUNS = tuple((s, d) for s in ("fixed-point", "spiral", "takeoff") for d in DISTURBANCES)
 

@@ -41,6 +41,7 @@ _HYBRID: tuple[Dim, ...] = (
     (("kp_phi", "kp_theta"), 1.0, 900.0), (("kd_phi", "kd_theta"), 1.0, 60.0),
     (("kp_psi",), 1.0, 100.0), (("kd_psi",), 1.0, 20.0), (("attitude_filter_wn",), 5.0, 80.0),
     (("tilt_max_deg",), 50.0, 85.0),
+    (("thrust_max",), 7.2, 11.92),  # N: 0.6 to 1 of Table 1's rotors' 4 kt omega_max^2
 )  # fmt: skip
 SPACES: dict[str, tuple[Dim, ...]] = {
     "hybrid": _HYBRID,
@@ -201,7 +202,9 @@ def tune(pb: Problem, cfg: Config, seed: int, maxiter: int, popsize: int, checkp
     t0 = time.perf_counter()
     # The start (cfg's gains, inside the bounds) replaces the first member of the initial
     # population, so the search can only improve on it.
-    x0 = np.clip(pb.start(cfg), *np.array(bounds).T)
+    lo, hi = np.array(bounds).T
+    margin = 1e-9 * (hi - lo)  # scipy checks x0 after scaling it, where a bound may round out
+    x0 = np.clip(pb.start(cfg), lo + margin, hi - margin)
     differential_evolution(f, bounds, rng=np.random.default_rng(seed), maxiter=maxiter,
                            popsize=popsize, init="latinhypercube", x0=x0, vectorized=True,
                            updating="deferred", polish=False, tol=0.0,

@@ -99,3 +99,15 @@ def test_the_noise_is_standard_normal_and_the_same_in_python_and_compiled():
         compiled_gauss = numba.njit(noise.gauss)
         assert all(compiled_gauss(s, k, j) == noise.gauss(s, k, j)
                    for s in (0, 5, 2**40) for k in (0, 9, 12345) for j in range(12))  # fmt: skip
+
+
+def test_the_thrust_limit_flies_the_same_in_the_batch():
+    """[gains] thrust_max (paper-notes 7's limit, the tuned profile sets it): still bit for bit."""
+    cfg = Config()
+    cfg = replace(cfg, gains=replace(cfg.gains, thrust_max=8.0),
+                  spiral=replace(cfg.spiral, duration_s=5.0))  # fmt: skip
+    want = simulate(cfg, "spiral", "hybrid-bl", "table3")
+    fleet, refs = batch.configured(cfg, "spiral", "hybrid-bl", "table3")
+    _, log = batch.run(fleet, refs, cfg.rotor, cfg.sim.control_dt_us, cfg.sim.physics_dt_us,
+                       cfg.sim.substeps, logged=True)  # fmt: skip
+    assert np.array_equal(log[0], logged(want))

@@ -192,3 +192,20 @@ def test_switch_is_sign_or_saturation():
     assert [switch(v, K) for v in (-2.0, 0.0, 1e-9)] == [-1, 0, 1]
     kb = replace(K, switching="sat", boundary_layer=0.5)
     assert [switch(v, kb) for v in (-2.0, -0.25, 0.0, 0.1, 3.0)] == [-1.0, -0.5, 0.0, 0.2, 1.0]
+
+
+@given(ax=st.floats(-50, 50), ay=st.floats(-50, 50), az=st.floats(0.5, 30), cap=st.floats(5, 30))
+def test_the_thrust_limit_keeps_the_vertical_and_the_horizontal_direction(ax, ay, az, cap):
+    """paper-notes 7's thrust limit ([gains] thrust_max): |a| <= a_max once the vertical fits,
+    the vertical untouched, the horizontal scaled (never turned), and nothing changed within it."""
+    from quadlink.controller.laws import limit_thrust
+
+    bx, by = limit_thrust(ax, ay, az, cap)
+    if az <= cap:
+        assert (bx * bx + by * by + az * az) ** 0.5 <= cap * (1 + 1e-12)
+    else:
+        assert bx == by == 0.0
+    assert bx * ay == pytest.approx(by * ax, abs=1e-9)  # the same direction
+    assert abs(bx) <= abs(ax) and abs(by) <= abs(ay)
+    if (ax * ax + ay * ay) ** 0.5 <= max(0.0, cap * cap - az * az) ** 0.5:  # the room it has
+        assert (bx, by) == (ax, ay)
