@@ -35,7 +35,7 @@ PID_SETTLING_S = 5.5
 PID_OVERSHOOT_PCT = (3.0, 5.0)
 SWEEP_WN = (10.0, 15.0, 20.0, 25.0, 30.0)
 TUNE_COMMAND = (
-    "quadlink tune --law hybrid-bl --seed 1 --maxiter 80 --popsize 8 --out config/tuned.toml"
+    "quadlink tune --law hybrid-bl --seed 1 --maxiter 200 --popsize 8 --out config/tuned.toml"
 )
 ROBUSTNESS_SEEDS = 1000
 
@@ -429,13 +429,18 @@ def write_report(
         from quadlink import sweep as mc
 
         laws = ["hybrid-bl", "geometric", "pid"]
-        res = mc.run_sweep(cfg, laws, ["fixed-point", "spiral"], sweep_seeds, 2026)
-        figs = path.parent / "sweep"
-        mc.write(res, figs, cfg.sim.control_dt_us * 1e-6, "")
-        header = (
-            f"quadlink sweep --laws {','.join(laws)} --scenarios fixed-point,spiral "
-            f"--seeds {sweep_seeds} --root 2026"
-        )
+        scen = ["fixed-point", "spiral"]
+        res = mc.run_sweep(cfg, laws, scen, sweep_seeds, 2026)
+        header = (f"quadlink sweep --laws {','.join(laws)} --scenarios fixed-point,spiral "
+                  f"--seeds {sweep_seeds} --root 2026")  # fmt: skip
+        if tuned is not None:  # the tuned profile, on the same vehicles
+            from quadlink.config import load_config
+
+            t = mc.run_sweep(load_config(tuned), ["hybrid-bl"], scen, sweep_seeds, 2026)
+            res.update({(s, "hybrid-bl, tuned"): t[s, "hybrid-bl"] for s in scen})
+            res = dict(sorted(res.items(), key=lambda kv: scen.index(kv[0][0])))
+            header += f"`, and `--laws hybrid-bl --config {tuned}"
+        mc.write(res, path.parent / "sweep", cfg.sim.control_dt_us * 1e-6, "")
         text += "\n" + "\n".join(robustness_section(res, header, "sweep"))
     path.write_text(text)
     return path

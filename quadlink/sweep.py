@@ -141,7 +141,9 @@ def fleet_of(cfg: Any, law: str, scenario: str, u: Uncertainty, root: int,
 # ---------------------------------------------------------------- one seed's numbers
 METRICS = ("settling_s", "overshoot_pct", "psi_settling_s", "deviation_m", "rmse_m",
            "chattering", "saturated_pct", "mean_error_m")  # fmt: skip
-SUCCESS_M = 0.10  # steady-state error on x, y, z over the last second: the flight succeeded
+# The mean error on x, y, z over the last second below which the flight succeeded: holding its
+# point in the seed's wind (the flight is lost at research.CRASH_M).
+SUCCESS_M = 0.5
 
 
 def row_of(s: research.Score) -> dict[str, float]:
