@@ -24,6 +24,7 @@ Without numba the same code runs in Python, slowly.
 
 from __future__ import annotations
 
+import functools
 from collections import namedtuple
 from collections.abc import Callable
 from dataclasses import astuple, fields, replace
@@ -251,26 +252,31 @@ def fly_one(law: int, x: np.ndarray, pa: np.ndarray, pna: np.ndarray, tau: float
         w_end[j] = w[j]
 
 
-KERNEL: Callable | None = compiled.njit(
-    fly,
-    fly_one, disturbance_at, _stage, _rk4, _steps, advance, table2_of, law_step,
-    noise.gauss, noise._h32,
-    eq1_rhs, table1_of, airframe_of, plant.clip4, plant.lag4, plant.rests, plant.stopped,
-    plant.on_ground,
-    mixing.inputs_from_rotor_speeds, mixing.w_r_of, mixing.split_inverse, mixing._norm2,
-    allocation.allocate_squared, allocation._max_scale,
-    laws.hybrid_init, laws.hybrid_filtered, laws.switch, laws.altitude_law, laws.thrust,
-    laws.position_law, laws.limit_tilt, laws.limit_thrust, laws.attitude_from_acceleration,
-    laws._add, laws._atan2,
-    laws.attitude_feedforward, laws._feedforward, laws.filter_apply, laws.wrap_pi,
-    laws.attitude_laws, pid.pid_step, pid.pid_attitude, pid._clamp,
-    geometric.geometric_step, geometric.attitude_law, geometric.reference_rates,
-    geometric.unit_jet, geometric._cross_jet, geometric.frame_of, geometric._vee_of,
-    geometric.rotation, geometric.body_rates, geometric.euler_accelerations,
-    geometric.moments_of, geometric._add, geometric._sub, geometric._mul, geometric._dot,
-    geometric._cross,
-    parallel=True,
-)  # fmt: skip
+@functools.cache
+def kernel() -> Callable | None:
+    """fly compiled (None without numba), made at the first use: a process that only imports
+    this module (every quadlink command does, through the CLI's parser) makes no numba
+    dispatcher and so writes nothing into numba's cache (the image's are read-only)."""
+    return compiled.njit(
+        fly,
+        fly_one, disturbance_at, _stage, _rk4, _steps, advance, table2_of, law_step,
+        noise.gauss, noise._h32,
+        eq1_rhs, table1_of, airframe_of, plant.clip4, plant.lag4, plant.rests, plant.stopped,
+        plant.on_ground,
+        mixing.inputs_from_rotor_speeds, mixing.w_r_of, mixing.split_inverse, mixing._norm2,
+        allocation.allocate_squared, allocation._max_scale,
+        laws.hybrid_init, laws.hybrid_filtered, laws.switch, laws.altitude_law, laws.thrust,
+        laws.position_law, laws.limit_tilt, laws.limit_thrust, laws.attitude_from_acceleration,
+        laws._add, laws._atan2,
+        laws.attitude_feedforward, laws._feedforward, laws.filter_apply, laws.wrap_pi,
+        laws.attitude_laws, pid.pid_step, pid.pid_attitude, pid._clamp,
+        geometric.geometric_step, geometric.attitude_law, geometric.reference_rates,
+        geometric.unit_jet, geometric._cross_jet, geometric.frame_of, geometric._vee_of,
+        geometric.rotation, geometric.body_rates, geometric.euler_accelerations,
+        geometric.moments_of, geometric._add, geometric._sub, geometric._mul, geometric._dot,
+        geometric._cross,
+        parallel=True,
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------- the arrays of the Python side
@@ -377,7 +383,7 @@ def run(fleet: Fleet, refs: np.ndarray, r: Rotors, dt_us: int, h_us: int, n_sub:
     X = np.ascontiguousarray(fleet.X, dtype=np.float64).copy()
     N, T = X.shape[0], refs.shape[0]
     log = np.zeros((N, T, len(LOG_COLUMNS)) if logged else (0, 0, len(LOG_COLUMNS)))
-    fn = KERNEL if KERNEL is not None else fly
+    fn = kernel() or fly
     f = fleet
     fn(LAW_CODES[f.law], X, f.P, f.Pn, f.tau, f.G, refs, f.DW, f.DS, f.d_dt, f.WIND, f.sigma,
        f.seeds, rotor_row(r), dt_us, h_us, n_sub, log)  # fmt: skip
@@ -386,8 +392,8 @@ def run(fleet: Fleet, refs: np.ndarray, r: Rotors, dt_us: int, h_us: int, n_sub:
 
 def warm() -> str:
     """Compile the kernel now (or load it from numba's cache); says which runs."""
-    if KERNEL is not None:
+    if kernel() is not None:
         fl = uniform("pid", 1, (0.0,) * 12, Table1(), Table1(), 0.0,
                      gains_row("pid", Table2(), PidGains(), GeometricGains(), 0.004))  # fmt: skip
         run(fl, np.zeros((1, 18)), Rotors(), 4000, 1000, 4)
-    return compiled.describe(KERNEL)
+    return compiled.describe(kernel())
