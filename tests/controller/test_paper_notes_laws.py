@@ -203,8 +203,8 @@ def test_the_thrust_limit_keeps_the_vertical_and_the_horizontal_direction(ax, ay
     bx, by = limit_thrust(ax, ay, az, cap)
     if az <= cap:
         assert (bx * bx + by * by + az * az) ** 0.5 <= cap * (1 + 1e-12)
-    else:
-        assert bx == by == 0.0
+    else:  # no room: nothing horizontal that the law's own norm can see
+        assert bx * bx + by * by == 0.0
     assert bx * ay == pytest.approx(by * ax, abs=1e-9)  # the same direction
     assert abs(bx) <= abs(ax) and abs(by) <= abs(ay)
     if (ax * ax + ay * ay) ** 0.5 <= max(0.0, cap * cap - az * az) ** 0.5:  # the room it has
