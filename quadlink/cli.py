@@ -13,8 +13,9 @@ CPU, which the real-time simulator and controller beside it felt as late steps.
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -160,9 +161,48 @@ def add_mission_parser(sub: argparse._SubParsersAction) -> None:
     run.set_defaults(func=cmd_mission)
 
 
+def _lazy(module: str, name: str) -> Callable[[argparse.Namespace, Config | None], int]:
+    """module.name, imported when the command runs: tune and sweep import scipy.optimize and
+    the batch kernel (numba), 0.5 s that every other command would pay to build the parser."""
+
+    def run(args: argparse.Namespace, cfg: Config | None) -> int:
+        return int(getattr(importlib.import_module(module), name)(args, cfg))
+
+    return run
+
+
+def add_tune_parser(sub: argparse._SubParsersAction) -> None:
+    """The `tune` subcommand (quadlink.tune)."""
+    p = sub.add_parser("tune", help="search a law's gains (differential evolution, batched)")
+    p.add_argument("--law", default="hybrid-bl", help="a built-in law or a plug-in")
+    p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--maxiter", type=int, default=40, help="generations")
+    p.add_argument("--popsize", type=int, default=8, help="members per dimension (scipy's)")
+    p.add_argument("--out", default="config/tuned.toml", help="the profile to write")
+    p.add_argument("--checkpoint", help="default: OUT with .checkpoint.json")
+    p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
+    p.add_argument("--config", default=None, help="TOML file the search starts from")
+    p.set_defaults(func=_lazy("quadlink.tune", "cmd_tune"))
+
+
+def add_sweep_parser(sub: argparse._SubParsersAction) -> None:
+    """The `sweep` subcommand (quadlink.sweep)."""
+    p = sub.add_parser("sweep", help="Monte Carlo robustness of laws over seeded uncertainty")
+    p.add_argument("--laws", default="hybrid-bl,geometric,pid", help="comma-separated laws")
+    p.add_argument("--scenarios", default="fixed-point,spiral")
+    p.add_argument("--seeds", type=int, default=1000)
+    p.add_argument("--root", type=int, default=2026, help="the SeedSequence's entropy")
+    p.add_argument("--chunk", type=int, default=64, help="seeds per task")
+    p.add_argument("--scheduler", help="a Dask scheduler, tcp://HOST:8786 (default: here)")
+    p.add_argument("--workers", type=int, default=0, help="a local Dask cluster of N workers")
+    p.add_argument("--config", default=None)
+    p.add_argument("--out", default="out/sweep")
+    p.set_defaults(func=_lazy("quadlink.sweep", "cmd_sweep"))
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `quadlink` argument parser."""
-    from quadlink import sweep, tune, up
+    from quadlink import up
     from quadlink.bridge import cli as bridge_cli
     from quadlink.controller import cli as controller_cli
     from quadlink.controller.config import SCENARIOS
@@ -230,8 +270,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="the robustness section's seeds per law (0 for none)",
     )
     rep.set_defaults(func=cmd_report)
-    tune.add_parser(sub)
-    sweep.add_parser(sub)
+    add_tune_parser(sub)
+    add_sweep_parser(sub)
     return parser
 
 

@@ -383,18 +383,3 @@ def cmd_sweep(args: argparse.Namespace, cfg: Any) -> int:
     print(f"worst seeds (replay: quadlink simulate --scenario S --controller LAW --sweep-seed "
           f"N): {worst}; wrote {', '.join(str(p) for p in paths)}")  # fmt: skip
     return 0
-
-
-def add_parser(sub: Any) -> None:
-    """The `sweep` subcommand."""
-    p = sub.add_parser("sweep", help="Monte Carlo robustness of laws over seeded uncertainty")
-    p.add_argument("--laws", default="hybrid-bl,geometric,pid", help="comma-separated laws")
-    p.add_argument("--scenarios", default="fixed-point,spiral")
-    p.add_argument("--seeds", type=int, default=1000)
-    p.add_argument("--root", type=int, default=2026, help="the SeedSequence's entropy")
-    p.add_argument("--chunk", type=int, default=64, help="seeds per task")
-    p.add_argument("--scheduler", help="a Dask scheduler, tcp://HOST:8786 (default: here)")
-    p.add_argument("--workers", type=int, default=0, help="a local Dask cluster of N workers")
-    p.add_argument("--config", default=None)
-    p.add_argument("--out", default="out/sweep")
-    p.set_defaults(func=cmd_sweep)

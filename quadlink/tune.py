@@ -260,17 +260,3 @@ def _flown(cfg: Config, pb: Problem, plugin: Plugin | None) -> list[tuple]:
         cc = research._case_cfg(cfg, c)
         out.append((c, simulate(cc, c.scenario, pb.law, c.disturbance, plugin=plugin)))  # type: ignore[arg-type]
     return out
-
-
-def add_parser(sub: Any) -> None:
-    """The `tune` subcommand."""
-    p = sub.add_parser("tune", help="search a law's gains (differential evolution, batched)")
-    p.add_argument("--law", default="hybrid-bl", help="a built-in law or a plug-in")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--maxiter", type=int, default=40, help="generations")
-    p.add_argument("--popsize", type=int, default=8, help="members per dimension (scipy's)")
-    p.add_argument("--out", default="config/tuned.toml", help="the profile to write")
-    p.add_argument("--checkpoint", help="default: OUT with .checkpoint.json")
-    p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
-    p.add_argument("--config", default=None, help="TOML file the search starts from")
-    p.set_defaults(func=cmd_tune)
