@@ -333,6 +333,12 @@ def uniform(law: str, n: int, x0: tuple[float, ...], p: Table1, pn: Table1, tau:
                  np.zeros(n, dtype=np.int64))  # fmt: skip
 
 
+def repeated(f: Fleet, n: int) -> Fleet:
+    """A one-vehicle fleet f as n copies of its vehicle."""
+    return f._replace(**{k: np.repeat(v, n, axis=0) for k, v in f._asdict().items()
+                         if isinstance(v, np.ndarray)})  # fmt: skip
+
+
 def disturbance_arrays(d: DisturbanceConfig, p: Table1, kind: str, t_end: float
                        ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray]:  # fmt: skip
     """(window (5), samples (S, 3), their spacing, wind (7)) of sitl.disturbances'

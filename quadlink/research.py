@@ -12,7 +12,7 @@ hinge penalty for each target missed and a large one for a crash (a NaN state, o
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from math import inf, isfinite, isnan
 from typing import NamedTuple
@@ -29,11 +29,17 @@ CRASH_M = 20.0  # m from the reference: the flight is lost
 
 
 class Case(NamedTuple):
-    """One flight condition."""
+    """One flight condition. disturbance SWEEP flies quadlink sweep's vehicle `seed` of the
+    SeedSequence SWEEP_ROOT (its plant, motor lag, wind, window and sensor noise)."""
 
     scenario: str
     disturbance: str = "none"
-    seed: int = 0  # the random disturbance's seed ([disturbance] seed)
+    seed: int = 0  # the random disturbance's seed ([disturbance] seed), or the sweep's
+
+
+SWEEP = "sweep"
+# Not the report's root (2026): the vehicles a law is tuned on are not those it is judged on.
+SWEEP_ROOT = 23
 
 
 class Score(NamedTuple):
@@ -55,6 +61,7 @@ class Targets:
     chattering: float = 5.0  # N/s, TV(U1) per second
     spiral_rmse_m: float = 0.03  # after 5 s, undisturbed
     spiral_rmse_disturbed_m: float = 0.10  # after 5 s, Table 3
+    held_m: float = 0.5  # a sweep vehicle's mean error over the last second (quadlink sweep)
 
 
 @dataclass(frozen=True)
@@ -103,11 +110,9 @@ def score_run(run: Run) -> Score:
     return _score(metrics_of(run), e)
 
 
-def score(cfg: ControllerSettings, law: str, case: Case, G: np.ndarray,
-          modify: Callable[[batch.Fleet], batch.Fleet] | None = None) -> list[Score]:  # fmt: skip
+def score(cfg: ControllerSettings, law: str, case: Case, G: np.ndarray) -> list[Score]:
     """One Score per row of G (the law's gains, batch.gains_row), each vehicle flying case
-    with cfg; modify changes the fleet (a chunk of it: rows [i0, i1) as fleet.seeds says)
-    before it flies."""
+    with cfg."""
     c = _case_cfg(cfg, case)
     traj, _, t_end = c.scenario(case.scenario)
     window = _window(c, case.disturbance, t_end)
@@ -115,10 +120,16 @@ def score(cfg: ControllerSettings, law: str, case: Case, G: np.ndarray,
     dt_us = c.sim.control_dt_us
     for i0 in range(0, G.shape[0], CHUNK):
         rows = G[i0 : i0 + CHUNK]
-        fleet, refs = batch.configured(c, case.scenario, law, case.disturbance, n=rows.shape[0])
-        fleet = fleet._replace(G=rows, seeds=np.arange(i0, i0 + rows.shape[0], dtype=np.int64))
-        if modify is not None:
-            fleet = modify(fleet)
+        if case.disturbance == SWEEP:
+            from quadlink.sweep import fleet_of
+
+            one, refs = fleet_of(c, law, case.scenario, c.sweep, SWEEP_ROOT,  # type: ignore[attr-defined]
+                                 [case.seed])  # fmt: skip
+            fleet = batch.repeated(one, rows.shape[0])  # its gusts drawn once
+        else:
+            fleet, refs = batch.configured(c, case.scenario, law, case.disturbance,
+                                           n=rows.shape[0])  # fmt: skip
+        fleet = fleet._replace(G=rows)
         _, log = batch.run(fleet, refs, c.rotor, dt_us, c.sim.physics_dt_us, c.sim.substeps,
                            logged=True)  # fmt: skip
         assert log is not None
@@ -129,7 +140,7 @@ def score(cfg: ControllerSettings, law: str, case: Case, G: np.ndarray,
 
 def _window(cfg: ControllerSettings, kind: str, t_end: float) -> tuple[float, float] | None:
     """Run.t_disturbance as simulate sets it."""
-    if kind == "table3":
+    if kind in ("table3", SWEEP):
         return (cfg.disturbance.t_on, cfg.disturbance.t_off)
     return None if kind == "none" else (0.0, t_end)
 
@@ -137,8 +148,18 @@ def _window(cfg: ControllerSettings, kind: str, t_end: float) -> tuple[float, fl
 def score_configs(cfgs: Sequence[ControllerSettings], law: str, case: Case,
                   plugin: object = None) -> list[Score]:  # fmt: skip
     """One Score per configuration, each flown by quadlink.simulate (a plug-in law's path)."""
-    return [score_run(simulate(_case_cfg(c, case), case.scenario, law, case.disturbance,
-                               plugin=plugin)) for c in cfgs]  # type: ignore[arg-type]  # fmt: skip
+    return [score_run(fly(c, case, law, plugin)) for c in cfgs]
+
+
+def fly(cfg: ControllerSettings, case: Case, law: str, plugin: object = None) -> Run:
+    """case flown by quadlink.simulate."""
+    if case.disturbance == SWEEP:
+        from quadlink.sweep import replay
+
+        c, d, noise = replay(cfg, cfg.sweep, SWEEP_ROOT, case.seed)  # type: ignore[attr-defined]
+        return simulate(c, case.scenario, law, "table3", d=d, noise=noise, plugin=plugin)
+    return simulate(_case_cfg(cfg, case), case.scenario, law, case.disturbance,  # type: ignore[arg-type]
+                    plugin=plugin)  # fmt: skip
 
 
 def _miss(value: float, target: float) -> float:
@@ -152,8 +173,12 @@ def _miss(value: float, target: float) -> float:
 
 
 def misses(s: Score, case: Case, t: Targets = Targets()) -> dict[str, float]:
-    """The relative miss of each target that applies to case (0: met)."""
+    """The relative miss of each target that applies to case (0: met). A sweep vehicle's one
+    target is to hold its point or path, as quadlink sweep counts success: its sensor noise
+    and weaker rotors are not the conditions the paper's numbers are claimed under."""
     m, ax = s.metrics, s.metrics.axes
+    if case.disturbance == SWEEP:
+        return {"held": _miss(max(ax[a].steady_state_error for a in "xyz"), t.held_m)}
     out = {"chattering": _miss(m.chattering[0], t.chattering),
            "saturated": m.saturated_fraction * 100.0}  # fmt: skip
     if case.scenario == "fixed-point" and case.disturbance in ("none", "table3"):

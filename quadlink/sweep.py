@@ -143,7 +143,7 @@ METRICS = ("settling_s", "overshoot_pct", "psi_settling_s", "deviation_m", "rmse
            "chattering", "saturated_pct", "mean_error_m")  # fmt: skip
 # The mean error on x, y, z over the last second below which the flight succeeded: holding its
 # point in the seed's wind (the flight is lost at research.CRASH_M).
-SUCCESS_M = 0.5
+SUCCESS_M = research.Targets.held_m
 
 
 def row_of(s: research.Score) -> dict[str, float]:

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.optimize import differential_evolution
+from scipy.optimize import NonlinearConstraint, differential_evolution
 
 from quadlink import batch, research
 from quadlink.common.schema import ConfigError, as_table, with_overrides
@@ -56,10 +56,20 @@ SPACES: dict[str, tuple[Dim, ...]] = {
                   (("a_max",), 3.0, 30.0)),
 }  # fmt: skip
 # The cases each candidate is averaged over: the paper's two scenarios the targets are about,
-# with and without Table 3, and two seeded random disturbances (Gauss-Markov, [disturbance]).
+# with and without Table 3, two seeded random disturbances (Gauss-Markov, [disturbance]), and
+# three of quadlink sweep's perturbed vehicles (plant, motor lag, wind, noise; research.SWEEP):
+# a nominal tuning alone found a lightly damped attitude loop that a 20 ms motor lag undoes.
 _C = research.Case
 CASES = (_C("fixed-point"), _C("fixed-point", "table3"), _C("spiral"), _C("spiral", "table3"),
-         _C("fixed-point", "random", 1), _C("fixed-point", "random", 2))  # fmt: skip
+         _C("fixed-point", "random", 1), _C("fixed-point", "random", 2),
+         _C("fixed-point", research.SWEEP, 0), _C("fixed-point", research.SWEEP, 1),
+         _C("spiral", research.SWEEP, 0))  # fmt: skip
+# The damping floor of each attitude loop e_ddot + kd e_dot + kp e = 0 (Eqs. 27, 30, 31):
+# zeta = kd / (2 sqrt(kp)) >= ZETA_MIN, a constraint of the search (scipy's, so a candidate below
+# it is never flown). 0.5: at most 16 % overshoot, and about 50 degrees of phase margin.
+ZETA_MIN = 0.5
+_DAMPED = {"hybrid": (("kp_phi", "kd_phi"), ("kp_psi", "kd_psi")),
+           "hybrid-bl": (("kp_phi", "kd_phi"), ("kp_psi", "kd_psi"))}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -71,6 +81,12 @@ class Problem:
     table: str  # the configuration table the fields live in ("law": a plug-in's [law])
     cases: tuple[research.Case, ...] = CASES
     defaults: tuple[tuple[str, float], ...] = ()  # a plug-in's parameters as it builds them
+    damped: tuple[tuple[str, str], ...] = ()  # (kp, kd) pairs held to ZETA_MIN
+
+    def zeta(self, x: np.ndarray) -> np.ndarray:
+        """Each damped pair's zeta = kd / (2 sqrt(kp)) at the points x (D, S): (pairs, S)."""
+        at = {f: i for i, (names, _, _) in enumerate(self.space) for f in names}
+        return np.array([x[at[kd]] / (2.0 * np.sqrt(x[at[kp]])) for kp, kd in self.damped])
 
     def config(self, cfg: Config, x: Sequence[float]) -> Config:
         """cfg with the point x of the space set (validated as a file would be)."""
@@ -92,7 +108,7 @@ class Problem:
 def problem(law: str, plugin: Plugin | None = None) -> Problem:
     """The Problem of a built-in law, or of a plug-in from its parameters' defaults."""
     if law in SPACES:
-        return Problem(law, SPACES[law], TABLE[law])
+        return Problem(law, SPACES[law], TABLE[law], damped=_DAMPED.get(law, ()))
     if plugin is None:
         raise ConfigError(f"--law {law!r}: expected one of {list(CONTROLLERS)} or a plug-in")
     from quadlink.controller.plugins import load_laws
@@ -154,13 +170,14 @@ def tune(pb: Problem, cfg: Config, seed: int, maxiter: int, popsize: int, checkp
 
     bounds = [(lo, hi) for _, lo, hi in pb.space]
     key = {"law": pb.law, "bounds": json.loads(json.dumps(bounds)), "seed": seed,
-           "popsize": popsize, "cases": [list(c) for c in pb.cases]}  # fmt: skip
+           "popsize": popsize, "cases": [list(c) for c in pb.cases],
+           "damped": [list(d) for d in pb.damped], "zeta_min": ZETA_MIN}  # fmt: skip
     calls: list[dict[str, Any]] = []
     if resume and checkpoint.exists():
         saved = json.loads(checkpoint.read_text())
         if {k: saved.get(k) for k in key} != key:
-            raise ConfigError(f"{checkpoint}: another search (law, space, seed, popsize or "
-                              "cases); not resumed")  # fmt: skip
+            raise ConfigError(f"{checkpoint}: another search (law, space, seed, popsize, "
+                              "cases or constraints); not resumed")  # fmt: skip
         calls = saved["calls"]
     done = max(0, len(calls) - 1)  # the first call is the initial population
     bar = tqdm(total=maxiter, initial=min(done, maxiter), desc=f"tune {pb.law}", unit="gen",
@@ -205,9 +222,10 @@ def tune(pb: Problem, cfg: Config, seed: int, maxiter: int, popsize: int, checkp
     lo, hi = np.array(bounds).T
     margin = 1e-9 * (hi - lo)  # scipy checks x0 after scaling it, where a bound may round out
     x0 = np.clip(pb.start(cfg), lo + margin, hi - margin)
+    floor = [NonlinearConstraint(pb.zeta, ZETA_MIN, np.inf)] if pb.damped else []
     differential_evolution(f, bounds, rng=np.random.default_rng(seed), maxiter=maxiter,
                            popsize=popsize, init="latinhypercube", x0=x0, vectorized=True,
-                           updating="deferred", polish=False, tol=0.0,
+                           updating="deferred", polish=False, tol=0.0, constraints=floor,
                            callback=callback)  # fmt: skip
     bar.close()
     state["seconds"] = time.perf_counter() - t0
@@ -253,10 +271,4 @@ def cmd_tune(args: argparse.Namespace, cfg: Config) -> int:
 
 
 def _flown(cfg: Config, pb: Problem, plugin: Plugin | None) -> list[tuple]:
-    from quadlink.simulate import simulate
-
-    out = []
-    for c in pb.cases:
-        cc = research._case_cfg(cfg, c)
-        out.append((c, simulate(cc, c.scenario, pb.law, c.disturbance, plugin=plugin)))  # type: ignore[arg-type]
-    return out
+    return [(c, research.fly(cfg, c, pb.law, plugin)) for c in pb.cases]

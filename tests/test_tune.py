@@ -34,6 +34,38 @@ def test_the_batch_scores_a_flight_as_the_report_measures_it(law):
     assert research.cost(got[0], case) == research.cost(want, case)
 
 
+@pytest.mark.parametrize("law", ["hybrid-bl", "geometric"])
+def test_a_sweep_case_is_the_sweep_vehicle_simulate_flies(law):
+    """research.SWEEP: the batch flies quadlink sweep's vehicle (perturbed plant, lag, wind,
+    noise), and simulate the same one, measured alike; its one target is to hold."""
+    cfg = short()
+    case = research.Case("fixed-point", research.SWEEP, 1)
+    g = batch.gains_row(law, cfg.gains, cfg.pid, cfg.geometric, 0.004)
+    got = research.score(cfg, law, case, g[None, :])[0]
+    want = research.score_run(research.fly(cfg, case, law))
+    assert repr(got) == repr(want)
+    assert set(research.misses(got, case)) == {"held"}
+    nominal = research.score(cfg, law, research.Case("fixed-point", "table3"), g[None, :])[0]
+    assert got.metrics != nominal.metrics  # another vehicle
+
+
+def test_the_search_never_flies_an_attitude_loop_below_the_damping_floor(tmp_path):
+    """tune.ZETA_MIN is a constraint of the search: every candidate flown has
+    kd / (2 sqrt(kp)) >= ZETA_MIN on roll, pitch and yaw (the space alone allows 0.02)."""
+    cfg = replace(short(), fixed_point=replace(short().fixed_point, duration_s=2.0))
+    pb = replace(tune.problem("hybrid-bl"), cases=(research.Case("fixed-point"),))
+    lo = {names[0]: a for names, a, _ in pb.space}
+    hi = {names[0]: b for names, _, b in pb.space}
+    assert lo["kd_phi"] / (2 * hi["kp_phi"] ** 0.5) < tune.ZETA_MIN  # the floor binds
+    tune.tune(pb, cfg, 2, 2, 2, tmp_path / "z.json", quiet=True)
+    flown = np.hstack([np.array(c["x"]) for c in json.loads((tmp_path / "z.json").read_text())
+                       ["calls"]])  # fmt: skip
+    assert flown.shape[1] > 10
+    at = {names[0]: i for i, (names, _, _) in enumerate(pb.space)}
+    for kp, kd in (("kp_phi", "kd_phi"), ("kp_psi", "kd_psi")):
+        assert np.all(flown[at[kd]] / (2 * np.sqrt(flown[at[kp]])) >= tune.ZETA_MIN)
+
+
 def test_a_met_target_costs_nothing_and_a_missed_one_its_relative_miss():
     cfg = Config()
     s = research.score_run(simulate(cfg, "fixed-point", "geometric", "table3"))
