@@ -35,7 +35,7 @@ PID_SETTLING_S = 5.5
 PID_OVERSHOOT_PCT = (3.0, 5.0)
 SWEEP_WN = (10.0, 15.0, 20.0, 25.0, 30.0)
 TUNE_COMMAND = (
-    "quadlink tune --law hybrid-bl --seed 1 --maxiter 200 --popsize 8 --out config/tuned.toml"
+    "quadlink tune --law hybrid-bl --seed 1 --maxiter 200 --popsize 10 --out config/tuned.toml"
 )
 ROBUSTNESS_SEEDS = 1000
 
@@ -306,9 +306,11 @@ WHY = {
                       "as Eq. 8 says); inside, sigma settles within width D / M",
     "kp_phi": "Eqs. 27, 30: kp > 0 and kd > 0 keep V4 = (kp e^2 + e_dot^2) / 2 decreasing "
               "(V4_dot = -kd e_dot^2, paper-notes 8)",
-    "kd_phi": "(with kp_phi) kd > 0: V4_dot = -kd e8^2 <= 0",
+    "kd_phi": "(with kp_phi) kd > 0: V4_dot = -kd e8^2 <= 0; and kd >= 2 zeta sqrt(kp) with "
+              "zeta 0.5, the search's damping floor (not in the theorems: the motor lag they "
+              "leave out destabilises a lightly damped loop)",
     "kp_psi": "Eq. 31 likewise: kp_psi, kd_psi > 0 keep its V decreasing",
-    "kd_psi": "(with kp_psi) kd_psi > 0",
+    "kd_psi": "(with kp_psi) kd_psi > 0, and the same damping floor",
     "attitude_filter_wn": "not in the theorems (paper-notes 7's choice): the attitude "
                           "reference's filter bandwidth, kept below the attitude loop's reach",
     "tilt_max_deg": "not in the theorems (paper-notes 7's limit): under Table 3 the spiral "
@@ -362,7 +364,11 @@ def tuned_section(base: Config, tuned: Config, name: str, command: str) -> list[
         f"`{name}`, written by `{command}` (differential evolution over the hybrid laws' gains, "
         "the population of each generation flown as one batch; quadlink/tune.py), flown here "
         "with the boundary layer (hybrid-bl) on this plant. The paper's structure is kept: "
-        "adaptive SMC for position (Theorems 1-3), the Lyapunov attitude laws (Eqs. 27, 30, 31).",
+        "adaptive SMC for position (Theorems 1-3), the Lyapunov attitude laws (Eqs. 27, 30, 31). "
+        "The search flies each candidate on the paper's scenarios and on three perturbed "
+        "vehicles of quadlink sweep (another seed root than the robustness section's, so the "
+        "profile is not judged on the vehicles it was tuned on), and holds every attitude loop "
+        "to a damping ratio of at least 0.5.",
         "",
         "| target | wanted | tuned | met |",
         "|---|---|---|---|",

@@ -71,7 +71,7 @@ class Weights:
     mean_error: float = 1.0  # per m
     chattering: float = 0.02  # per N/s
     saturation: float = 10.0  # per unit fraction of the flight
-    miss: float = 10.0  # per unit relative miss of a target
+    miss: float = 100.0  # per unit relative miss of a target: a 1 % miss outweighs 1 m of error
     crash: float = 1000.0
 
 

@@ -6,8 +6,9 @@ the end. I/O shell around research's pure cost.
 
 The search space of a built-in law is SPACES[law]: the gains it may change, each within bounds
 that keep its theorems' conditions (the hybrid laws' M1..M3 above Table 3's D1..D3, Theorems
-1-3; every slope and gain positive, so each Lyapunov function keeps decreasing). Roll and pitch
-share their gains (the airframe is symmetric). A plug-in's space is each of its parameters from
+1-3; every slope and gain positive, so each Lyapunov function keeps decreasing), and the
+search holds each attitude loop to a damping floor (ZETA_MIN). Roll and pitch share their gains
+(the airframe is symmetric). A plug-in's space is each of its parameters from
 a quarter to four times its default.
 """
 
@@ -257,17 +258,22 @@ def cmd_tune(args: argparse.Namespace, cfg: Config) -> int:
     print(f"batch kernel: {batch.warm()}", file=sys.stderr)
     state = tune(pb, cfg, args.seed, args.maxiter, args.popsize, ck, args.resume, plugin)
     base = np.mean([research.cost(research.score_run(s), c) for c, s in _flown(cfg, pb, plugin)])
-    header = (f"quadlink tune --law {args.law} --seed {args.seed} --maxiter {args.maxiter} "
-              f"--popsize {args.popsize}\n"
-              f"cost {state['fun']:.4f} (the start, {args.config or 'defaults'}: {base:.4f}), "
-              f"{state['generation']} generations, {state['flights']} flights in this run\n"
-              f"cases: " + ", ".join(f"{c.scenario}/{c.disturbance}"
-                                     + (f"/seed {c.seed}" if c.seed else "")
-                                     for c in pb.cases))  # fmt: skip
+    header = (
+        f"quadlink tune --law {args.law} --seed {args.seed} --maxiter {args.maxiter} "
+        f"--popsize {args.popsize}\n"
+        f"cost {state['fun']:.4f} (the start, {args.config or 'defaults'}: {base:.4f}), "
+        f"{state['generation']} generations, {state['flights']} flights in this run\n"
+        f"cases: " + ", ".join(_case_name(c) for c in pb.cases)
+    )
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(profile_text(pb, cfg, state["x"], header))
     print(f"wrote {out}: cost {state['fun']:.4f} against {base:.4f} at the start")
     return 0
+
+
+def _case_name(c: research.Case) -> str:
+    seeded = c.disturbance in ("random", research.SWEEP)
+    return f"{c.scenario}/{c.disturbance}" + (f"/seed {c.seed}" if seeded else "")
 
 
 def _flown(cfg: Config, pb: Problem, plugin: Plugin | None) -> list[tuple]:
