@@ -6,6 +6,7 @@ import argparse
 import csv
 import logging
 import time
+from pathlib import Path
 
 from quadlink.common.schema import ConfigError, with_overrides
 from quadlink.common.shell import log_to_stderr, positive_seconds, stop_on_signals
@@ -73,11 +74,19 @@ def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
 def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, traj, link,
                   stopped: list) -> int:  # fmt: skip
     """`--vehicle`: serve ground stations until SIGINT or SIGTERM (controller.vehicle)."""
+    from quadlink.common import signing as sg
     from quadlink.controller.hil import GroundTruth, HilLink, SensorEstimate
     from quadlink.controller.vehicle import VehicleLink, VehicleProcess
 
     host, _, port = (args.gcs or f"127.0.0.1:{14590 + sc.instance}").rpartition(":")
-    vlink = VehicleLink((host or "127.0.0.1", int(port)), sc.sysid)
+    key_file = args.signing_key or cfg.security.signing_key_file
+    if args.signing_key:
+        cfg = with_overrides(cfg, security={"signing_key_file": key_file})
+    try:
+        signing = sg.read_key_file(Path(key_file)) if key_file else sg.Signing()
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"signing key: {e}") from None
+    vlink = VehicleLink((host or "127.0.0.1", int(port)), sc.sysid, signing)
     dt = cfg.sim.control_dt_us
     source = (
         SensorEstimate(sc.home, sc.mag_field_ned_gauss, cfg.nominal.g, dt * 1e-6)
@@ -93,6 +102,8 @@ def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, t
                  lambda: HilLink.try_connect(args.host, sc.port, sc.sysid,
                                              sc.spin_us * 1e-6))  # fmt: skip
     finally:
+        if signing.on:
+            proc.persist_signing()
         if proc.hil is not None:
             proc.hil.close()
         vlink.close()
@@ -134,4 +145,6 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         default=30.0,
         help="s to wait for the simulator to listen",
     )
+    ctl.add_argument("--signing-key", default=None, metavar="FILE",
+                     help="MAVLink signing key file ([security] signing_key_file)")  # fmt: skip
     ctl.set_defaults(func=cmd_controller)

@@ -14,6 +14,7 @@ from quadlink.controller.params import (
     Failsafe,
     GeometricGains,
     PidGains,
+    SecurityConfig,
     Table2,
     VehicleConfig,
 )
@@ -81,6 +82,7 @@ class ControllerSettings(SimulatorSettings, Protocol):
     failsafe: Failsafe
     vehicle: VehicleConfig
     battery: BatteryConfig
+    security: SecurityConfig
     law: Mapping[str, float]  # a plug-in law's parameters ([law])
 
     @property

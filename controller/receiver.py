@@ -112,6 +112,21 @@ def _mission(vp: VehicleProcess, m: Any) -> None:
 
 
 Handler = Callable[["VehicleProcess", Any], object]
+
+
+def setup_signing(vp: VehicleProcess, m: Any) -> None:
+    """SETUP_SIGNING as PX4 takes it (quadlink.common.signing.Signing.setup), then the key file
+    written; the outcome said (a refusal unsigned when it is refused for want of the key)."""
+    s = vp.vlink.signing
+    why = s.setup(bytes(m.secret_key), int(m.initial_timestamp),
+                  getattr(m, "_quadlink_signed", False), vp.v.armed)  # fmt: skip
+    if why is not None:
+        vp.statustext(mavlink2.MAV_SEVERITY_WARNING, f"MAVLink signing: {why}")
+        return
+    vp.persist_signing()
+    vp.statustext(mavlink2.MAV_SEVERITY_NOTICE, "MAVLink signing " + ("on" if s.on else "off"))
+
+
 HANDLERS: dict[str, tuple[Handler, str | None]] = {
     "HEARTBEAT": (heartbeat, None),
     "PARAM_REQUEST_LIST": (_params, "system"),
@@ -130,6 +145,7 @@ HANDLERS: dict[str, tuple[Handler, str | None]] = {
     "MANUAL_CONTROL": (manual_control, None),
     # MAVProxy asks for the parameter file over FTP first: a NAK spares it a 10 s wait.
     "FILE_TRANSFER_PROTOCOL": (lambda vp, m: vp.vlink.send(ftp_nak(m)), None),
+    "SETUP_SIGNING": (setup_signing, "system"),
     "COMMAND_LONG": (command, "system"),
     "COMMAND_INT": (command, "system"),
 }  # fmt: skip

@@ -32,16 +32,20 @@ import logging
 import math
 import socket
 import time
+from collections import Counter
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from quadlink.common import signing as sg
+from quadlink.common import wire
 from quadlink.common.frames import Home
 from quadlink.common.poll import Poller
 from quadlink.common.shell import resolved
 from quadlink.common.version import VERSION
-from quadlink.common.wire import pack
+from quadlink.common.wire import header, is_bad, pack
 from quadlink.controller import (
     battery,
     calibration,
@@ -71,27 +75,38 @@ HEARTBEAT_ID = mavlink2.MAVLINK_MSG_ID_HEARTBEAT
 
 
 class VehicleLink:
-    """UDP to ground stations: sends to `target` and to every address that has sent to it."""
+    """UDP to ground stations: sends to `target` and to every address that has sent to it.
+    With a signing key (quadlink.common.signing) it signs what it sends and refuses what the
+    key does not let in, before any handler sees it."""
 
-    def __init__(self, target: tuple[str, int], sysid: int) -> None:
+    def __init__(self, target: tuple[str, int], sysid: int,
+                 signing: sg.Signing | None = None) -> None:  # fmt: skip
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("0.0.0.0", 0))
         self.sock.setblocking(False)
         self.peers: list[tuple[str, int]] = [resolved(*target)]
         self.mav = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self.mav.robust_parsing = True
+        # A parser without the key: signatures are checked by self.signing (pymavlink's own
+        # check lets one forged frame lock a stream out: quadlink.common.signing).
+        self.rx = wire.receiver()
+        self.signing = signing if signing is not None else sg.Signing()
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def send(self, msg) -> None:
+        s, out = self.signing, self.mav.signing
+        out.sign_outgoing = s.on
+        if s.on:
+            out.secret_key, out.timestamp = s.key, s.next_timestamp(time.time())
         data = pack(msg, self.mav)
         for peer in self.peers:
             with contextlib.suppress(OSError):  # a ground station not there yet
                 self.sock.sendto(data, peer)
 
     def recv(self) -> list:
-        """Every message waiting, from whoever sent it (its address becomes a peer)."""
+        """Every message waiting that signing lets in, from whoever sent it (its address
+        becomes a peer). A message let in signed carries _quadlink_signed = True."""
         out = []
         while True:
             try:
@@ -101,7 +116,14 @@ class VehicleLink:
             if addr not in self.peers:
                 self.peers.append(addr)
                 log.info("ground station at %s:%d", *addr)
-            out.extend(self.mav.parse_buffer(data) or [])
+            for m in self.rx.parse_buffer(data) or []:
+                if is_bad(m):
+                    continue
+                frame = bytes(m.get_msgbuf())
+                _, sysid, compid = header(m)
+                if self.signing.check(frame, m.get_msgId(), sysid, compid) is None:
+                    m._quadlink_signed = self.signing.on and sg.is_signed(frame)
+                    out.append(m)
 
     def close(self) -> None:
         self.sock.close()
@@ -174,6 +196,12 @@ class VehicleProcess:
             partial(navigator.on_list_changed, self))  # fmt: skip
         self.params = ParamService(vlink.send, self.statustext, partial(param_service.values, self),
                                    partial(param_service.apply, self))  # fmt: skip
+        self.security = cfg.security
+        self.key_file = Path(cfg.security.signing_key_file) if cfg.security.signing_key_file \
+            else None  # fmt: skip
+        self.refusals_said: Counter = Counter()  # the refusals the last STATUSTEXT counted
+        self.refusals_wall = -math.inf  # when it went
+        self.persisted_wall = time.monotonic()
 
     # ------------------------------------------------------------ HIL side
     def on_hil(self, msgs: list) -> None:
@@ -372,6 +400,29 @@ class VehicleProcess:
         self.statustext(mavlink2.MAV_SEVERITY_INFO, done)
         return mavlink2.MAV_RESULT_ACCEPTED
 
+    # ------------------------------------------------------------ signing
+    def signing_duties(self) -> None:
+        """Say what signing refused since it last said (at most every refusal_report_s), and
+        keep the key file's timestamp current (every persist_s)."""
+        now, s = time.monotonic(), self.vlink.signing
+        if s.refused != self.refusals_said and now - self.refusals_wall >= \
+                self.security.refusal_report_s:  # fmt: skip
+            new = s.refused - self.refusals_said
+            self.refusals_said, self.refusals_wall = Counter(s.refused), now
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, "signing refused " + ", ".join(
+                f"{n} {why}" for why, n in sorted(new.items())))  # fmt: skip
+        if s.on and now - self.persisted_wall >= self.security.persist_s:
+            self.persist_signing()
+
+    def persist_signing(self) -> None:
+        """The key and our timestamp to the key file (when there is one)."""
+        self.persisted_wall = time.monotonic()
+        if self.key_file is not None:
+            try:
+                sg.write_key_file(self.key_file, self.vlink.signing)
+            except OSError as e:
+                log.error("signing key file %s: %s", self.key_file, e)
+
     # ------------------------------------------------------------ missions
     def return_to_launch(self, s: tuple[float, ...]) -> tuple[modes.Vehicle, str | None]:
         """RTL (a command, a mode, a failsafe) to the closest of home and the rally points."""
@@ -423,6 +474,7 @@ class VehicleProcess:
         next_try = 0.0
         while not stop():
             wait = self.telemetry()
+            self.signing_duties()
             self.mission.poll()
             if self.sensor_t is not None:  # sensors waiting for their state
                 wait = min(wait, hil.STATE_WAIT_S)

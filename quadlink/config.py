@@ -1,7 +1,8 @@
 """One configuration for every quadlink process: a TOML file read into frozen dataclasses.
 
 Tables: [plant] (Table 1), [rotor], [gains] (Table 2 and the hybrid controller's open choices),
-[pid], [geometric] (the SE(3) law's), [sweep] (quadlink sweep's uncertainty), [sim], [disturbance],
+[pid], [geometric] (the SE(3) law's), [sweep] (quadlink sweep's uncertainty), [security] (MAVLink
+signing), [sim], [disturbance],
 [scenario.fixed_point], [scenario.takeoff], [scenario.spiral], and an optional [controller_model]
 (Table 1 keys: the controller's nominal model, for mismatch studies; absent, the controller knows
 the plant), and an optional [law] (a plug-in law's own parameters, numbers by the law's names:
@@ -27,6 +28,7 @@ from quadlink.controller.params import (
     Failsafe,
     GeometricGains,
     PidGains,
+    SecurityConfig,
     Table2,
     VehicleConfig,
 )
@@ -57,6 +59,7 @@ class Config:
     failsafe: Failsafe = field(default_factory=Failsafe)
     vehicle: VehicleConfig = field(default_factory=VehicleConfig)
     battery: BatteryConfig = field(default_factory=BatteryConfig)
+    security: SecurityConfig = field(default_factory=SecurityConfig)
     bridge: BridgeConfig = field(default_factory=BridgeConfig)
     zenoh: ZenohConfig = field(default_factory=ZenohConfig)
     sweep: Uncertainty = field(default_factory=Uncertainty)
@@ -79,6 +82,7 @@ _TABLES = {
     "disturbance": DisturbanceConfig, "sitl": SitlConfig, "sensor_noise": SensorNoise,
     "failsafe": Failsafe, "vehicle": VehicleConfig, "battery": BatteryConfig,
     "bridge": BridgeConfig, "zenoh": ZenohConfig, "sweep": Uncertainty,
+    "security": SecurityConfig,
 }  # fmt: skip
 _SCENARIO_TABLES = {
     "fixed_point": FixedPointScenario, "takeoff": TakeoffScenario, "spiral": SpiralScenario,

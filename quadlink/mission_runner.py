@@ -46,9 +46,12 @@ class Outcome(NamedTuple):
 class MissionRun:
     """One mission flown over one MAVLink connection."""
 
-    def __init__(self, url: str, say: Callable[[str], None] = print) -> None:
+    def __init__(self, url: str, say: Callable[[str], None] = print,
+                 signing_key: bytes | None = None) -> None:  # fmt: skip
         self.conn = mavutil.mavlink_connection(url, source_system=GCS_SYSID,
                                                source_component=GCS_COMPID)  # fmt: skip
+        if signing_key is not None:  # a ground station that holds the vehicle's key
+            self.conn.setup_signing(signing_key, sign_outgoing=True)
         self.say = say
         self.target = (1, 1)
         self.last_hb = 0.0

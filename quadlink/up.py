@@ -116,6 +116,7 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
         if not port_free(kind, port):
             raise ConfigError(f"port {port} ({what}) is in use: another quadlink or PX4 SITL? "
                               "Stop it, or use --instance N")  # fmt: skip
+    key = _signing_key(args.signing_key or cfg.security.signing_key_file)
     out = Path(args.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     common = [*(["--config", args.config] if args.config else []), "--instance", str(i)]
@@ -140,8 +141,9 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
             from quadlink.bridge.record import Recorder
 
             recorder = Recorder(out / "flight.mcap", cfg.zenoh, cfg.bridge.vehicle_key(i))
+        signing = ["--signing-key", args.signing_key] if args.signing_key else []
         controller = Child("controller", ["controller", "--vehicle", *common,
-                                          "--controller", args.controller],
+                                          "--controller", args.controller, *signing],
                            out / "logs" / "controller.log")  # fmt: skip
         children.append(controller)
         # Ready when it serves ground stations (connected to the simulator first): "running"
@@ -152,7 +154,7 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
             f"udpin://0.0.0.0:{14540 + i}")  # fmt: skip
         result: list = []
         if not args.no_mission:
-            run = MissionRun(f"udpout:127.0.0.1:{runner_port}", say=say)
+            run = MissionRun(f"udpout:127.0.0.1:{runner_port}", say=say, signing_key=key)
 
             def fly() -> None:
                 try:
@@ -193,6 +195,19 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
     if summary is not None:
         _report(out, summary, cfg, items)
     return 0 if outcome is not None and outcome.ok else 1
+
+
+def _signing_key(path: str) -> bytes | None:
+    """The key the mission runner signs with: the vehicle's key file's (None: signing off)."""
+    from quadlink.common import signing as sg
+
+    if not path:
+        return None
+    try:
+        s = sg.read_key_file(Path(path))
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"signing key: {e}") from None
+    return s.key if s.on else None
 
 
 def _timing(sitl_log: Path) -> None:
@@ -257,6 +272,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     up.add_argument("--config", default=None, help="TOML file for every process")
     up.add_argument("--instance", type=int, default=None)
     up.add_argument("--out", default="out/up", help="record, figures and logs go here")
+    up.add_argument("--signing-key", default=None, metavar="FILE",
+                    help="the vehicle signs with this key file (PX4's mavlink-signing-key.bin), "
+                    "the mission runner with its key ([security] signing_key_file)")  # fmt: skip
     up.add_argument("--timeout", type=float, default=300.0, help="s for the mission")
     up.add_argument(
         "--tolerance", type=float, default=None, help="m: fail if an item was reached further off"
