@@ -32,7 +32,7 @@ def cmd_bridge(args: argparse.Namespace, cfg: BridgeSettings) -> int:
     cfg = with_overrides(cfg, bridge=changes)
     instance = cfg.sitl.instance if args.instance is None else args.instance
     try:
-        router = Router(cfg.bridge, instance)
+        router = Router(cfg.bridge, instance, security=cfg.security)
     except OSError as e:
         raise ConfigError(f"cannot open the bridge's sockets: {e}") from None
     stopped = stop_on_signals()

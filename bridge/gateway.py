@@ -49,6 +49,7 @@ from quadlink.bridge.params import BridgeSettings
 from quadlink.bridge.router import Link, Router
 from quadlink.bridge.zsession import key_prefix, open_session
 from quadlink.common import gcs_client
+from quadlink.common import signing as sg
 from quadlink.common.flight_modes import BY_NAME
 from quadlink.common.mavlink_codec import ql_laws_fields
 from quadlink.common.wire import pack, receiver
@@ -176,6 +177,7 @@ class Gateway:
                 msg = self.inject.get_nowait()
             except queue.Empty:
                 break
+            sg.prepare(self.mav, self.router.signing, time.time())  # the vehicle's key, if any
             pack(msg, self.mav)
             self.router.route(self.link, msg)
         now = time.monotonic()

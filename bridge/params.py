@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from quadlink.common.schema import ConfigError, param
+from quadlink.common.signing import SecurityConfig
 
 ENDPOINT_KINDS = ("udp", "udp-listen", "tcp-listen")
 
@@ -98,3 +99,4 @@ class BridgeSettings(Protocol):
     bridge: BridgeConfig
     zenoh: ZenohConfig
     sitl: VehicleInstance
+    security: SecurityConfig

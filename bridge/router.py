@@ -22,10 +22,18 @@ import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from quadlink.bridge.params import BridgeConfig, parse_endpoint, parse_host_port
-from quadlink.bridge.routing import LinkStats, TokenBucket, destinations
+from quadlink.bridge.routing import (
+    LinkStats,
+    TokenBucket,
+    destinations,
+    setup_signing_destinations,
+)
+from quadlink.common import signing as sg
 from quadlink.common.faults import FaultLog
+from quadlink.common.schema import ConfigError
 from quadlink.common.shell import resolved
 from quadlink.common.wire import dialect, header, is_bad, receiver
 
@@ -109,7 +117,8 @@ class Router:
     """The endpoints and the loop that routes between them."""
 
     def __init__(self, cfg: BridgeConfig, instance: int = 0,
-                 tap: Callable[[Link, object, bytes], None] | None = None) -> None:  # fmt: skip
+                 tap: Callable[[Link, object, bytes], None] | None = None,
+                 security: sg.SecurityConfig | None = None) -> None:  # fmt: skip
         self.cfg, self.tap = cfg, tap
         self.tap_tx: Callable[[str, bytes], None] | None = None  # (endpoint name, frame)
         self.faults = FaultLog(log=log)
@@ -125,6 +134,23 @@ class Router:
             self._add(f"ep{i}", *parse_endpoint(text))
         self.internal: list[Link] = []  # links inside this process (the Zenoh gateway)
         self.started = time.monotonic()
+        sec = security or sg.SecurityConfig()
+        self.key_file = Path(sec.signing_key_file) if sec.signing_key_file else None
+        self.require_signed = frozenset(sec.bridge_require_signed)
+        names = {e.name for e in self.endpoints}
+        if not self.require_signed <= names:
+            raise ConfigError(
+                f"security.bridge_require_signed: no endpoint "
+                f"{sorted(self.require_signed - names)}; have {sorted(names)}"
+            )
+        if self.require_signed and self.key_file is None:
+            raise ConfigError("security.bridge_require_signed needs security.signing_key_file")
+        # The vehicle's key (its file: SETUP_SIGNING may change it): what the bridge checks
+        # its required endpoints with and signs its own commands with.
+        self.signing = sg.Signing()
+        self.key_stamp: tuple[int, int] | None = None
+        self.next_key_check = 0.0
+        self.reload_key()
 
     def _add(self, name: str, kind: str, host: str, port: int) -> Endpoint:
         cfg = self.cfg
@@ -193,7 +219,34 @@ class Router:
             else:
                 self._read_tcp(r)
         self._expire()
+        if time.monotonic() >= self.next_key_check:
+            self.reload_key()
         return woken
+
+    def reload_key(self) -> None:
+        """The key file read again when it changed (checked once a second); a bad file is a
+        fault, the key kept."""
+        self.next_key_check = time.monotonic() + 1.0
+        if self.key_file is None:
+            return
+        try:
+            st = self.key_file.stat()
+            stamp = (st.st_mtime_ns, st.st_size)
+            if stamp == self.key_stamp:
+                return
+            self.key_stamp = stamp
+            new = sg.read_key_file(self.key_file)
+        except FileNotFoundError:
+            new, self.key_stamp = sg.Signing(), None
+        except (OSError, ValueError) as e:
+            self.faults("signing key", str(e))
+            return
+        if new.key != self.signing.key:
+            self.signing.key = new.key
+            self.signing.streams.clear()
+            log.info("signing key %s: signing %s", self.key_file,
+                     "on" if self.signing.on else "off")  # fmt: skip
+        self.signing.timestamp = max(self.signing.timestamp, new.timestamp)
 
     def _read_endpoint(self, ep: Endpoint) -> None:
         if ep.kind == "tcp-listen":
@@ -263,11 +316,19 @@ class Router:
             link.stats.truncated += 1
             self.faults("truncated frame", f"{link.name}: {link.mav.buf_len()} bytes left over")
             link.mav = receiver()  # a datagram's leftover never joins the next one
+        checked = link.endpoint.name in self.require_signed
         for m in msgs:
             if is_bad(m):
                 link.stats.crc_errors += 1
                 self.faults("bad frame", f"{link.name}: {m.reason}")
                 continue
+            if checked:
+                _, sysid, compid = header(m)
+                why = self.signing.check(bytes(m.get_msgbuf()), m.get_msgId(), sysid, compid)
+                if why is not None:
+                    link.stats.signing_refused += 1
+                    self.faults("signing", f"{link.name}: {m.get_type()} refused: {why}")
+                    continue
             self.route(link, m, now)
 
     # ------------------------------------------------------------ routing
@@ -281,13 +342,16 @@ class Router:
             return []
         source.stats.received(sysid, compid, seq, len(frame))
         source.seen.add((sysid, compid))
-        if self.tap is not None:
+        setup = m.get_msgId() == sg.SETUP_SIGNING
+        if self.tap is not None and not setup:
             self.tap(source, m, frame)
         links = self.links()
         seen = {k: k.seen for k in links}
         target_sys = getattr(m, "target_system", 0) or 0
         target_comp = getattr(m, "target_component", 0) or 0
         out = destinations(source, links, seen, target_sys, target_comp)
+        if setup:
+            out = setup_signing_destinations(out, {k: k.is_vehicle for k in out}, target_sys)
         if target_sys and not out:
             source.stats.unroutable += 1
             self.faults("unroutable", f"{m.get_type()} for {target_sys}/{target_comp} from "

@@ -32,6 +32,14 @@ def destinations(source: Link, links: Iterable[Link],
     return [k for k in others if behind(k)]
 
 
+def setup_signing_destinations(out: list[Link], is_vehicle: Mapping[Link, bool],
+                               target_system: int) -> list[Link]:  # fmt: skip
+    """Where a SETUP_SIGNING may go of the links `out` routing chose: only to the vehicle it
+    names. Its key must never be forwarded on (common.xml) nor broadcast: not to another
+    ground station, not to Zenoh, not into a record."""
+    return [k for k in out if is_vehicle[k]] if target_system else []
+
+
 @dataclass
 class LinkStats:
     """What crossed one link: frames and bytes each way, and what was wrong with what came in
@@ -48,6 +56,7 @@ class LinkStats:
     flood_dropped: int = 0
     unroutable: int = 0  # targeted at a system no link has seen
     tx_dropped: int = 0  # frames that could not go to this link (a full TCP queue, a socket error)
+    signing_refused: int = 0  # [security] bridge_require_signed: frames the key did not let in
     last_seq: dict[tuple[int, int], int] = field(default_factory=dict)
 
     def received(self, sysid: int, compid: int, seq: int, size: int) -> int:

@@ -9,12 +9,12 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from quadlink.common.schema import ConfigError, param
+from quadlink.common.signing import SecurityConfig
 from quadlink.controller.params import (
     BatteryConfig,
     Failsafe,
     GeometricGains,
     PidGains,
-    SecurityConfig,
     Table2,
     VehicleConfig,
 )

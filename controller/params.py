@@ -220,21 +220,3 @@ class BatteryConfig:
                               f"{self.emergen_thr}, {self.crit_thr}, {self.low_thr}")  # fmt: skip
         if not self.v_empty < self.v_charged:
             raise ConfigError(f"[{where}] v_empty must be below v_charged")
-
-
-@dataclass(frozen=True, slots=True)
-class SecurityConfig:
-    """[security]: MAVLink 2 signing on the ground-station link (quadlink.common.signing)."""
-
-    signing_key_file: str = param(
-        "", doc="PX4's mavlink-signing-key.bin (the key, 32 bytes, then the timestamp, uint64 "
-        "little-endian): signing is on while its key is not all zero, and SETUP_SIGNING writes "
-        "it; empty: no file, so a key SETUP_SIGNING sets lasts until the process ends"
-    )  # fmt: skip
-    refusal_report_s: float = param(
-        5.0, "s", lo=0.0, lo_open=True, doc="at most one STATUSTEXT of refused frames this often"
-    )
-    persist_s: float = param(
-        60.0, "s", lo=0.0, lo_open=True, doc="the timestamp written to the key file this often "
-        "(the MAVLink guide: at least once a minute)"
-    )  # fmt: skip

@@ -95,10 +95,7 @@ class VehicleLink:
         return self.sock.fileno()
 
     def send(self, msg) -> None:
-        s, out = self.signing, self.mav.signing
-        out.sign_outgoing = s.on
-        if s.on:
-            out.secret_key, out.timestamp = s.key, s.next_timestamp(time.time())
+        sg.prepare(self.mav, self.signing, time.time())
         data = pack(msg, self.mav)
         for peer in self.peers:
             with contextlib.suppress(OSError):  # a ground station not there yet

@@ -22,13 +22,13 @@ from typing import Any
 
 from quadlink.bridge.params import BridgeConfig, ZenohConfig
 from quadlink.common.schema import ConfigError, as_table, from_table
+from quadlink.common.signing import SecurityConfig
 from quadlink.controller.config import FixedPointScenario, SpiralScenario, TakeoffScenario, scenario
 from quadlink.controller.params import (
     BatteryConfig,
     Failsafe,
     GeometricGains,
     PidGains,
-    SecurityConfig,
     Table2,
     VehicleConfig,
 )

@@ -167,3 +167,57 @@ def test_quadlink_up_flies_its_mission_signed_and_persists_the_timestamp(tmp_pat
     assert "signing refused" not in log
     back = sg.read_key_file(key_file)
     assert back.key == KEY and abs(back.timestamp - sg.ticks(time.time())) < 60 * sg.TICKS_PER_S
+
+
+def test_the_bridge_forwards_signed_frames_checks_its_required_endpoints_and_holds_the_key(
+    tmp_path,
+):
+    """sitl + bridge + controller with [security]: the bridge refuses unsigned frames on the
+    endpoint that requires signatures (they never reach the vehicle), forwards signed frames
+    byte for byte (the other ground station verifies the vehicle's signature), hands a
+    SETUP_SIGNING only to the vehicle (never to another ground station nor to Zenoh), and
+    signs its own Zenoh commands with the key (cmd/arm arms the signing vehicle)."""
+    from tests.test_bridge import get_json, monitor
+    from tests.vehicle_stack import bridged_stack, free_tcp_port
+
+    key_file = tmp_path / "key.bin"
+    sg.write_key_file(key_file, sg.Signing(KEY, 0))
+    zport = free_tcp_port()
+    config = (f'[zenoh]\nlisten = ["tcp/127.0.0.1:{zport}"]\n[security]\n'
+              f'signing_key_file = "{key_file}"\nbridge_require_signed = ["gcs"]\n')  # fmt: skip
+    qgc, other = Gcs(255), Gcs(245)
+    with bridged_stack(tmp_path, [qgc, other], config) as bridge:
+        qgc.next("HEARTBEAT")
+        other.next("HEARTBEAT")
+        sign_with(qgc, KEY)
+        qgc.heartbeat()
+        other.heartbeat()
+        qgc.next("LOCAL_POSITION_NED")
+        raw = b""
+        while not raw.startswith(b"\xfd"):
+            raw, _ = other.sock.recvfrom(65536)
+        assert sg.trailer(raw)[2] == sg.signature(KEY, raw[:-6])  # byte for byte, still signed
+
+        no_ack_and_disarmed(qgc, [arm_frame(forger(None)) for _ in range(N)])
+        log = bridge.log.read_text()
+        assert log.count("refused: unsigned") >= 1  # said by the bridge ...
+        ctl = (tmp_path / "ctl.log").read_text()
+        assert "signing refused" not in ctl  # ... and the vehicle never saw them
+
+        with monitor(zport) as z:
+            keys: list[str] = []
+            sub = z.declare_subscriber("quadlink/**", lambda s: keys.append(str(s.key_expr)))
+            since = len(qgc.seen)
+            qgc.send(mavlink2.MAVLink_setup_signing_message(1, 1, list(KEY), 0))
+            assert qgc.text(lambda t: "signing" in t, since) == "MAVLink signing on"
+            time.sleep(0.5)
+            sub.undeclare()
+            assert keys and not any("SETUP_SIGNING" in k for k in keys)
+            n = len(other.seen)
+            with pytest.raises(TimeoutError):  # all that reached the other ground station
+                other.next("SETUP_SIGNING", 1.0)
+            assert len(other.seen) > n + 10  # it was hearing the vehicle all along
+
+            ok, res = get_json(z, "quadlink/vehicle0/cmd/arm", b'{"arm": true}')
+            assert ok and res["result"] == "ACCEPTED", res
+            qgc.next("HEARTBEAT", 5.0, lambda m: m.base_mode & 128)

@@ -22,6 +22,9 @@ import os
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
+
+from quadlink.common.schema import param
 
 KEY_BYTES = 32
 EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01T00:00:00Z
@@ -126,6 +129,37 @@ class Signing:
         self.timestamp = max(self.timestamp, initial_timestamp)
         self.streams.clear()
         return None
+
+
+def prepare(mav: Any, s: Signing, unix_s: float) -> None:
+    """pymavlink's sender `mav` set to sign its next frame with s (or not, s off): the key and
+    s.next_timestamp. Only for packing: a parser with the key set runs pymavlink's own check."""
+    out = mav.signing
+    out.sign_outgoing = s.on
+    if s.on:
+        out.secret_key, out.timestamp = s.key, s.next_timestamp(unix_s)
+
+
+@dataclass(frozen=True, slots=True)
+class SecurityConfig:
+    """[security]: MAVLink 2 signing on the ground-station link (quadlink.common.signing)."""
+
+    signing_key_file: str = param(
+        "", doc="PX4's mavlink-signing-key.bin (the key, 32 bytes, then the timestamp, uint64 "
+        "little-endian): signing is on while its key is not all zero, and SETUP_SIGNING writes "
+        "it; empty: no file, so a key SETUP_SIGNING sets lasts until the process ends"
+    )  # fmt: skip
+    refusal_report_s: float = param(
+        5.0, "s", lo=0.0, lo_open=True, doc="at most one STATUSTEXT of refused frames this often"
+    )
+    persist_s: float = param(
+        60.0, "s", lo=0.0, lo_open=True, doc="the timestamp written to the key file this often "
+        "(the MAVLink guide: at least once a minute)"
+    )  # fmt: skip
+    bridge_require_signed: tuple[str, ...] = param(
+        (), strings=True, doc="the bridge's endpoints (gcs, offboard, ep0, ...) whose frames "
+        "must be signed with the key file's key: the bridge refuses the rest as the vehicle does"
+    )  # fmt: skip
 
 
 # ---------------------------------------------------------------- the key file (I/O)
