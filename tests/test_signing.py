@@ -221,3 +221,41 @@ def test_the_bridge_forwards_signed_frames_checks_its_required_endpoints_and_hol
             ok, res = get_json(z, "quadlink/vehicle0/cmd/arm", b'{"arm": true}')
             assert ok and res["result"] == "ACCEPTED", res
             qgc.next("HEARTBEAT", 5.0, lambda m: m.base_mode & 128)
+
+
+def test_mavproxy_sets_up_signing_then_flies_a_mission_against_the_signing_vehicle(tmp_path):
+    """MAVProxy's signing module: `signing setup PASSPHRASE` (the key: SHA-256 of it) makes the
+    vehicle sign and refuse unsigned frames; MAVProxy, signing, then loads a WPL file, arms and
+    flies it in MISSION mode; the vehicle reached the waypoint and landed (its own log) and
+    refused nothing: MAVProxy signed all it sent."""
+    from tests.test_clients import WPL, MavProxy
+    from tests.vehicle_stack import free_udp_port
+
+    plan = tmp_path / "square.txt"
+    plan.write_text(WPL)
+    port = free_udp_port()
+    with vehicle_stack(tmp_path, gcs_port=port):
+        mp = MavProxy(port, tmp_path)
+        try:
+            mp.expect("online system 1")
+            mp.do("module load signing")
+            mp.expect("Loaded module signing")
+            mp.do("signing setup quadlink-test")
+            mp.expect("MAVLink signing on", 10.0)
+            mp.do(f"wp load {plan}")
+            mp.expect("Got MISSION_ACK: TYPE_MISSION: ACCEPTED")
+            # Armed, then AUTO.MISSION by DO_SET_MODE at once (MAVProxy 1.8.75's `mode MISSION`
+            # fails for a PX4: pymavlink's set_mode is handed PX4's (main, sub) tuple): in
+            # lockstep COM_DISARM_PRFLT's 10 s pass in a fraction of a second.
+            mp.do("arm throttle")
+            mp.do("long DO_SET_MODE 1 4 4")
+            mp.expect("Got COMMAND_ACK: DO_SET_MODE: ACCEPTED")
+            log = tmp_path / "ctl.log"
+            deadline = time.monotonic() + 90.0
+            while "mission complete: landed" not in log.read_text():
+                assert time.monotonic() < deadline, "\n".join(mp.out[-40:])
+                time.sleep(0.5)
+            text = log.read_text()
+            assert "item 2 reached" in text and "signing refused" not in text
+        finally:
+            mp.close()
