@@ -47,7 +47,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.bridge.params import BridgeSettings
 from quadlink.bridge.router import Link, Router
-from quadlink.bridge.zsession import key_prefix, open_session
+from quadlink.bridge.zsession import access_summary, key_prefix, open_session
 from quadlink.common import gcs_client
 from quadlink.common import signing as sg
 from quadlink.common.flight_modes import BY_NAME
@@ -142,6 +142,8 @@ class Gateway:
             t.start()
         log.info("zenoh gateway: %s/** (mode %s, listen %s, connect %s)", self.prefix,
                  cfg.zenoh.mode, list(cfg.zenoh.listen), list(cfg.zenoh.connect))  # fmt: skip
+        if cfg.zenoh.mode != "client":  # a router's clients are the router's to admit
+            log.info("zenoh access: %s", access_summary(cfg.zenoh))
 
     # ------------------------------------------------------------ router thread
     def _tap(self, link: Link, m, frame: bytes) -> None:

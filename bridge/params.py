@@ -84,6 +84,23 @@ class ZenohConfig:
     connect: tuple[str, ...] = param((), strings=True,
                                      doc="everyone connects here; empty: monitors connect to "
                                      "listen")  # fmt: skip
+    # Access (bridge.zsession.access_control): who may do what on the listening side.
+    users_file: str = param(
+        "", doc="the listening side's Zenoh user/password dictionary (user:password per "
+        "line): sessions must log in as one of them"
+    )  # fmt: skip
+    operators: tuple[str, ...] = param(("operator",), strings=True,
+                                       doc="users who may also use cmd/*")  # fmt: skip
+    monitors: tuple[str, ...] = param(
+        ("monitor",), strings=True, doc="users who may read (telemetry, records, plots)"
+    )
+    commands: str = param(
+        "operator", choices=("operator", "open"), doc="operator: cmd/* only for operators "
+        "(none without users_file, so cmd/* is refused); open: anyone who reaches the port may "
+        "command the vehicle"
+    )  # fmt: skip
+    user: str = param("", doc="this session logs in as this user (users_file's)")
+    password_file: str = param("", doc="a file holding this session's password")
 
 
 class VehicleInstance(Protocol):

@@ -31,6 +31,7 @@ from quadlink.bridge.routing import (
     destinations,
     setup_signing_destinations,
 )
+from quadlink.common import keyfile
 from quadlink.common import signing as sg
 from quadlink.common.faults import FaultLog
 from quadlink.common.schema import ConfigError
@@ -235,7 +236,7 @@ class Router:
             if stamp == self.key_stamp:
                 return
             self.key_stamp = stamp
-            new = sg.read_key_file(self.key_file)
+            new = keyfile.read_key_file(self.key_file)
         except FileNotFoundError:
             new, self.key_stamp = sg.Signing(), None
         except (OSError, ValueError) as e:

@@ -1,13 +1,23 @@
 """Opening the Zenoh session of a quadlink process from [zenoh] (DESIGN.md: peer mode with
-explicit endpoints and multicast scouting off locally; clients of a router under compose)."""
+explicit endpoints and multicast scouting off locally; clients of a router under compose), and
+who may do what on the listening side (Zenoh's own access_control and user/password login).
+
+Roles: a monitor reads and writes quadlink/** but never quadlink/*/cmd/**; an operator also
+commands. With a users_file, a session logs in (transport/auth/usrpwd) and its user name is its
+role; without one nobody is an operator, so cmd/* is refused unless [zenoh] commands = "open".
+Zenoh refuses silently: a refused put reaches nobody, a refused get has no reply.
+"""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
+from typing import Any
 
 import zenoh
 
 from quadlink.bridge.params import ZenohConfig
+from quadlink.common.schema import ConfigError
 
 PREFIX = "quadlink"
 
@@ -17,9 +27,51 @@ def key_prefix(vehicle: str) -> str:
     return f"{PREFIX}/{vehicle}"
 
 
+# Every kind of message Zenoh's ACL knows (zenoh-config's AclMessage).
+MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+            "liveliness_token", "liveliness_query", "declare_liveliness_subscriber")  # fmt: skip
+ANY_LINK = ("tcp", "tls", "udp", "quic", "unixsock-stream", "ws")  # a subject matching anyone
+
+
+def access_control(z: ZenohConfig) -> dict[str, Any] | None:
+    """Zenoh's access_control for the listening side (module docstring); None: all open."""
+    if z.commands == "open" and not z.users_file:
+        return None
+    rules = [{"id": "all", "messages": list(MESSAGES), "permission": "allow",
+              "key_exprs": [f"{PREFIX}/**"]},
+             {"id": "no_cmd", "messages": list(MESSAGES), "permission": "deny",
+              "key_exprs": [f"{PREFIX}/*/cmd/**"]}]  # fmt: skip
+    if not z.users_file:
+        subjects = [{"id": "anyone", "link_protocols": list(ANY_LINK)}]
+        policies = [{"rules": ["all", "no_cmd"], "subjects": ["anyone"]}]
+    else:
+        readers = [u for u in z.monitors if u not in z.operators]
+        subjects = [{"id": "operators", "usernames": list(z.operators)}]
+        policies = [{"rules": ["all"], "subjects": ["operators"]}]
+        if readers:
+            subjects.append({"id": "monitors", "usernames": readers})
+            policies.append({"rules": ["all", "no_cmd"], "subjects": ["monitors"]})
+        if z.commands == "open":
+            subjects.append({"id": "anyone", "link_protocols": list(ANY_LINK)})
+            policies.append({"rules": ["all"], "subjects": ["anyone"]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}  # fmt: skip
+
+
+def access_summary(z: ZenohConfig) -> str:
+    """One line for the log: who may command."""
+    if access_control(z) is None:
+        return 'cmd/* open to anyone who reaches the port ([zenoh] commands = "open")'
+    if not z.users_file:
+        return ('cmd/* refused: no operator (set [zenoh] users_file and operators, or '
+                'commands = "open")')  # fmt: skip
+    return f"login required ({z.users_file}); cmd/* for {', '.join(z.operators)}"
+
+
 def session_config(z: ZenohConfig, listens: bool) -> zenoh.Config:
-    """The session's config: the bridge (listens) opens [zenoh] listen; a monitor connects to
-    [zenoh] connect, or to the bridge's listen endpoints when connect is empty."""
+    """The session's config: the bridge (listens) opens [zenoh] listen with the access rules;
+    a monitor connects to [zenoh] connect, or to the bridge's listen endpoints when connect is
+    empty; a session with [zenoh] user logs in."""
     c = zenoh.Config()
     c.insert_json5("mode", json.dumps(z.mode))
     c.insert_json5("scouting/multicast/enabled", "false")
@@ -27,7 +79,25 @@ def session_config(z: ZenohConfig, listens: bool) -> zenoh.Config:
     listen = list(z.listen) if listens else []
     c.insert_json5("connect/endpoints", json.dumps(connect))
     c.insert_json5("listen/endpoints", json.dumps(listen))
+    if listens and listen:
+        acl = access_control(z)
+        if acl is not None:
+            c.insert_json5("access_control", json.dumps(acl))
+        if z.users_file:
+            c.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(z.users_file))
+    if z.user:
+        c.insert_json5("transport/auth/usrpwd/user", json.dumps(z.user))
+        c.insert_json5("transport/auth/usrpwd/password", json.dumps(_password(z)))
     return c
+
+
+def _password(z: ZenohConfig) -> str:
+    if not z.password_file:
+        raise ConfigError("[zenoh] user needs password_file")
+    try:
+        return Path(z.password_file).read_text().strip()
+    except OSError as e:
+        raise ConfigError(f"[zenoh] password_file: {e}") from None
 
 
 def open_session(z: ZenohConfig, listens: bool) -> zenoh.Session:

@@ -74,6 +74,7 @@ def cmd_controller(args: argparse.Namespace, cfg: ControllerSettings) -> int:
 def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, traj, link,
                   stopped: list) -> int:  # fmt: skip
     """`--vehicle`: serve ground stations until SIGINT or SIGTERM (controller.vehicle)."""
+    from quadlink.common import keyfile
     from quadlink.common import signing as sg
     from quadlink.controller.hil import GroundTruth, HilLink, SensorEstimate
     from quadlink.controller.vehicle import VehicleLink, VehicleProcess
@@ -83,7 +84,7 @@ def serve_vehicle(args: argparse.Namespace, cfg: ControllerSettings, sc, laws, t
     if args.signing_key:
         cfg = with_overrides(cfg, security={"signing_key_file": key_file})
     try:
-        signing = sg.read_key_file(Path(key_file)) if key_file else sg.Signing()
+        signing = keyfile.read_key_file(Path(key_file)) if key_file else sg.Signing()
     except (OSError, ValueError) as e:
         raise ConfigError(f"signing key: {e}") from None
     vlink = VehicleLink((host or "127.0.0.1", int(port)), sc.sysid, signing)

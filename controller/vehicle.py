@@ -39,8 +39,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from quadlink.common import keyfile, wire
 from quadlink.common import signing as sg
-from quadlink.common import wire
 from quadlink.common.frames import Home
 from quadlink.common.poll import Poller
 from quadlink.common.shell import resolved
@@ -416,7 +416,7 @@ class VehicleProcess:
         self.persisted_wall = time.monotonic()
         if self.key_file is not None:
             try:
-                sg.write_key_file(self.key_file, self.vlink.signing)
+                keyfile.write_key_file(self.key_file, self.vlink.signing)
             except OSError as e:
                 log.error("signing key file %s: %s", self.key_file, e)
 

@@ -199,12 +199,12 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
 
 def _signing_key(path: str) -> bytes | None:
     """The key the mission runner signs with: the vehicle's key file's (None: signing off)."""
-    from quadlink.common import signing as sg
+    from quadlink.common import keyfile
 
     if not path:
         return None
     try:
-        s = sg.read_key_file(Path(path))
+        s = keyfile.read_key_file(Path(path))
     except (OSError, ValueError) as e:
         raise ConfigError(f"signing key: {e}") from None
     return s.key if s.on else None

@@ -32,7 +32,9 @@ def zport() -> int:
 
 
 def zenoh_config(port: int) -> str:
-    return f'[zenoh]\nlisten = ["tcp/127.0.0.1:{port}"]\n'
+    """The bridge on `port`, cmd/* open to anyone: these tests are about what the commands do;
+    who may send them is tests/test_zenoh_access.py's."""
+    return f'[zenoh]\nlisten = ["tcp/127.0.0.1:{port}"]\ncommands = "open"\n'
 
 
 def monitor(port: int) -> zenoh.Session:

@@ -13,6 +13,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from quadlink.common import keyfile
 from quadlink.common import signing as sg
 from tests.vehicle_stack import Gcs, vehicle_stack
 
@@ -67,7 +68,7 @@ def refused(gcs: Gcs, since: int, reason: str, n: int) -> None:
 @pytest.fixture
 def signed_stack(tmp_path):
     key_file = tmp_path / "mavlink" / "mavlink-signing-key.bin"
-    sg.write_key_file(key_file, sg.Signing(KEY, 0))
+    keyfile.write_key_file(key_file, sg.Signing(KEY, 0))
     with vehicle_stack(tmp_path, "--scenario", "fixed-point", "--signing-key",
                        str(key_file)) as gcs:  # fmt: skip
         yield gcs, key_file
@@ -159,13 +160,13 @@ def test_quadlink_up_flies_its_mission_signed_and_persists_the_timestamp(tmp_pat
     from tests.test_up import up
 
     key_file = tmp_path / "key.bin"
-    sg.write_key_file(key_file, sg.Signing(KEY, 0))
+    keyfile.write_key_file(key_file, sg.Signing(KEY, 0))
     proc = up(tmp_path, 41, "--signing-key", str(key_file))
     out, _ = proc.communicate(timeout=240)
     assert proc.returncode == 0 and "PASS: 2 items" in out, out
     log = (tmp_path / "up" / "logs" / "controller.log").read_text()
     assert "signing refused" not in log
-    back = sg.read_key_file(key_file)
+    back = keyfile.read_key_file(key_file)
     assert back.key == KEY and abs(back.timestamp - sg.ticks(time.time())) < 60 * sg.TICKS_PER_S
 
 
@@ -181,9 +182,9 @@ def test_the_bridge_forwards_signed_frames_checks_its_required_endpoints_and_hol
     from tests.vehicle_stack import bridged_stack, free_tcp_port
 
     key_file = tmp_path / "key.bin"
-    sg.write_key_file(key_file, sg.Signing(KEY, 0))
+    keyfile.write_key_file(key_file, sg.Signing(KEY, 0))
     zport = free_tcp_port()
-    config = (f'[zenoh]\nlisten = ["tcp/127.0.0.1:{zport}"]\n[security]\n'
+    config = (f'[zenoh]\nlisten = ["tcp/127.0.0.1:{zport}"]\ncommands = "open"\n[security]\n'
               f'signing_key_file = "{key_file}"\nbridge_require_signed = ["gcs"]\n')  # fmt: skip
     qgc, other = Gcs(255), Gcs(245)
     with bridged_stack(tmp_path, [qgc, other], config) as bridge:

@@ -10,6 +10,7 @@ import time
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from quadlink.common import keyfile
 from quadlink.common import signing as sg
 
 KEY = bytes(range(32))
@@ -113,12 +114,12 @@ def test_the_timestamp_never_runs_behind_the_clock_and_always_advances():
 
 def test_the_key_file_is_px4s_40_bytes(tmp_path):
     p = tmp_path / "mavlink" / "mavlink-signing-key.bin"
-    assert not sg.read_key_file(p).on
-    sg.write_key_file(p, sg.Signing(KEY, 123456789))
+    assert not keyfile.read_key_file(p).on
+    keyfile.write_key_file(p, sg.Signing(KEY, 123456789))
     assert p.read_bytes() == KEY + (123456789).to_bytes(8, "little")
     assert p.stat().st_mode & 0o777 == 0o600
-    back = sg.read_key_file(p)
+    back = keyfile.read_key_file(p)
     assert back.key == KEY and back.timestamp == 123456789
     p.write_bytes(b"short")
     with pytest.raises(ValueError, match="40"):
-        sg.read_key_file(p)
+        keyfile.read_key_file(p)

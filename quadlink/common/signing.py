@@ -1,7 +1,7 @@
 """MAVLink 2 message signing as the vehicle applies it: the MAVLink guide's rules
 (mavlink-devguide en/guide/message_signing.md) with PX4's choices (PX4-Autopilot
 docs/en/mavlink/message_signing.md): the key file, the unsigned allow-list, SETUP_SIGNING's
-trust on first use. Pure but for the key file's two functions.
+trust on first use. Pure (the key file: quadlink.common.keyfile).
 
 A signed frame ends in 13 bytes: link id (1), timestamp (6, 10 us units since 2015-01-01 GMT),
 signature (6) = the first 6 bytes of SHA-256(key + every byte of the frame before it). The
@@ -18,10 +18,8 @@ from __future__ import annotations
 
 import hashlib
 import hmac
-import os
 from collections import Counter
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from quadlink.common.schema import param
@@ -160,25 +158,3 @@ class SecurityConfig:
         (), strings=True, doc="the bridge's endpoints (gcs, offboard, ep0, ...) whose frames "
         "must be signed with the key file's key: the bridge refuses the rest as the vehicle does"
     )  # fmt: skip
-
-
-# ---------------------------------------------------------------- the key file (I/O)
-def read_key_file(path: Path) -> Signing:
-    """PX4's mavlink-signing-key.bin: the key (32 bytes), then the timestamp (uint64 LE). An
-    absent file is signing off; any other length is an error (ValueError)."""
-    if not path.exists():
-        return Signing()
-    data = path.read_bytes()
-    if len(data) != KEY_BYTES + 8:
-        raise ValueError(f"{path}: {len(data)} bytes; a signing key file is 40 (key, timestamp)")
-    return Signing(key=data[:KEY_BYTES], timestamp=int.from_bytes(data[KEY_BYTES:], "little"))
-
-
-def write_key_file(path: Path, s: Signing) -> None:
-    """The key and timestamp written whole (a temporary file renamed), mode 0600 as PX4's."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "wb") as f:
-        f.write(s.key + s.timestamp.to_bytes(8, "little"))
-    tmp.replace(path)
