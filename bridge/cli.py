@@ -157,7 +157,10 @@ def add_monitor_parsers(sub: argparse._SubParsersAction) -> None:
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
-    """The bridge's subcommands of `quadlink`: bridge, record, monitor, foxglove."""
+    """The bridge's subcommands of `quadlink`: bridge, record, monitor, foxglove, relay."""
+    from quadlink.bridge import relay
+
     add_bridge_parser(sub)
+    relay.add_parser(sub)
     add_record_parser(sub)
     add_monitor_parsers(sub)

@@ -47,7 +47,7 @@ PURE = {
     "quadlink.controller.shaping", "quadlink.common.flight_modes", "quadlink.controller.law",
     "quadlink.controller.geometric", "quadlink.common.noise", "quadlink.batch",
     "quadlink.uncertainty", "quadlink.common.signing",
-    "quadlink.bridge.routing", "quadlink.bridge.params",
+    "quadlink.bridge.routing", "quadlink.bridge.params", "quadlink.bridge.impair",
     "quadlink.simulate",
 }  # fmt: skip
 FORBIDDEN = {
