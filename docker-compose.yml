@@ -7,6 +7,10 @@
 #
 #   docker compose up                     # zenoh, sitl, bridge, controller
 #   docker compose --profile monitor up   # and the Foxglove live view on ws://localhost:8765
+#
+# Published ports (7447, 5760, 8765) listen on 127.0.0.1 only; QUADLINK_PUBLISH=0.0.0.0 opens
+# them to the network (then see README, Reliability and security). The HIL link (4560, network
+# hil) is never published.
 
 x-quadlink: &quadlink
   build:
@@ -26,8 +30,13 @@ services:
     # listens on tcp/7447; multicast does not cross Docker's bridge network anyway).
     # ZENOH_IMAGE: the same router built here from crates.io (scripts/docker-images).
     image: ${ZENOH_IMAGE:-eclipse/zenoh:1.10.2}
+    # Its access rules (docker/zenohd.json5): telemetry for anyone, quadlink/*/cmd/** for
+    # nobody (README, Reliability and security).
+    command: ["-c", "/zenohd.json5"]
+    volumes:
+      - ./docker/zenohd.json5:/zenohd.json5:ro
     ports:
-      - "7447:7447"
+      - "${QUADLINK_PUBLISH:-127.0.0.1}:7447:7447"
     restart: unless-stopped
 
   sitl:
@@ -48,7 +57,7 @@ services:
     extra_hosts:
       - "host.docker.internal:host-gateway"
     ports:
-      - "5760:5760"  # ground stations that connect actively over TCP
+      - "${QUADLINK_PUBLISH:-127.0.0.1}:5760:5760"  # ground stations that connect over TCP
     healthcheck:
       test: ["CMD", "quadlink", "health", "--udp-bound", "14590"]
       interval: 5s
@@ -80,7 +89,7 @@ services:
     depends_on:
       - zenoh
     ports:
-      - "8765:8765"
+      - "${QUADLINK_PUBLISH:-127.0.0.1}:8765:8765"
     healthcheck:  # until it listens, Docker's proxy accepts a client on 8765 and drops it
       test: ["CMD", "quadlink", "health", "--tcp-listen", "8765"]
       interval: 5s

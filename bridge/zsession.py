@@ -58,6 +58,16 @@ def access_control(z: ZenohConfig) -> dict[str, Any] | None:
             "subjects": subjects, "policies": policies}  # fmt: skip
 
 
+def router_config(z: ZenohConfig) -> dict[str, Any]:
+    """zenohd's configuration under docker compose (docker/zenohd.json5): listening on 7447
+    with the access rules of z (the router admits the clients there)."""
+    out: dict[str, Any] = {"mode": "router", "listen": {"endpoints": ["tcp/[::]:7447"]}}
+    acl = access_control(z)
+    if acl is not None:
+        out["access_control"] = acl
+    return out
+
+
 def access_summary(z: ZenohConfig) -> str:
     """One line for the log: who may command."""
     if access_control(z) is None:

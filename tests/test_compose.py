@@ -201,6 +201,25 @@ def test_a_zenoh_client_on_7447_gets_the_vehicles_state(stack):
         assert len(state["position_ned"]) == 3
 
 
+def test_published_ports_listen_on_loopback_and_zenoh_commands_are_refused(stack):
+    """7447 and 5760 are published on 127.0.0.1 only; the router (docker/zenohd.json5) gives
+    an unauthenticated client's cmd/arm no reply, and the vehicle stays disarmed."""
+    for service, port in (("zenoh", "7447"), ("bridge", "5760")):
+        bound = stack.inspect(service)["NetworkSettings"]["Ports"][f"{port}/tcp"]
+        assert {b["HostIp"] for b in bound} == {"127.0.0.1"}, bound
+    gcs = host_gcs()
+    try:
+        with zenoh_client() as z:
+            t0 = time.monotonic()
+            got = list(z.get("quadlink/vehicle0/cmd/arm", payload=b'{"arm": true}', timeout=5.0))
+            assert got == [] and time.monotonic() - t0 < 4.0  # refused: no reply, at once
+        time.sleep(1.0)
+        hb = gcs.next("HEARTBEAT", 5.0, lambda m: m.get_srcSystem() == 1)
+        assert not hb.base_mode & 128
+    finally:
+        gcs.sock.close()
+
+
 def test_mavsdk_on_14540_sees_the_vehicle(stack):
     run = subprocess.run([sys.executable, str(ROOT / "tests/clients/mavsdk_sees.py"), "14540"],
                          capture_output=True, text=True, timeout=120)  # fmt: skip

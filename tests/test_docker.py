@@ -83,8 +83,10 @@ def test_ports_and_key_expressions_agree_with_the_code():
     assert cfg.bridge.offboard.endswith(":14540")
     assert "host.docker.internal:host-gateway" in s["bridge"]["extra_hosts"]
     host, port = cfg.zenoh.connect[0].removeprefix("tcp/").split(":")
-    assert host in s and f"{port}:{port}" in s["zenoh"]["ports"] and cfg.zenoh.mode == "client"
-    assert "5760:5760" in s["bridge"]["ports"] and "tcp-listen:0.0.0.0:5760" in cfg.bridge.endpoints
+    assert host in s and f"{LOOPBACK}:{port}:{port}" in s["zenoh"]["ports"]
+    assert cfg.zenoh.mode == "client"
+    assert f"{LOOPBACK}:5760:5760" in s["bridge"]["ports"]
+    assert "tcp-listen:0.0.0.0:5760" in cfg.bridge.endpoints
     pins = dict(ln.split("==") for ln in (ROOT / "constraints.txt").read_text().splitlines()
                 if "==" in ln)  # fmt: skip
     zenoh = pins["eclipse-zenoh"]  # router = library, official or built here
@@ -93,6 +95,30 @@ def test_ports_and_key_expressions_agree_with_the_code():
     for svc in b.values():  # one config for all, where the image expects it
         assert svc["environment"]["QUADLINK_CONFIG"] == "/config/quadlink.toml"
         assert "./config/compose.toml:/config/quadlink.toml:ro" in svc["volumes"]
+
+
+LOOPBACK = "${QUADLINK_PUBLISH:-127.0.0.1}"
+
+
+def test_compose_publishes_on_loopback_only_and_never_the_hil_link():
+    for name, svc in COMPOSE["services"].items():
+        for port in svc.get("ports", []):
+            assert port.startswith(f"{LOOPBACK}:"), (name, port)
+    assert "ports" not in COMPOSE["services"]["sitl"]
+    assert COMPOSE["services"]["sitl"]["networks"] == ["hil"]
+
+
+def test_the_routers_access_rules_are_the_bridges_defaults():
+    """docker/zenohd.json5 is bridge.zsession.router_config of [zenoh]'s defaults: cmd/*
+    refused to every client, as the local bridge refuses it."""
+    from quadlink.bridge.params import ZenohConfig
+    from quadlink.bridge.zsession import router_config
+
+    text = (ROOT / "docker" / "zenohd.json5").read_text()
+    body = "\n".join(ln for ln in text.splitlines() if not ln.startswith("//"))
+    assert json.loads(body) == router_config(ZenohConfig())
+    assert COMPOSE["services"]["zenoh"]["command"] == ["-c", "/zenohd.json5"]
+    assert "./docker/zenohd.json5:/zenohd.json5:ro" in COMPOSE["services"]["zenoh"]["volumes"]
 
 
 def docker(*args: str, timeout: float = 120.0) -> str:
