@@ -111,6 +111,15 @@ def _mission(vp: VehicleProcess, m: Any) -> None:
     vp.mission.on_message(m)
 
 
+# What a ground station sends in the mission protocol (each has a target): the vehicle's own
+# MISSION_CURRENT, MISSION_ITEM_REACHED and MISSION_CHANGED have none and are not for it (one
+# echoed back made the handler fail: tests/test_fuzz.py found it).
+MISSION_PROTOCOL = frozenset({
+    "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST", "MISSION_REQUEST_INT",
+    "MISSION_REQUEST_LIST", "MISSION_REQUEST_PARTIAL_LIST", "MISSION_WRITE_PARTIAL_LIST",
+    "MISSION_ACK", "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT"})  # fmt: skip
+
+
 Handler = Callable[["VehicleProcess", Any], object]
 
 
@@ -163,7 +172,7 @@ def on_gcs(vp: VehicleProcess, msgs: list) -> None:
     for m in msgs:
         name = m.get_type()
         handler, to = HANDLERS.get(name, (None, None))
-        if handler is None and name.startswith("MISSION_"):
+        if handler is None and name in MISSION_PROTOCOL:
             handler = _mission
         if handler is None or not for_us(m, to, vp.sysid):
             continue

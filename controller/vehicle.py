@@ -90,6 +90,7 @@ class VehicleLink:
         # check lets one forged frame lock a stream out: quadlink.common.signing).
         self.rx = wire.receiver()
         self.signing = signing if signing is not None else sg.Signing()
+        self.truncated = 0  # datagrams that ended in a frame cut short (tests/test_fuzz.py)
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -113,7 +114,11 @@ class VehicleLink:
             if addr not in self.peers:
                 self.peers.append(addr)
                 log.info("ground station at %s:%d", *addr)
-            for m in self.rx.parse_buffer(data) or []:
+            msgs = self.rx.parse_buffer(data) or []
+            if self.rx.buf_len() > 0:  # a datagram's cut frame must not swallow the next one
+                self.truncated += 1
+                self.rx = wire.receiver()
+            for m in msgs:
                 if is_bad(m):
                     continue
                 frame = bytes(m.get_msgbuf())
