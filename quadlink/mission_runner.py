@@ -135,7 +135,7 @@ class MissionRun:
         self.say("armed, AUTO.MISSION")
         ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
         deadline = t0 + timeout_s
-        complete, reached = self.follow(deadline, ends_landed)
+        complete, reached = self.follow(deadline, ends_landed, len(items))
         if not complete:
             nxt = len(reached)
             return fail(f"item {nxt} not reached within {timeout_s:g} s", reached)
@@ -169,12 +169,24 @@ class MissionRun:
                 return f"{prefix} refused: {name}" + (f" ({why})" if why else "")
         return None
 
-    def follow(self, deadline: float, ends_landed: bool) -> tuple[bool, list[tuple[int, float]]]:
+    def follow(self, deadline: float, ends_landed: bool, n_items: int
+               ) -> tuple[bool, list[tuple[int, float]]]:  # fmt: skip
         """The mission flown until the deadline: whether the vehicle said it was complete
         (and, when it ends on the ground, disarmed), and each item reached with how far off
-        the vehicle said it was [m] (NaN: not said)."""
+        the vehicle said it was [m] (NaN: not said). MISSION_ITEM_REACHED is sent once, so on
+        a lossy link it may never come: an item is also reached when MISSION_CURRENT or a later
+        MISSION_ITEM_REACHED has moved past it, or the mission is complete (as QGroundControl
+        follows a mission by MISSION_CURRENT)."""
         reached: list[tuple[int, float]] = []
         complete = False
+
+        def past(k: int) -> None:  # every item before k reached
+            for j in range(k):
+                if all(s != j for s, _ in reached):
+                    reached.append((j, math.nan))
+                    self.say(f"item {j} reached (its MISSION_ITEM_REACHED never came)")
+            reached.sort()
+
         while time.monotonic() < deadline:
             m = self.recv(["MISSION_ITEM_REACHED", "MISSION_CURRENT", "HEARTBEAT"],
                           deadline - time.monotonic())  # fmt: skip
@@ -182,6 +194,7 @@ class MissionRun:
                 break
             name = m.get_type()
             if name == "MISSION_ITEM_REACHED" and all(s != m.seq for s, _ in reached):
+                past(m.seq)
                 text = self.recv(["STATUSTEXT"], 1.0, lambda t, s=m.seq: f"item {s} reached"
                                  in t.text)  # fmt: skip
                 miss = math.nan
@@ -191,6 +204,9 @@ class MissionRun:
                 self.say(f"item {m.seq} reached" + (f", {miss:.2f} m off" if miss == miss else ""))
             elif name == "MISSION_CURRENT" and m.mission_state == mavlink.MISSION_STATE_COMPLETE:
                 complete = True
+                past(n_items)
+            elif name == "MISSION_CURRENT" and 0 < m.seq < n_items:
+                past(m.seq)
             elif (name == "HEARTBEAT" and m.get_srcSystem() == self.target[0] and complete
                   and (not ends_landed or not m.base_mode & ARMED)):  # fmt: skip
                 break

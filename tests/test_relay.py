@@ -183,7 +183,7 @@ def test_the_spiral_flies_through_5_percent_loss_and_20_ms_on_the_ground_station
     rel = relay(tmp_path, "udp", lport, gport, "--loss", "0.05", "--delay", "0.02", "--seed",
                 "5", "--stats", str(stats))  # fmt: skip
     stack = subprocess.Popen([sys.executable, "-m", "quadlink", "up", "--no-mission",
-                              "--instance", "43", "--config", str(cfg), "--out",
+                              "--instance", "45", "--config", str(cfg), "--out",
                               str(tmp_path / "up")], stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, text=True)  # fmt: skip
     run = MissionRun(f"udpin:127.0.0.1:{gport}", say=lambda s: None)
