@@ -299,10 +299,12 @@ def test_a_law_that_fails_in_flight_is_said_and_the_vehicle_lands(tmp_path, monk
         text = gcs.next("STATUSTEXT", 30.0, lambda m: m.text.startswith("Controller failed"))
         assert text.severity == mavlink2.MAV_SEVERITY_CRITICAL and says[:30] in text.text
         gcs.next("STATUSTEXT", 3.0, lambda m: m.text == "hybrid-bl took over: land")
-        high = gcs.next("LOCAL_POSITION_NED")
         gcs.next("HEARTBEAT", 60.0, lambda m: not m.base_mode & 128)  # landed, disarmed
         down = gcs.next("LOCAL_POSITION_NED")
-        assert -high.z > 1.4 and abs(down.z) < 0.05
+        # Its highest point: it failed at 1.5 m and never went on to 2.5 m (the sample after
+        # the takeover is already on its way down in lockstep, by as much as the load says).
+        high = max(-m.z for m in gcs.seen if m.get_type() == "LOCAL_POSITION_NED")
+        assert 1.4 < high < 2.0 and abs(down.z) < 0.05
         assert math.hypot(down.x, down.y) < 0.3  # landed where it took off: a landing
     log = (tmp_path / "ctl.log").read_text()
     assert f"controller {name} failed: " in log and "hybrid-bl takes over, land" in log
