@@ -36,11 +36,13 @@ def main(port: int) -> None:
                 home.longitude_deg + math.degrees(east / (R_EARTH * math.cos(math.radians(
                     home.latitude_deg)))))  # fmt: skip
 
+    def east_of(p) -> float:
+        return (math.radians(p.longitude_deg - home.longitude_deg) * R_EARTH
+                * math.cos(math.radians(home.latitude_deg)))  # fmt: skip
+
     def local() -> tuple[float, float]:
         p = tel.position()
-        return (math.radians(p.longitude_deg - home.longitude_deg) * R_EARTH
-                * math.cos(math.radians(home.latitude_deg)),
-                math.radians(p.latitude_deg - home.latitude_deg) * R_EARTH)  # fmt: skip
+        return east_of(p), math.radians(p.latitude_deg - home.latitude_deg) * R_EARTH
 
     h = HALF_SIDE_M
     square = [Point(*latlon(e, n)) for e, n in ((-h, -h), (h, -h), (h, h), (-h, h))]
@@ -79,12 +81,15 @@ def main(port: int) -> None:
     offboard.set_velocity_ned(VelocityNedYaw(0.0, 2.0, 0.0, 90.0))  # east at 2 m/s
     offboard.start()
     wait("offboard", lambda: tel.flight_mode() == FlightMode.OFFBOARD, 5.0)
-    # The stack may run faster than real time: the track is sampled throughout, not read once
-    # when MAVSDK reports the mode change.
+    # The stack runs in lockstep up to tens of times faster than real time and the vehicle's
+    # streams run on wall time: polled, the default 10 Hz GLOBAL_POSITION_INT is a second of
+    # flight apart and the peak is missed (15.27 m seen once in CI). Every sample is kept, at
+    # 50 Hz, as MAVSDK delivers it.
     furthest, modes = [-math.inf], set()
+    tel.set_rate_position(50.0)
+    tel.subscribe_position(lambda p, _: furthest.__setitem__(0, max(furthest[0], east_of(p))))
 
     def track(done) -> bool:
-        furthest[0] = max(furthest[0], local()[0])
         modes.add(tel.flight_mode().name)
         return done()
 
