@@ -19,7 +19,9 @@ Under quadlink/<vehicle>/:
   cmd_result/<name>). Names: arm {"arm": bool, "force": bool}, mode {"mode": hold | mission |
   land | takeoff | return | offboard}, takeoff {"altitude": m}, land, command {"command": id,
   "params": [...]}, setpoint {"x", "y", "z" NED m, "yaw" rad; or "vx", "vy", "vz"}, mission
-  {"items": [{"command", "frame", "x", "y", "z", "param1".."param4"}]}. A malformed command is
+  {"items": [{"command", "frame", "x", "y", "z", "param1".."param4"}]}, failure {"unit": gyro |
+  accel | mag | baro | gps | battery | motor | ..., "type": off | stuck | garbage | slow | ok | ...,
+  "instance": n} (MAV_CMD_INJECT_FAILURE, controller.failures). A malformed command is
   answered with an error and nothing is sent. A COMMAND_LONG is sent again after 1 s without its
   COMMAND_ACK, three times (quadlink.common.gcs_client, as `quadlink mission run` does).
 
@@ -49,6 +51,7 @@ from quadlink.bridge.params import BridgeSettings
 from quadlink.bridge.router import Link, Router
 from quadlink.bridge.zsession import access_summary, key_prefix, open_session
 from quadlink.common import gcs_client
+from quadlink.common import mavlink_enums as mav
 from quadlink.common import signing as sg
 from quadlink.common.flight_modes import BY_NAME
 from quadlink.common.mavlink_codec import ql_laws_fields
@@ -398,8 +401,19 @@ class Gateway:
             return {"ok": True, "result": "SENT"}
         if name == "mission":
             return self.upload(target, args.get("items"))
+        if name == "failure":
+            unit, kind = args.get("unit"), args.get("type", "off")
+            instance = args.get("instance", 0)
+            if unit not in mav.FAILURE_UNITS or kind not in mav.FAILURE_TYPES or isinstance(
+                    instance, bool) or not isinstance(instance, int):  # fmt: skip
+                raise CommandError(f"failure: give {{\"unit\": one of {sorted(mav.FAILURE_UNITS)}, "
+                                   f"\"type\": one of {sorted(mav.FAILURE_TYPES)}, "
+                                   "\"instance\": n}")  # fmt: skip
+            return self.command_long(target, mavlink2.MAV_CMD_INJECT_FAILURE,
+                                     float(mav.FAILURE_UNITS[unit]),
+                                     float(mav.FAILURE_TYPES[kind]), float(instance))  # fmt: skip
         raise CommandError(f"unknown command {name!r}; expected arm, mode, takeoff, land, "
-                           "command, setpoint or mission")  # fmt: skip
+                           "command, setpoint, mission or failure")  # fmt: skip
 
     @staticmethod
     def _setpoint(target: int, args: dict, number: Callable[..., float]) -> Any:

@@ -61,6 +61,12 @@ def step(bat: Battery, w: tuple[float, ...], kb: float, dt: float, b: BatteryCon
                    bat.energy_j + v * current * dt)  # fmt: skip
 
 
+def emptied(bat: Battery, b: BatteryConfig) -> Battery:
+    """The pack read as empty (an injected battery failure): every cell at v_empty, nothing
+    left, as PX4's battery simulator forces its voltage."""
+    return bat._replace(soc=0.0, voltage=b.cells * b.v_empty)
+
+
 def charge_state(soc: float, low: float, critical: float, emergency: float) -> int:
     """MAV_BATTERY_CHARGE_STATE for a remaining charge and PX4's BAT_*_THR."""
     if soc <= emergency:

@@ -73,9 +73,12 @@ class Latched(NamedTuple):
 
 
 def arming_refusal(sim_alive: bool, s: tuple[float, ...] | None, gps_ok: bool,
-                   outside_fence: bool) -> str | None:  # fmt: skip
+                   outside_fence: bool, missing: tuple[str, ...] = ()) -> str | None:  # fmt: skip
     """Why the vehicle may not arm now (None: it may): the pre-arm checks, as the ARM command
-    and SYS_STATUS's PREARM_CHECK bit both read them."""
+    and SYS_STATUS's PREARM_CHECK bit both read them; `missing`: the sensors that deliver
+    nothing (an injected failure), as PX4 says "Preflight Fail: ... missing"."""
+    if missing:
+        return f"pre-arm: {missing[0]} missing"
     if not gps_ok:
         return "pre-arm: no GPS fix"
     if outside_fence:

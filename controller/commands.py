@@ -176,26 +176,3 @@ def calibration_kind(c: Command) -> str | None:
         return "cancel"
     return ("gyro" if p[0] == 1 else "mag" if p[1] == 1 else "accel" if p[4] == 1
             else "level" if p[4] == 2 else None)  # fmt: skip
-
-
-class Failure(NamedTuple):
-    what: str  # "motor 2", "motor all", "GPS"
-    motors: frozenset[int]  # motors 1-4 it concerns (empty: the GPS)
-    off: bool  # injected (True) or cleared
-
-
-def failure_target(c: Command) -> Failure | None:
-    """MAV_CMD_INJECT_FAILURE as PX4's SITL obeys it: param1 the unit (a motor, instance param3
-    1-4 or 0 for all; the GPS, instance 0 or 1), param2 FAILURE_TYPE_OFF or _OK; None for
-    anything else (unsupported)."""
-    unit, kind, instance = c.params[:3]
-    if not finite(unit, kind, instance) or int(kind) not in (mav.FAILURE_TYPE_OK,
-                                                             mav.FAILURE_TYPE_OFF):  # fmt: skip
-        return None
-    off = int(kind) == mav.FAILURE_TYPE_OFF
-    if int(unit) == mav.FAILURE_UNIT_SYSTEM_MOTOR and 0 <= int(instance) <= 4:
-        motors = frozenset({int(instance)} if int(instance) else {1, 2, 3, 4})
-        return Failure(f"motor {int(instance) or 'all'}", motors, off)
-    if int(unit) == mav.FAILURE_UNIT_SENSOR_GPS and int(instance) in (0, 1):
-        return Failure("GPS", frozenset(), off)
-    return None

@@ -104,8 +104,14 @@ class Failsafe:
     fence_radius_m: float = param(0.0, "m", lo=0.0, doc="GF_MAX_HOR_DIST")
     fence_alt_m: float = param(0.0, "m", lo=0.0, doc="GF_MAX_VER_DIST")
     failure_injection: bool = param(
-        False, doc="SYS_FAILURE_EN: MAV_CMD_INJECT_FAILURE is obeyed (motors off, GPS off)"
-    )
+        False, doc="SYS_FAILURE_EN: MAV_CMD_INJECT_FAILURE is obeyed (controller.failures: "
+        "motors off or slow; GPS off; gyro, accelerometer, magnetometer, barometer off, stuck "
+        "or garbage; battery empty)",
+    )  # fmt: skip
+    failure_seed: int = param(0, lo=0, doc="the seed of injected sensor garbage: each sample "
+                              "is a function of it, the sensor and the sample's time")  # fmt: skip
+    motor_slow_thrust: float = param(0.5, lo=0.0, hi=1.0, doc="the fraction of the thrust "
+                                     "asked that a motor injected slow gives")  # fmt: skip
     fence_action: str = param(
         "return", choices=("none", "warning", "hold", "return", "terminate", "land"),
         doc="GF_ACTION on a breach: none, warning (STATUSTEXT only), hold, return, terminate "

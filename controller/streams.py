@@ -32,7 +32,7 @@ from quadlink.common.frames import (
     to_wire,
 )
 from quadlink.common.version import VERSION
-from quadlink.controller import battery, modes
+from quadlink.controller import battery, failures, modes
 from quadlink.controller.params import BatteryConfig
 from quadlink.controller.references import Ref
 
@@ -69,7 +69,7 @@ class Snapshot(NamedTuple):
     battery: battery.Battery
     battery_cfg: BatteryConfig
     battery_level: int  # the worst charge level reached (battery.CHARGE_*)
-    gps_off: bool  # an injected GPS failure
+    failures: failures.Failures  # what is injected (controller.failures)
     imu: Any  # the simulator's last HIL_SENSOR (None before the first)
     gps: Any  # its last HIL_GPS
     mission_count: int
@@ -105,15 +105,26 @@ SENSORS = (  # gyro, accelerometer, magnetometer, barometer, GPS, battery
 )
 
 
+# SYS_STATUS's bit of each sensor controller.failures can fail
+SENSOR_BITS = {failures.GYRO: mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO,
+               failures.ACCEL: mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL,
+               failures.MAG: mavlink2.MAV_SYS_STATUS_SENSOR_3D_MAG,
+               failures.BARO: mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE}  # fmt: skip
+
+
 def sys_status(x: Snapshot) -> Any:
     """Sensors present, enabled and healthy (the battery unhealthy from critical on, the GPS
-    while it is failed), PREARM_CHECK healthy when the vehicle may arm (MAVSDK's is_armable)."""
+    while it is failed, a sensor while it delivers nothing), PREARM_CHECK healthy when the
+    vehicle may arm (MAVSDK's is_armable)."""
     prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
     healthy = SENSORS
-    if x.battery_level >= battery.CHARGE_CRITICAL:
+    if x.battery_level >= battery.CHARGE_CRITICAL or x.failures.battery_empty:
         healthy &= ~mavlink2.MAV_SYS_STATUS_SENSOR_BATTERY
-    if x.gps_off:
+    if x.failures.gps_off:
         healthy &= ~mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+    for unit, bit in SENSOR_BITS.items():
+        if not failures.healthy(x.failures, unit):
+            healthy &= ~bit
     bat = battery.battery_status(x.battery, x.battery_cfg, x.battery_level)
     return mavlink2.MAVLink_sys_status_message(
         SENSORS | prearm, SENSORS | prearm, healthy | (prearm if x.armable else 0), 0,
@@ -151,7 +162,7 @@ def gps_raw_int(x: Snapshot) -> Any:
     if x.gps is None:
         return None
     fields = codec.gps_raw_int(_fields(x.gps))
-    if x.gps_off:
+    if x.failures.gps_off:
         fields.update(fix_type=mavlink2.GPS_FIX_TYPE_NO_FIX, satellites_visible=0,
                       eph=UINT16_MAX, epv=UINT16_MAX)  # fmt: skip
     return mavlink2.MAVLink_gps_raw_int_message(**fields)

@@ -50,6 +50,7 @@ from quadlink.controller import (
     battery,
     calibration,
     commander,
+    failures,
     flight,
     geofence,
     hil,
@@ -186,8 +187,8 @@ class VehicleProcess:
         self.shown: tuple[bool, int] | None = None  # (armed, custom_mode) of the last HEARTBEAT
         self.zones: tuple[geofence.Zone, ...] = ()  # the uploaded fence, in the paper's frame
         self.rally: tuple[tuple[float, float], ...] = ()
-        self.motors_off: frozenset[int] = frozenset()  # injected failures: motors 1-4 off,
-        self.gps_off = False  # the GPS off
+        self.failures = failures.NONE  # what MAV_CMD_INJECT_FAILURE failed
+        self.held: dict[int, tuple[float, ...]] = {}  # each failed sensor's last good sample
         ml = mission_link
         checks = {ml.MISSION_TYPE_MISSION: partial(navigator.check_mission, self),
                   ml.MISSION_TYPE_FENCE: geofence.check_fence,
@@ -210,7 +211,8 @@ class VehicleProcess:
         """Message by message, not read by read: a controller behind the simulator (real time
         on a busy machine) gets several steps in one read, and each is controlled in turn."""
         for m in msgs:
-            if m.get_type() == "HIL_SENSOR":  # corrected before anything reads it
+            if m.get_type() == "HIL_SENSOR":  # failed and corrected before anything reads it
+                self.fail_sensors(m)
                 self.calibrate(m)
             self.source.on_message(m)
             if m.get_type() == "HIL_GPS":
@@ -308,15 +310,34 @@ class VehicleProcess:
             return now - wall if value is not None else math.inf
 
         silent = None if i.gcs_heartbeat_wall is None else now - i.gcs_heartbeat_wall
-        return commander.Health(self.battery.soc, not self.gps_off,
+        return commander.Health(self.battery_read.soc, not self.failures.gps_off,
                                 geofence.breached(fence, s), silent,
                                 age(i.setpoint, i.setpoint_wall), age(i.manual, i.manual_wall),
                                 age(i.target, i.target_wall))  # fmt: skip
 
     def arming_refusal(self) -> str | None:
         sim_alive = time.monotonic() - self.sim.last_sensor_wall < commander.SIM_ALIVE_S
-        return commander.arming_refusal(sim_alive, self.s, not self.gps_off,
-                                        self.outside_fence())  # fmt: skip
+        return commander.arming_refusal(sim_alive, self.s, not self.failures.gps_off,
+                                        self.outside_fence(), self.failures.missing)  # fmt: skip
+
+    @property
+    def battery_read(self) -> battery.Battery:
+        """The pack as the vehicle reads it: empty while a battery failure is injected."""
+        if self.failures.battery_empty:
+            return battery.emptied(self.battery, self.battery_cfg)
+        return self.battery
+
+    def fail_sensors(self, m) -> None:
+        """A HIL_SENSOR as the injected sensor failures give it (controller.failures), in
+        place, where PX4's simulator_mavlink applies them: before everything that reads it."""
+        if not self.failures.sensors:
+            self.held.clear()
+            return
+        fields = {k: getattr(m, k) for k in m.fieldnames}
+        out, self.held = failures.sensor_sample(self.failures, fields, self.held,
+                                                self.failsafe.failure_seed)  # fmt: skip
+        for k, v in out.items():
+            setattr(m, k, v)
 
     def calibrate(self, m) -> None:
         """A HIL_SENSOR: its raw readings to the calibration under way, then corrected in place
@@ -361,7 +382,7 @@ class VehicleProcess:
         self.internals = tuple(zip(self.laws.internals, out.internals, strict=False))
         self.debug = (*out.U_asked, *out.attitude_d, *out.w, *s[:6], ref.x[0], ref.y[0],
                       ref.z[0], ref.psi[0])  # fmt: skip
-        w = tuple(0.0 if i + 1 in self.motors_off else wi for i, wi in enumerate(out.w))
+        w = failures.rotor_speeds(self.failures, out.w, self.failsafe.motor_slow_thrust)
         self.last_u = tuple(wi / self.laws.rotors.omega_max for wi in w)
         self.answer(t_us, self.last_u, True)
         # The autopilot's model of its rotors (the nominal kb), as PX4's SITL battery.
@@ -439,8 +460,8 @@ class VehicleProcess:
         ms_boot = int((time.monotonic() - self.boot) * 1000) & 0xFFFFFFFF
         return streams.Snapshot(
             self.v, self.s, self.t, ms_boot, self.home, self.autopilot,
-            self.arming_refusal() is None, self.battery, self.battery_cfg,
-            self.latched.battery_level, self.gps_off, self.imu, self.gps,
+            self.arming_refusal() is None, self.battery_read, self.battery_cfg,
+            self.latched.battery_level, self.failures, self.imu, self.gps,
             len(self.mission.items), self.ref, self.internals, self.debug, self.last_u,
             self.laws.p.g)  # fmt: skip
 

@@ -11,6 +11,7 @@ request that never delivers).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable
 from functools import partial
@@ -20,12 +21,14 @@ from pymavlink.dialects.v20 import common as mavlink2
 from pymavlink.dialects.v20 import development as mavlink_dev
 
 from quadlink.common import flight_modes
-from quadlink.controller import calibration, commander, modes, navigator, streams
+from quadlink.controller import calibration, commander, failures, modes, navigator, streams
 from quadlink.controller import commands as cmds
 from quadlink.controller.commands import Command, finite
 
 if TYPE_CHECKING:
     from quadlink.controller.vehicle import VehicleProcess
+
+log = logging.getLogger("quadlink.vehicle")
 
 ACCEPTED, DENIED = mavlink2.MAV_RESULT_ACCEPTED, mavlink2.MAV_RESULT_DENIED
 UNSUPPORTED = mavlink2.MAV_RESULT_UNSUPPORTED
@@ -74,25 +77,27 @@ def return_to_launch(vp: VehicleProcess, c: Command | None) -> int:
 
 
 def inject_failure(vp: VehicleProcess, c: Command) -> int:
-    """MAV_CMD_INJECT_FAILURE as PX4's SITL obeys it, when SYS_FAILURE_EN is 1: a motor off
-    gets no command (the simulated rotor spins down and the vehicle falls, as with PX4);
-    without GPS the vehicle reports no fix, refuses to arm and, flying, lands where it is, as
-    PX4 does without a position (the laws still see the simulator's state)."""
+    """MAV_CMD_INJECT_FAILURE as PX4's SITL obeys it, when SYS_FAILURE_EN is 1; each failure
+    is applied where PX4 applies it (controller.failures): a motor off gets no command (the
+    rotor spins down and the vehicle falls, as with PX4); without GPS the vehicle reports no
+    fix, refuses to arm and, flying, lands where it is, as PX4 does without a position; a
+    sensor's samples are withheld, stuck or garbage before the estimator, the calibration and
+    the telemetry read them; an empty battery sets the battery failsafe off. The laws fly on
+    the state source the vehicle was started with (ground truth by default: then a sensor
+    failure shows in the telemetry and the pre-arm checks, not in the flight)."""
     if not vp.failsafe.failure_injection:
         vp.statustext(mavlink2.MAV_SEVERITY_WARNING,
                       "failure injection disabled: set SYS_FAILURE_EN 1")  # fmt: skip
         return DENIED
-    f = cmds.failure_target(c)
+    f = failures.failure(c.params)
     if f is None:
         return UNSUPPORTED
-    if f.motors:
-        vp.motors_off = vp.motors_off | f.motors if f.off else vp.motors_off - f.motors
-    else:
-        vp.gps_off = f.off
+    vp.failures = failures.inject(vp.failures, f)
+    if f.unit == failures.GPS:
         vp.latched = vp.latched._replace(gps=False)  # a new loss acts again
-    state = "injected" if f.off else "cleared"
+    log.warning("failure injected: %s", f)
     vp.statustext(mavlink2.MAV_SEVERITY_WARNING,
-                  f"failure {state}: {f.what} {'off' if f.off else 'ok'}")  # fmt: skip
+                  f"failure {'cleared' if f.kind == failures.OK else 'injected'}: {f}")  # fmt: skip
     return ACCEPTED
 
 

@@ -142,6 +142,50 @@ def cmd_mission(args: argparse.Namespace, _cfg: object) -> int:
     return 0 if outcome.ok else 1
 
 
+def cmd_failure(args: argparse.Namespace, _cfg: object) -> int:
+    """MAV_CMD_INJECT_FAILURE, as PX4's `failure` shell command and MAVSDK's Failure plugin
+    send it; exit 0 when the vehicle accepted it. The vehicle obeys it only while
+    SYS_FAILURE_EN is 1 ([failsafe] failure_injection); it says so when it refuses."""
+    from quadlink.common import keyfile
+    from quadlink.common import mavlink_enums as mav
+    from quadlink.common.gcs_client import command_result
+    from quadlink.mission_runner import MissionRun
+
+    what = f"{args.unit} {args.type} (instance {args.instance})"
+    run = MissionRun(args.connect, signing_key=keyfile.ground_station_key(args.signing_key))
+    try:
+        if not run.connect(args.timeout):
+            print(f"failure {what}: no vehicle on {args.connect} within {args.timeout:g} s")
+            return 1
+        result = run.command(420, float(mav.FAILURE_UNITS[args.unit]),  # MAV_CMD_INJECT_FAILURE
+                             float(mav.FAILURE_TYPES[args.type]), float(args.instance))  # fmt: skip
+        run.recv(["STATUSTEXT"], 0.3)  # the reason comes right after the ACK
+    finally:
+        run.close()
+    said = f" ({'; '.join(run.warnings)})" if run.warnings else ""
+    print(f"failure {what}: {command_result(result) if result is not None else 'no answer'}"
+          f"{said}")  # fmt: skip
+    return 0 if result == 0 else 1
+
+
+def add_failure_parser(sub: argparse._SubParsersAction) -> None:
+    """The `failure` subcommand of `quadlink` (controller.failures says what each does)."""
+    from quadlink.common import mavlink_enums as mav
+
+    f = sub.add_parser("failure", help="inject a failure into a vehicle (MAV_CMD_INJECT_FAILURE)")
+    f.add_argument("unit", choices=sorted(mav.FAILURE_UNITS))
+    f.add_argument("type", choices=sorted(mav.FAILURE_TYPES, key=mav.FAILURE_TYPES.get))
+    f.add_argument("-i", "--instance", type=int, default=0, help="1-based; 0: all (default)")
+    f.add_argument("--connect", default="udpin:0.0.0.0:14540",
+                   help="pymavlink URL of the vehicle (default: where the bridge sends offboard "
+                   "traffic, udpin:0.0.0.0:14540)")  # fmt: skip
+    f.add_argument("--signing-key", default=None, metavar="FILE",
+                   help="sign with the vehicle's key file")  # fmt: skip
+    f.add_argument("--timeout", type=positive_seconds, default=10.0,
+                   help="s to wait for the vehicle")  # fmt: skip
+    f.set_defaults(func=cmd_failure)
+
+
 def add_mission_parser(sub: argparse._SubParsersAction) -> None:
     """The `mission` subcommand of `quadlink`."""
     m = sub.add_parser("mission", help="fly a mission file (.plan, WPL 110) and judge it")
@@ -250,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--config", default=None)
     plot.set_defaults(func=cmd_plot)
     add_mission_parser(sub)
+    add_failure_parser(sub)
     up.add_parser(sub)
     health.add_parser(sub)
     rep = sub.add_parser("report", help="regenerate docs/reproduction.md")

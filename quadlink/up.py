@@ -22,6 +22,7 @@ import threading
 import time
 from pathlib import Path
 
+from quadlink.common import keyfile
 from quadlink.common.schema import ConfigError
 from quadlink.common.shell import stop_on_signals
 from quadlink.config import Config
@@ -116,7 +117,7 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
         if not port_free(kind, port):
             raise ConfigError(f"port {port} ({what}) is in use: another quadlink or PX4 SITL? "
                               "Stop it, or use --instance N")  # fmt: skip
-    key = _signing_key(args.signing_key or cfg.security.signing_key_file)
+    key = keyfile.ground_station_key(args.signing_key or cfg.security.signing_key_file)
     out = Path(args.out)
     (out / "logs").mkdir(parents=True, exist_ok=True)
     common = [*(["--config", args.config] if args.config else []), "--instance", str(i)]
@@ -195,19 +196,6 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
     if summary is not None:
         _report(out, summary, cfg, items)
     return 0 if outcome is not None and outcome.ok else 1
-
-
-def _signing_key(path: str) -> bytes | None:
-    """The key the mission runner signs with: the vehicle's key file's (None: signing off)."""
-    from quadlink.common import keyfile
-
-    if not path:
-        return None
-    try:
-        s = keyfile.read_key_file(Path(path))
-    except (OSError, ValueError) as e:
-        raise ConfigError(f"signing key: {e}") from None
-    return s.key if s.on else None
 
 
 def _timing(sitl_log: Path) -> None:

@@ -46,6 +46,7 @@ PURE = {
     "quadlink.controller.setpoints", "quadlink.controller.commands",
     "quadlink.controller.shaping", "quadlink.common.flight_modes", "quadlink.controller.law",
     "quadlink.controller.geometric", "quadlink.common.noise", "quadlink.batch",
+    "quadlink.controller.failures",
     "quadlink.uncertainty", "quadlink.common.signing",
     "quadlink.bridge.routing", "quadlink.bridge.params", "quadlink.bridge.impair",
     "quadlink.simulate",

@@ -9,11 +9,22 @@ from quadlink.common import mavlink_codec as codec
 from quadlink.common import mavlink_enums as mav
 from quadlink.controller import geofence, mission, params_mav
 
-NAMES = sorted(n for n in vars(mav) if n.isupper())
+TABLES = ("FAILURE_UNITS", "FAILURE_TYPES")  # by name, as PX4's `failure` command names them
+NAMES = sorted(n for n in vars(mav) if n.isupper() and n not in TABLES)
 
 
 def test_the_module_holds_numbers_only():
     assert NAMES and all(type(getattr(mav, n)) is int for n in NAMES)
+
+
+def test_the_failure_tables_are_every_failure_unit_and_type_of_common_xml():
+    units = {n: v for n, v in vars(mavlink_dev).items() if n.startswith("FAILURE_UNIT_")
+             and not n.endswith("ENUM_END")}  # fmt: skip
+    assert {f"FAILURE_UNIT_{'SENSOR' if v < 100 else 'SYSTEM'}_{k.upper()}": v
+            for k, v in mav.FAILURE_UNITS.items()} == units  # fmt: skip
+    types = {n: v for n, v in vars(mavlink_dev).items() if n.startswith("FAILURE_TYPE_")
+             and not n.endswith("ENUM_END")}  # fmt: skip
+    assert {f"FAILURE_TYPE_{k.upper()}": v for k, v in mav.FAILURE_TYPES.items()} == types
 
 
 @pytest.mark.parametrize("name", NAMES)

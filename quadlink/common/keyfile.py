@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from quadlink.common.schema import ConfigError
 from quadlink.common.signing import KEY_BYTES, Signing
 
 
@@ -19,6 +20,18 @@ def read_key_file(path: Path) -> Signing:
     if len(data) != KEY_BYTES + 8:
         raise ValueError(f"{path}: {len(data)} bytes; a signing key file is 40 (key, timestamp)")
     return Signing(key=data[:KEY_BYTES], timestamp=int.from_bytes(data[KEY_BYTES:], "little"))
+
+
+def ground_station_key(path: str | None) -> bytes | None:
+    """The key a ground-station client signs with, from the vehicle's key file (None: no file
+    given, or signing off); ConfigError when the file is unreadable."""
+    if not path:
+        return None
+    try:
+        s = read_key_file(Path(path))
+    except (OSError, ValueError) as e:
+        raise ConfigError(f"signing key: {e}") from None
+    return s.key if s.on else None
 
 
 def write_key_file(path: Path, s: Signing) -> None:

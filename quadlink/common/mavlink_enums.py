@@ -29,11 +29,13 @@ MAV_CMD_DO_SET_ROI_NONE = 197
 MAV_CMD_DO_SET_ROI = 201
 MAV_ROI_LOCATION = 3
 
-# MAV_CMD_INJECT_FAILURE's FAILURE_UNIT and FAILURE_TYPE
-FAILURE_UNIT_SENSOR_GPS = 4
-FAILURE_UNIT_SYSTEM_MOTOR = 101
-FAILURE_TYPE_OK = 0
-FAILURE_TYPE_OFF = 1
+# MAV_CMD_INJECT_FAILURE's FAILURE_UNIT and FAILURE_TYPE, by the names PX4's `failure` command
+# and MAVSDK's Failure plugin give them
+FAILURE_UNITS = {"gyro": 0, "accel": 1, "mag": 2, "baro": 3, "gps": 4, "optical_flow": 5,
+                 "vio": 6, "distance_sensor": 7, "airspeed": 8, "battery": 100, "motor": 101,
+                 "servo": 102, "avoidance": 103, "rc_signal": 104, "mavlink_signal": 105}  # fmt: skip
+FAILURE_TYPES = {"ok": 0, "off": 1, "stuck": 2, "garbage": 3, "wrong": 4, "slow": 5,
+                 "delayed": 6, "intermittent": 7}  # fmt: skip
 
 # MAV_FRAME
 MAV_FRAME_GLOBAL = 0

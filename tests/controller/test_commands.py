@@ -162,19 +162,6 @@ def test_calibration_kinds(p, kind):
     assert commands.calibration_kind(c) == kind
 
 
-def test_failures_that_can_be_injected():
-    inject = mavlink2.MAV_CMD_INJECT_FAILURE
-    motor, gps = mavlink2.FAILURE_UNIT_SYSTEM_MOTOR, mavlink2.FAILURE_UNIT_SENSOR_GPS
-    off, ok = mavlink2.FAILURE_TYPE_OFF, mavlink2.FAILURE_TYPE_OK
-    assert commands.failure_target(long(inject, motor, off, 2)) == ("motor 2", {2}, True)
-    assert commands.failure_target(long(inject, motor, ok, 0)) == ("motor all", {1, 2, 3, 4},
-                                                                   False)  # fmt: skip
-    assert commands.failure_target(long(inject, gps, off, 0)) == ("GPS", frozenset(), True)
-    for p in ((motor, off, 5), (gps, off, 2), (motor, mavlink2.FAILURE_TYPE_STUCK, 1),
-              (mavlink2.FAILURE_UNIT_SENSOR_BARO, off, 0), (NAN, off, 0)):  # fmt: skip
-        assert commands.failure_target(long(inject, *p)) is None
-
-
 def test_the_speed_fields_are_vehicle_config_fields():
     for field in commands.SPEED_FIELDS:
         assert replace(VC, **{field: 0.123}) != VC

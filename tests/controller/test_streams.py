@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import development as mavlink_dev
 
 from quadlink.common import flight_modes
 from quadlink.common.frames import Home
-from quadlink.controller import battery, modes, streams
+from quadlink.controller import battery, failures, modes, streams
 from quadlink.controller.params import BatteryConfig
 from quadlink.controller.references import fixed_point
 
@@ -25,7 +25,8 @@ DISARMED = modes.Vehicle()
 def snap(v=DISARMED, s=S, **changes) -> streams.Snapshot:
     x = streams.Snapshot(v, s, 12.5, 1234, HOME, mavlink2.MAV_AUTOPILOT_PX4, True,
                          battery.Battery(voltage=16.0), BatteryConfig(), battery.CHARGE_OK,
-                         False, None, None, 0, None, (), None, (0.5,) * 4, 9.81)  # fmt: skip
+                         failures.NONE, None, None, 0, None, (), None, (0.5,) * 4,
+                         9.81)  # fmt: skip
     return x._replace(**changes)
 
 
@@ -117,17 +118,24 @@ def test_sys_status_says_when_the_vehicle_may_arm_and_what_is_unhealthy():
     bat = mavlink2.MAV_SYS_STATUS_SENSOR_BATTERY
     ok = wire(streams.sys_status(snap()))
     assert ok.onboard_control_sensors_health & (prearm | gps | bat) == prearm | gps | bat
-    refused = wire(streams.sys_status(snap(armable=False, gps_off=True,
+    refused = wire(streams.sys_status(snap(armable=False, failures=failures.Failures(gps_off=True),
                                            battery_level=battery.CHARGE_CRITICAL)))  # fmt: skip
     assert refused.onboard_control_sensors_health & (prearm | gps | bat) == 0
     assert refused.onboard_control_sensors_present & (prearm | gps | bat) == prearm | gps | bat
+    # A sensor that delivers nothing is unhealthy; stuck or garbage, the vehicle cannot tell.
+    gyro = mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    baro = mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    failed = failures.Failures(sensors=((failures.GYRO, failures.OFF),
+                                        (failures.BARO, failures.STUCK)))  # fmt: skip
+    health = wire(streams.sys_status(snap(failures=failed))).onboard_control_sensors_health
+    assert (health & gyro, health & baro) == (0, baro)
 
 
 def test_the_failed_gps_reports_no_fix():
     hil_gps = mavlink2.MAVLink_hil_gps_message(1, 3, 473977420, 85455940, 488000, 30, 40, 0, 0,
                                                0, 0, 0, 12)  # fmt: skip
     assert wire(streams.gps_raw_int(snap(gps=hil_gps))).fix_type == 3
-    off = wire(streams.gps_raw_int(snap(gps=hil_gps, gps_off=True)))
+    off = wire(streams.gps_raw_int(snap(gps=hil_gps, failures=failures.Failures(gps_off=True))))
     assert off.fix_type == mavlink2.GPS_FIX_TYPE_NO_FIX and off.satellites_visible == 0
 
 
