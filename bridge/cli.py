@@ -89,7 +89,7 @@ def _vehicle(cfg: BridgeSettings, instance: int | None) -> str:
 
 def cmd_record(args: argparse.Namespace, cfg: BridgeSettings) -> int:
     """Record one vehicle's raw frames and telemetry from Zenoh into an MCAP file."""
-    from quadlink.bridge.record import Recorder
+    from quadlink.bridge.record import Recorder, summary_line
 
     log_to_stderr()
     vehicle = args.vehicle or _vehicle(cfg, args.instance)
@@ -102,11 +102,8 @@ def cmd_record(args: argparse.Namespace, cfg: BridgeSettings) -> int:
             time.sleep(0.05)
     finally:
         summary = rec.close()
-    lost = sum(v["lost"] for v in summary["loss"].values())
-    frames = sum(v["frames"] for v in summary["loss"].values())
     print(json.dumps(summary))
-    print(f"recorded {frames} frames; {lost} missing by their MAVLink sequence numbers",
-          file=sys.stderr)  # fmt: skip
+    print(f"recorded {summary_line(summary)}", file=sys.stderr)
     return 0
 
 

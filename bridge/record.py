@@ -6,8 +6,14 @@ quadlink/<vehicle>/mavlink_raw/<endpoint>/rx, message encoding "mavlink2", the M
 being the frame's MAVLink sequence number) and the curated telemetry JSON (topics
 quadlink/<vehicle>/telemetry/<stream>, encoding "json"), each stamped with the time it arrived.
 It proves itself lossless: the recorder follows every sender's sequence numbers and writes what
-is missing into the metadata record "quadlink.loss" (and prints it). Foxglove opens the file; the
-JSON topics plot there without a plugin.
+is missing into the metadata record "quadlink.loss" (and prints it). Half a second or more
+without a frame from the vehicle is a gap (a process that died, a link cut): written where it
+ends, as a message on quadlink/<vehicle>/record/gap ({"from", "to" [s since the epoch],
+"seconds"}) and in the metadata record "quadlink.gaps"; the frames missing across it are the
+gap's, not counted as lost (a process that restarted numbers its frames afresh). A sender whose
+time_boot_ms goes back has restarted: said on quadlink/<vehicle>/record/event ({"text"}).
+`quadlink up` adds there what it saw happen (a child that died, and when it served again).
+Foxglove opens the file; the JSON topics plot there without a plugin.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ from quadlink.common.wire import dialect, header, is_bad, receiver
 log = logging.getLogger("quadlink.record")
 
 RAW_ENCODING = "mavlink2"
+VEHICLE_RX = "mavlink_raw/vehicle/rx"  # the vehicle link's frames, under the vehicle's prefix
+GAP_S = 0.5  # ATTITUDE streams at 20 Hz: ten periods without a frame from the vehicle is a gap
 
 
 class Recorder:
@@ -48,6 +56,10 @@ class Recorder:
         self.parsers: dict[str, dialect.MAVLink] = {}
         self.counts: dict[str, int] = {}
         self.first_ns: int | None = None
+        self.last_vehicle_ns: int | None = None
+        self.gaps: list[dict[str, float]] = []
+        self.events: list[str] = []
+        self.boot_ms: dict[tuple[int, int], int] = {}  # each vehicle sender's latest time_boot_ms
         self.session = open_session(z, listens=False)
         self.subs = [self.session.declare_subscriber(f"{self.prefix}/{k}", self._on_sample)
                      for k in ("mavlink_raw/*/rx", "telemetry/*")]  # fmt: skip
@@ -57,6 +69,45 @@ class Recorder:
 
     def _on_sample(self, sample) -> None:
         self.q.put((str(sample.key_expr), sample.payload.to_bytes(), time.time_ns()))
+
+    def note(self, text: str) -> None:
+        """An event in the record, now (record/event): what the caller saw happen."""
+        self.events.append(text)
+        self.q.put((f"{self.prefix}/record/event", json.dumps({"text": text}).encode(),
+                    time.time_ns()))  # fmt: skip
+
+    def _restarted(self, topic: str, m, sysid: int, compid: int, t_ns: int) -> bool:
+        """Whether a vehicle sender restarted: its time_boot_ms went back by over a second."""
+        boot = getattr(m, "time_boot_ms", None)
+        if topic != f"{self.prefix}/{VEHICLE_RX}" or boot is None:
+            return False
+        last = self.boot_ms.get((sysid, compid))
+        self.boot_ms[(sysid, compid)] = boot
+        if last is None or boot >= last - 1000:
+            return False
+        text = f"{sysid}/{compid} restarted: its time_boot_ms went from {last} to {boot} ms"
+        log.warning("record: %s", text)
+        self.events.append(text)
+        self._put_json("record/event", t_ns, {"text": text})
+        return True
+
+    def _gap(self, topic: str, t_ns: int, st: LinkStats) -> None:
+        """The vehicle's frame at t_ns: a gap if the last came more than GAP_S before."""
+        if topic != f"{self.prefix}/{VEHICLE_RX}":
+            return
+        last, self.last_vehicle_ns = self.last_vehicle_ns, t_ns
+        if last is None or t_ns - last <= GAP_S * 1e9:
+            return
+        gap = {"from": last * 1e-9, "to": t_ns * 1e-9, "seconds": (t_ns - last) * 1e-9}
+        self.gaps.append(gap)
+        st.last_seq.clear()  # what is missing across the gap is the gap's
+        log.warning("record: nothing from the vehicle for %.1f s", gap["seconds"])
+        self._put_json("record/gap", t_ns, gap)
+
+    def _put_json(self, key: str, t_ns: int, obj: Any) -> None:
+        """The recorder's own message on quadlink/<vehicle>/<key>, from the writer thread."""
+        self.w.add_message(self._channel(f"{self.prefix}/{key}"), t_ns, json.dumps(obj).encode(),
+                           t_ns, 0)  # fmt: skip
 
     def _channel(self, topic: str) -> int:
         ch = self.channels.get(topic)
@@ -76,11 +127,14 @@ class Recorder:
             if "/mavlink_raw/" in topic:
                 mav = self.parsers.get(topic) or self.parsers.setdefault(topic, receiver())
                 st = self.stats.setdefault(topic, LinkStats())
+                self._gap(topic, t_ns, st)
                 for m in mav.parse_buffer(data) or []:
                     if is_bad(m):
                         st.crc_errors += 1
                         continue
                     seq, sysid, compid = header(m)
+                    if self._restarted(topic, m, sysid, compid, t_ns):
+                        st.last_seq.pop((sysid, compid), None)
                     st.received(sysid, compid, seq, len(data))
             self.counts[topic] = self.counts.get(topic, 0) + 1
             self.w.add_message(self._channel(topic), t_ns, data, t_ns, seq)
@@ -96,13 +150,26 @@ class Recorder:
             s.undeclare()
         self.stop.set()
         self.writer.join(10.0)
-        summary = {"loss": self.loss(), "messages": self.counts}
+        summary = {"loss": self.loss(), "messages": self.counts, "gaps": self.gaps,
+                   "events": self.events}  # fmt: skip
         self.w.add_metadata("quadlink.loss",
                             {k: json.dumps(v) for k, v in summary["loss"].items()})  # fmt: skip
+        self.w.add_metadata("quadlink.gaps", {str(i): json.dumps(g)
+                                              for i, g in enumerate(self.gaps)})  # fmt: skip
         self.w.finish()
         self.f.close()
         self.session.close()
         return summary
+
+
+def summary_line(summary: dict[str, Any]) -> str:
+    """What a record holds, in one line: frames, frames missing, gaps."""
+    lost = sum(v["lost"] for v in summary["loss"].values())
+    frames = sum(v["frames"] for v in summary["loss"].values())
+    gaps = summary.get("gaps", [])
+    longest = f" (longest {max(g['seconds'] for g in gaps):.1f} s)" if gaps else ""
+    return (f"{frames} frames, {lost} missing by their MAVLink sequence numbers, "
+            f"{len(gaps)} gaps{longest}")  # fmt: skip
 
 
 def read_frames(path: Path, topic_filter: Callable[[str], bool] = lambda t: True):

@@ -135,10 +135,10 @@ class MissionRun:
         self.say("armed, AUTO.MISSION")
         ends_landed = items[-1].command in (NAV_LAND, NAV_RETURN_TO_LAUNCH)
         deadline = t0 + timeout_s
-        complete, reached = self.follow(deadline, ends_landed, len(items))
+        complete, reached, why = self.follow(deadline, ends_landed, len(items))
         if not complete:
             nxt = len(reached)
-            return fail(f"item {nxt} not reached within {timeout_s:g} s", reached)
+            return fail(why or f"item {nxt} not reached within {timeout_s:g} s", reached)
         if [s for s, _ in reached] != list(range(len(items))):
             return fail(f"items reached out of order: {[s for s, _ in reached]}", reached)
         if tolerance_m is not None:
@@ -170,15 +170,16 @@ class MissionRun:
         return None
 
     def follow(self, deadline: float, ends_landed: bool, n_items: int
-               ) -> tuple[bool, list[tuple[int, float]]]:  # fmt: skip
+               ) -> tuple[bool, list[tuple[int, float]], str]:  # fmt: skip
         """The mission flown until the deadline: whether the vehicle said it was complete
-        (and, when it ends on the ground, disarmed), and each item reached with how far off
-        the vehicle said it was [m] (NaN: not said). MISSION_ITEM_REACHED is sent once, so on
-        a lossy link it may never come: an item is also reached when MISSION_CURRENT or a later
-        MISSION_ITEM_REACHED has moved past it, or the mission is complete (as QGroundControl
-        follows a mission by MISSION_CURRENT)."""
+        (and, when it ends on the ground, disarmed), each item reached with how far off the
+        vehicle said it was [m] (NaN: not said), and why it ended early ("" if it did not: a
+        vehicle seen armed that disarms before the end, as one that crashed or restarted). An
+        item is also reached when MISSION_CURRENT or a later MISSION_ITEM_REACHED has moved
+        past it, or the mission is complete: MISSION_ITEM_REACHED is sent once and on a lossy
+        link may never come (QGroundControl follows a mission by MISSION_CURRENT)."""
         reached: list[tuple[int, float]] = []
-        complete = False
+        complete = armed = False
 
         def past(k: int) -> None:  # every item before k reached
             for j in range(k):
@@ -207,10 +208,20 @@ class MissionRun:
                 past(n_items)
             elif name == "MISSION_CURRENT" and 0 < m.seq < n_items:
                 past(m.seq)
-            elif (name == "HEARTBEAT" and m.get_srcSystem() == self.target[0] and complete
-                  and (not ends_landed or not m.base_mode & ARMED)):  # fmt: skip
-                break
-        return complete, reached
+            elif name == "HEARTBEAT" and m.get_srcSystem() == self.target[0]:
+                if complete and (not ends_landed or not m.base_mode & ARMED):
+                    break
+                if armed and not complete and not m.base_mode & ARMED:
+                    # The MISSION_CURRENT that said complete may have been lost: the 1 Hz
+                    # stream repeats it.
+                    if self.recv(["MISSION_CURRENT"], 2.5, lambda c: c.mission_state
+                                 == mavlink.MISSION_STATE_COMPLETE) is not None:  # fmt: skip
+                        past(n_items)
+                        return True, reached, ""
+                    return False, reached, (f"the vehicle disarmed with item {len(reached)} "
+                                            "next, before the mission's end")  # fmt: skip
+                armed = armed or bool(m.base_mode & ARMED)
+        return complete, reached, ""
 
     def landed(self, deadline: float) -> bool:
         hb = self.recv(

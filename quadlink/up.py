@@ -42,17 +42,26 @@ def default_mission() -> list[ms.Item]:
 
 
 class Child:
-    """One process of the stack, its log in `log`."""
+    """One process of the stack, its log in `log`; `ready`: the log line that says it serves."""
 
-    def __init__(self, name: str, argv: list[str], log: Path) -> None:
-        self.name, self.log = name, log
-        self.proc = subprocess.Popen([sys.executable, "-m", "quadlink", *argv],
-                                     stdout=subprocess.DEVNULL, stderr=log.open("w"))  # fmt: skip
+    def __init__(self, name: str, argv: list[str], log: Path, ready: str) -> None:
+        self.name, self.argv, self.log, self.ready = name, argv, log, ready
+        self.starts, self.log_from = 0, 0
+        log.write_text("")
+        self.start()
+
+    def start(self) -> None:
+        """Start (again: the log goes on, and wait_for reads what this run wrote)."""
+        self.log_from = self.log.stat().st_size
+        self.starts += 1
+        with self.log.open("a") as f:
+            self.proc = subprocess.Popen([sys.executable, "-m", "quadlink", *self.argv],
+                                         stdout=subprocess.DEVNULL, stderr=f)  # fmt: skip
 
     def wait_for(self, pattern: str, timeout_s: float) -> re.Match:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
-            m = re.search(pattern, self.log.read_text())
+            m = re.search(pattern, self.log.read_bytes()[self.log_from :].decode(errors="replace"))
             if m:
                 return m
             if self.proc.poll() is not None:
@@ -72,6 +81,23 @@ class ChildDied(RuntimeError):
     def __init__(self, child: Child) -> None:
         super().__init__(f"{child.name} exited with status {child.proc.returncode}: "
                          f"{child.last_line()}")  # fmt: skip
+
+
+def restart(c: Child, recorder) -> None:
+    """A child that died, started again as compose's restart policy would; said, and marked in
+    the record with how long it took to serve again."""
+    t0 = time.monotonic()
+    died = f"{c.name} exited with status {c.proc.returncode}: restarting ({c.starts} of the " \
+        f"restarts allowed)"  # fmt: skip
+    say(died)
+    if recorder is not None:
+        recorder.note(died)
+    c.start()
+    c.wait_for(c.ready, READY_TIMEOUT_S)
+    back = f"{c.name} serves again (pid {c.proc.pid}) {time.monotonic() - t0:.1f} s after"
+    say(back)
+    if recorder is not None:
+        recorder.note(back)
 
 
 def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
@@ -130,26 +156,27 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
     outcome = None
     try:
         sitl = Child("sitl", ["sitl", *common, *([] if args.fast else ["--realtime"])],
-                     out / "logs" / "sitl.log")  # fmt: skip
+                     out / "logs" / "sitl.log", r"listening on tcp://")  # fmt: skip
         children.append(sitl)
-        sitl.wait_for(r"listening on tcp://", READY_TIMEOUT_S)
+        sitl.wait_for(sitl.ready, READY_TIMEOUT_S)
         bridge = Child("bridge", ["bridge", *common, "--endpoint",
                                   f"udp-listen:127.0.0.1:{runner_port}"],
-                       out / "logs" / "bridge.log")  # fmt: skip
+                       out / "logs" / "bridge.log", r"bridge ready")  # fmt: skip
         children.append(bridge)
-        bridge.wait_for(r"bridge ready", READY_TIMEOUT_S)
+        bridge.wait_for(bridge.ready, READY_TIMEOUT_S)
         if cfg.bridge.zenoh:
             from quadlink.bridge.record import Recorder
 
             recorder = Recorder(out / "flight.mcap", cfg.zenoh, cfg.bridge.vehicle_key(i))
         signing = ["--signing-key", args.signing_key] if args.signing_key else []
-        controller = Child("controller", ["controller", "--vehicle", *common,
-                                          "--controller", args.controller, *signing],
-                           out / "logs" / "controller.log")  # fmt: skip
-        children.append(controller)
         # Ready when it serves ground stations (connected to the simulator first): "running"
         # is then true for a ground station that connects at once.
-        controller.wait_for(r"vehicle sysid \d+: telemetry to", READY_TIMEOUT_S)
+        controller = Child("controller", ["controller", "--vehicle", *common,
+                                          "--controller", args.controller, *signing],
+                           out / "logs" / "controller.log",
+                           r"vehicle sysid \d+: telemetry to")  # fmt: skip
+        children.append(controller)
+        controller.wait_for(controller.ready, READY_TIMEOUT_S)
         pids = ", ".join(f"{c.name} {c.proc.pid}" for c in children)
         say(f"running ({pids}; logs in {out / 'logs'}); ground stations: UDP 14550, MAVSDK "
             f"udpin://0.0.0.0:{14540 + i}")  # fmt: skip
@@ -174,7 +201,9 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
         while not stopped and not (result and not args.no_mission):
             for c in children:
                 if c.proc.poll() is not None:
-                    raise ChildDied(c)
+                    if c.starts > args.restart:
+                        raise ChildDied(c)
+                    restart(c, recorder)
             time.sleep(0.1)
         if stopped:
             say(f"stopped by {stopped[0]}")
@@ -214,11 +243,10 @@ def _report(out: Path, summary: dict, cfg: Config, items: list[ms.Item]) -> None
     mission starts with one: its configured duration from the first armed sample)."""
     from dataclasses import replace
 
+    from quadlink.bridge.record import summary_line
     from quadlink.output import metrics_of, metrics_table, run_from_record, write_figures
 
-    lost = sum(v["lost"] for v in summary["loss"].values())
-    frames = sum(v["frames"] for v in summary["loss"].values())
-    say(f"record {out / 'flight.mcap'}: {frames} frames, {lost} missing by sequence number")
+    say(f"record {out / 'flight.mcap'}: {summary_line(summary)}")
     try:
         run = run_from_record(out / "flight.mcap")
     except ValueError as e:
@@ -263,6 +291,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     up.add_argument("--signing-key", default=None, metavar="FILE",
                     help="the vehicle signs with this key file (PX4's mavlink-signing-key.bin), "
                     "the mission runner with its key ([security] signing_key_file)")  # fmt: skip
+    up.add_argument("--restart", type=int, default=0, metavar="N",
+                    help="start a child that dies again, up to N times each (as compose's "
+                    "restart policy; default 0: a child that dies stops the stack)")  # fmt: skip
     up.add_argument("--timeout", type=float, default=300.0, help="s for the mission")
     up.add_argument(
         "--tolerance", type=float, default=None, help="m: fail if an item was reached further off"

@@ -33,7 +33,8 @@ MAV_ROI_LOCATION = 3
 # and MAVSDK's Failure plugin give them
 FAILURE_UNITS = {"gyro": 0, "accel": 1, "mag": 2, "baro": 3, "gps": 4, "optical_flow": 5,
                  "vio": 6, "distance_sensor": 7, "airspeed": 8, "battery": 100, "motor": 101,
-                 "servo": 102, "avoidance": 103, "rc_signal": 104, "mavlink_signal": 105}  # fmt: skip
+                 "servo": 102, "avoidance": 103, "rc_signal": 104,
+                 "mavlink_signal": 105}  # fmt: skip
 FAILURE_TYPES = {"ok": 0, "off": 1, "stuck": 2, "garbage": 3, "wrong": 4, "slow": 5,
                  "delayed": 6, "intermittent": 7}  # fmt: skip
 
