@@ -334,22 +334,69 @@ def new_process_position(gcs: Gcs, boot_ms: int):
     return gcs.next("LOCAL_POSITION_NED", 60.0, lambda m: m.time_boot_ms < boot_ms)
 
 
+def crash(stack: Stack, service: str) -> float:
+    """SIGKILL to the service's process, as the kernel's OOM killer or a segfault ends it
+    (`docker kill` is a manual stop to Docker, which no restart policy undoes: tested below);
+    once the restart policy has brought it back and it is healthy, when it was killed."""
+    before = stack.inspect(service)
+    os.kill(before["State"]["Pid"], signal.SIGKILL)
+    killed = time.monotonic()
+    deadline = time.monotonic() + 60.0
+    while stack.inspect(service)["RestartCount"] == before["RestartCount"]:
+        assert time.monotonic() < deadline, f"{service} not restarted"
+        time.sleep(0.2)
+    stack.wait_healthy((service,), 60.0)
+    print(f"\n{service} restarted and healthy {time.monotonic() - killed:.1f} s after the kill")
+    return killed
+
+
+def test_the_bridge_crashed_in_flight_is_restarted_and_the_vehicle_flies_on(stack):
+    """The bridge holds no flight state: the vehicle hovers on while it is down (its ground
+    station silent for less than COM_DL_LOSS_T), and the host's ground station hears it again
+    on 14550 once the restart policy has brought the bridge back."""
+    gcs = host_gcs()
+    try:
+        take_off(gcs)
+        boot_ms = gcs.next("LOCAL_POSITION_NED").time_boot_ms
+        killed = crash(stack, "bridge")
+        # Sent after the kill by the vehicle's clock (the socket may still hold older ones).
+        after_ms = boot_ms + 1000.0 * (time.monotonic() - killed)
+        with stack.explained(gcs):
+            p = gcs.next("LOCAL_POSITION_NED", 30.0, lambda m: m.time_boot_ms > after_ms)
+            print(f"telemetry on 14550 {time.monotonic() - killed:.1f} s after the kill")
+            assert p.z < -1.0  # still in the air
+            assert gcs.next("HEARTBEAT", 5.0, lambda m: m.get_srcSystem() == 1).base_mode & 128
+            land(gcs)
+    finally:
+        gcs.sock.close()
+
+
+def test_the_simulator_crashed_in_flight_is_restarted_and_the_vehicle_starts_afresh(stack):
+    """The simulator holds the vehicle: killed, the vehicle says its simulator is gone and
+    disarms; restarted, the link comes back with a fresh flight on the ground, and it flies."""
+    gcs = host_gcs()
+    try:
+        take_off(gcs)
+        since = len(gcs.seen)
+        killed = crash(stack, "sitl")
+        with stack.explained(gcs):
+            assert gcs.text(lambda t: "simulator link lost" in t, since, 30.0)
+            assert gcs.text(lambda t: "simulator link back" in t, since, 60.0)
+            print(f"simulator link back {time.monotonic() - killed:.1f} s after the kill")
+            gcs.next("LOCAL_POSITION_NED", 10.0, lambda m: abs(m.z) < 0.1)
+            take_off(gcs)
+            land(gcs)
+    finally:
+        gcs.sock.close()
+
+
 def test_a_controller_crashed_in_flight_is_restarted_and_flies_again(stack):
     gcs = host_gcs()
     try:
         gcs.heartbeat()
         take_off(gcs)
         boot_ms = gcs.next("LOCAL_POSITION_NED").time_boot_ms
-        before = stack.inspect("controller")
-        # A crash, as the kernel's OOM killer or a segfault ends it. (`docker kill` is a manual
-        # stop to Docker, which no restart policy undoes: tested below.)
-        os.kill(before["State"]["Pid"], signal.SIGKILL)
-        killed = time.monotonic()
-        deadline = time.monotonic() + 60.0
-        while stack.inspect("controller")["RestartCount"] == before["RestartCount"]:
-            assert time.monotonic() < deadline, "not restarted"
-            time.sleep(0.5)
-        stack.wait_healthy(("controller",), 60.0)
+        killed = crash(stack, "controller")
         # The simulator dropped the dead peer (the vehicle fell, motors off) and started a
         # fresh flight for the new one: on the ground, and it flies again.
         first = new_process_position(gcs, boot_ms)
