@@ -10,8 +10,9 @@ Under quadlink/<vehicle>/:
   ATTITUDE), reference (POSITION_TARGET_LOCAL_NED), laws (DEBUG_FLOAT_ARRAY "QL_LAWS" by field
   name, the law's internals by the names of the NAMED_VALUE_FLOATs of its instant), status
   (armed, mode, landed state, mission progress; at each HEARTBEAT), links (the router's
-  counters, 1 Hz). A get on telemetry/<stream> answers the latest value, so a monitor that
-  starts late has it at once.
+  counters, 1 Hz), security (1 Hz: the frames signing refused, by the vehicle by reason from its
+  NAMED_VALUE_INT SGN_* counts, and by the bridge by link). A get on telemetry/<stream>
+  answers the latest value, so a monitor that starts late has it at once.
 - alive/bridge: a liveliness token. info: a queryable (versions, endpoints, link counters,
   message rates, what the gateway dropped).
 - cmd/<name>: commands into the vehicle as MAVLink from the bridge's own id ([bridge] sysid,
@@ -58,6 +59,7 @@ from quadlink.common.mavlink_codec import ql_laws_fields
 from quadlink.common.wire import pack, receiver
 
 log = logging.getLogger("quadlink.gateway")
+SIGNING_COUNTERS = {name: why for why, name in sg.COUNTERS.items()}
 
 QUEUE_MAX = 20000  # frames waiting for the worker; beyond, dropped and counted
 COMMAND_TIMEOUT_S, COMMAND_TRIES = 1.0, 3  # sent again after 1 s: TIMEOUT after 3 s
@@ -124,6 +126,7 @@ class Gateway:
         self.latest: dict[str, bytes] = {}  # telemetry/<stream>: its latest JSON
         self.attitude: tuple[float, float, float] | None = None
         self.named: dict[str, tuple[int, float]] = {}  # NAMED_VALUE_FLOAT: (time_boot_ms, value)
+        self.vehicle_refused: dict[str, int] = {}  # the vehicle's signing refusals, by reason
         self.status: dict[str, Any] = {}
         self.counts: dict[str, int] = {}
         self.rates: dict[str, float] = {}
@@ -188,12 +191,20 @@ class Gateway:
         now = time.monotonic()
         if now >= self.next_links:
             self.next_links = now + 1.0
-            self._stream("links", {"links": self.router.stats(), "zenoh_dropped": self.dropped})
+            stats = self.router.stats()
+            self._stream("links", {"links": stats, "zenoh_dropped": self.dropped})
+            self._stream("security", self.security(stats))
             self.raw_tx = {
                 e.name
                 for e in self.router.endpoints
                 if self._matching(f"{self.prefix}/mavlink_raw/{e.name}/tx")
             }
+
+    def security(self, stats: dict[str, dict[str, int]]) -> dict[str, Any]:
+        """telemetry/security: the frames signing refused, by the vehicle (by reason, as it
+        last counted them) and by the bridge (by endpoint, [security] bridge_require_signed)."""
+        return {"vehicle_refused": dict(self.vehicle_refused),
+                "bridge_refused": {e: s["signing_refused"] for e, s in stats.items()}}  # fmt: skip
 
     def send(self, msg) -> None:
         """Queue a MAVLink message for the vehicle (from any thread)."""
@@ -288,6 +299,8 @@ class Gateway:
             )
         elif name == "NAMED_VALUE_FLOAT":
             self.named[m.name] = (m.time_boot_ms, m.value)
+        elif name == "NAMED_VALUE_INT" and m.name in SIGNING_COUNTERS:
+            self.vehicle_refused[SIGNING_COUNTERS[m.name]] = m.value
         elif name == "DEBUG_FLOAT_ARRAY" and m.name == "QL_LAWS":
             self._stream("laws", {"t": t, "time_usec": m.time_usec,
                                   **ql_laws_fields(m.data, m.time_usec, self.named)})  # fmt: skip

@@ -434,6 +434,10 @@ class VehicleProcess:
             self.refusals_said, self.refusals_wall = Counter(s.refused), now
             self.statustext(mavlink2.MAV_SEVERITY_WARNING, "signing refused " + ", ".join(
                 f"{n} {why}" for why, n in sorted(new.items())))  # fmt: skip
+            ms_boot = int((now - self.boot) * 1000) & 0xFFFFFFFF
+            for why, name in sg.COUNTERS.items():  # every count, for the bridge's Zenoh
+                self.vlink.send(mavlink2.MAVLink_named_value_int_message(
+                    ms_boot, name.encode(), s.refused[why]))  # fmt: skip
         if s.on and now - self.persisted_wall >= self.security.persist_s:
             self.persist_signing()
 

@@ -1,6 +1,10 @@
 """`quadlink health`: a container health check with no side effects (DESIGN.md: health, not
 sleeps). It reads the kernel's socket tables (/proc/net/tcp, udp and their IPv6 twins) instead
-of connecting: a probe connection would look like an autopilot to the simulator."""
+of connecting: a probe connection would look like an autopilot to the simulator.
+
+`quadlink health --signing [CONFIG]` asks the bridge instead (a Zenoh get of
+telemetry/security, as a monitor: CONFIG's [zenoh]) what MAVLink signing refused, on the vehicle
+by reason and on the bridge by link; exit 1 when nothing answers."""
 
 from __future__ import annotations
 
@@ -40,9 +44,32 @@ def healthy(args: argparse.Namespace) -> tuple[bool, str]:
     return True, "healthy"
 
 
+def signing_counts(config: str, instance: int | None) -> tuple[bool, str]:
+    """What the bridge says signing refused (telemetry/security), in a line."""
+    import json
+
+    from quadlink.bridge.zsession import key_prefix, open_session
+    from quadlink.config import load_config
+
+    cfg = load_config(config or None)
+    vehicle = cfg.bridge.vehicle_key(cfg.sitl.instance if instance is None else instance)
+    key = f"{key_prefix(vehicle)}/telemetry/security"
+    with open_session(cfg.zenoh, listens=False) as z:
+        for reply in z.get(key, timeout=5.0):
+            if reply.ok is not None:
+                d = json.loads(reply.ok.payload.to_bytes())
+                said = [", ".join(f"{n} {why}" for why, n in sorted(d[side].items()) if n) or
+                        "nothing" for side in ("vehicle_refused", "bridge_refused")]  # fmt: skip
+                return True, f"signing refused: by the vehicle {said[0]}; by the bridge {said[1]}"
+    return False, f"no answer to {key} (is the bridge up, and may this session read it?)"
+
+
 def cmd_health(args: argparse.Namespace, _cfg: object) -> int:
     """Exit 0 when every check holds, else 1; says which failed."""
-    ok, why = healthy(args)
+    if args.signing is not None:
+        ok, why = signing_counts(args.signing, args.instance)
+    else:
+        ok, why = healthy(args)
     print(why)
     return 0 if ok else 1
 
@@ -59,4 +86,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="a remote TCP port this container is connected to (the controller: 4560)",
     )
     h.add_argument("--process", action="store_true", help="only that quadlink runs")
+    h.add_argument("--signing", nargs="?", const="", default=None, metavar="CONFIG",
+                   help="instead: what MAVLink signing refused, from the bridge over Zenoh "
+                   "(CONFIG's [zenoh]; default the paper's configuration)")  # fmt: skip
+    h.add_argument("--instance", type=int, default=None, help="with --signing: the vehicle")
     h.set_defaults(func=cmd_health)

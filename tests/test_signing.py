@@ -8,6 +8,8 @@ none while armed. Real processes (sitl + controller), real UDP, pymavlink's own 
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import time
 
 import pytest
@@ -218,6 +220,24 @@ def test_the_bridge_forwards_signed_frames_checks_its_required_endpoints_and_hol
             with pytest.raises(TimeoutError):  # all that reached the other ground station
                 other.next("SETUP_SIGNING", 1.0)
             assert len(other.seen) > n + 10  # it was hearing the vehicle all along
+
+            # The other endpoint does not require signatures: its unsigned frames reach the
+            # vehicle, which refuses them and sends its counts; both sides' are on Zenoh.
+            no_ack_and_disarmed(other, [arm_frame(forger(None)) for _ in range(N)])
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                ok, sec = get_json(z, "quadlink/vehicle0/telemetry/security")
+                if sec["vehicle_refused"].get("unsigned", 0) >= N:
+                    break
+                time.sleep(0.2)
+            assert sec["vehicle_refused"] == {"unsigned": N, "bad signature": 0, "replay": 0,
+                                              "stale stream": 0}, sec  # fmt: skip
+            assert sum(sec["bridge_refused"].values()) >= N, sec
+            health = subprocess.run([sys.executable, "-m", "quadlink", "health", "--signing",
+                                     str(tmp_path / "stack.toml")], capture_output=True,
+                                    text=True, timeout=60)  # fmt: skip
+            assert health.returncode == 0, health
+            assert f"by the vehicle {N} unsigned; by the bridge" in health.stdout, health.stdout
 
             ok, res = get_json(z, "quadlink/vehicle0/cmd/arm", b'{"arm": true}')
             assert ok and res["result"] == "ACCEPTED", res

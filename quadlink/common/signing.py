@@ -36,6 +36,9 @@ UNSIGNED_OK = frozenset({0, 109, 246, 247})
 SETUP_SIGNING = 256
 MAX_STREAMS = 256  # only frames with the key make streams; bounded all the same
 REASONS = ("unsigned", "bad signature", "replay", "stale stream")
+# The vehicle's refusal counts as it sends them (NAMED_VALUE_INT, names of at most 10 characters)
+# with each "signing refused" STATUSTEXT; the bridge puts them on Zenoh (telemetry/security).
+COUNTERS = dict(zip(REASONS, ("SGN_UNSIGN", "SGN_BADSIG", "SGN_REPLAY", "SGN_STALE"), strict=True))
 
 
 def ticks(unix_s: float) -> int:
