@@ -9,7 +9,10 @@ that fraction goes ahead of the delayed ones); at a bandwidth cap (`rate_bps`) e
 waits for the ones before it to be sent, and one that would wait longer than `queue_s` is
 dropped. Delivery is in the order of the times so drawn, as netem's time-ordered queue: jitter
 can reorder too. A byte stream (TCP) takes the delay, jitter (order kept), cap and stalls; it
-cannot lose, duplicate or corrupt without breaking what TCP guarantees, so those apply to UDP.
+cannot duplicate or corrupt without breaking what TCP guarantees, and its loss is what a real TCP
+link shows of it: the lost segment (one read of the relay's) is sent again `rto_s` later (200 ms,
+Linux's TCP_RTO_MIN, the loopback RTT being far below it), and the stream behind it waits
+(head-of-line blocking).
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from quadlink.common.schema import ConfigError
+
+RTO_S = 0.2  # Linux's TCP_RTO_MIN [s]
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,6 +42,7 @@ class Faults:
     stall_every_s: float = 0.0  # TCP: every this often ... (0: never)
     stall_s: float = 0.0  # ... forward nothing for this long
     reset_after_s: float = 0.0  # TCP: reset each connection this long after it opened (0: never)
+    rto_s: float = RTO_S  # TCP: a lost segment is sent again this much later
 
     def __post_init__(self) -> None:
         for name in ("loss", "duplicate", "reorder", "corrupt"):
@@ -44,7 +50,7 @@ class Faults:
             if not 0.0 <= v <= 1.0:
                 raise ConfigError(f"relay: {name} = {v}: a probability, in [0, 1]")
         for name in ("delay_s", "jitter_s", "rate_bps", "queue_s", "stall_every_s", "stall_s",
-                     "reset_after_s"):  # fmt: skip
+                     "reset_after_s", "rto_s"):  # fmt: skip
             v = getattr(self, name)
             if not (v >= 0.0 and np.isfinite(v)):
                 raise ConfigError(f"relay: {name} = {v}: must be finite and >= 0")
@@ -95,6 +101,14 @@ def schedule(f: Faults, lane: Lane, rng: np.random.Generator, data: bytes, now: 
         out.append((at, data))
     lane.counts["out"] += len(out)
     return out
+
+
+def retransmission(f: Faults, lane: Lane, rng: np.random.Generator) -> float:
+    """TCP's loss for one segment: how much later it is sent again (0: it was not lost)."""
+    if f.loss and rng.random() < f.loss:
+        lane.counts["retransmitted"] += 1
+        return f.rto_s
+    return 0.0
 
 
 def stalled(f: Faults, since_open_s: float) -> float:

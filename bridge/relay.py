@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quadlink.bridge.impair import Faults, Lane, schedule, stalled
+from quadlink.bridge.impair import RTO_S, Faults, Lane, retransmission, schedule, stalled
 from quadlink.bridge.params import parse_host_port
 from quadlink.common.schema import ConfigError
 from quadlink.common.shell import log_to_stderr, resolved, stop_on_signals
@@ -97,11 +97,12 @@ class Relay:
             return
         if opened is None:
             copies = schedule(self.f, lane, self.rng, data, now)
-        else:  # a byte stream: delay, jitter (the order kept), cap and stalls only
+        else:  # a byte stream: delay, jitter (the order kept), cap, stalls, retransmissions
             copies = schedule(self.stream, lane, self.rng, data, now)
             last = max((t for t, _, s, _, _ in self.due if s is sock), default=-np.inf)
             hold = stalled(self.f, now - opened)
-            copies = [(max(t, last, now + hold), d) for t, d in copies]
+            again = retransmission(self.f, lane, self.rng)
+            copies = [(max(t + again, last, now + hold), d) for t, d in copies]
         for t, d in copies:
             heapq.heappush(self.due, (t, next(self.n), sock, to, d))
 
@@ -192,7 +193,7 @@ def cmd_relay(args: argparse.Namespace, _cfg: object) -> int:
     faults = Faults(loss=args.loss, delay_s=args.delay, jitter_s=args.jitter,
                     duplicate=args.duplicate, reorder=args.reorder, corrupt=args.corrupt,
                     rate_bps=args.rate, stall_every_s=args.stall_every, stall_s=args.stall,
-                    reset_after_s=args.reset_after)  # fmt: skip
+                    reset_after_s=args.reset_after, rto_s=args.rto)  # fmt: skip
     listen = parse_host_port(args.listen, "--listen")
     target = parse_host_port(args.target, "--target")
     try:
@@ -229,6 +230,7 @@ FLAGS = (
     ("--stall-every", "TCP: s between stalls"),
     ("--stall", "TCP: s each stall lasts"),
     ("--reset-after", "TCP: s after which each connection is reset (0: never)"),
+    ("--rto", "TCP: s after which a lost segment is sent again (default 0.2)"),
 )
 
 
@@ -241,6 +243,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--target", required=True, help="HOST:PORT it forwards to")
     for flag, text in FLAGS:
         p.add_argument(flag, type=float, default=0.0, help=text)
+    p.set_defaults(rto=RTO_S)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--stats", default=None, help="write the counts here (JSON) at the end")
     p.set_defaults(func=cmd_relay)

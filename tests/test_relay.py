@@ -167,6 +167,47 @@ def test_the_tcp_relay_stalls_and_resets(tmp_path):
         srv.close()
 
 
+def test_tcp_loss_is_a_retransmission_late_by_the_rto_and_nothing_is_lost(tmp_path):
+    """--loss on TCP: every byte arrives, in order; a lost segment (one write here, 40 ms apart)
+    comes rto later, the stream behind it waiting, as often as asked."""
+    lport, tport = free_tcp_port(), free_tcp_port()
+    srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    srv.bind(("127.0.0.1", tport))
+    srv.listen(1)
+    stats = tmp_path / "stats.json"
+    proc = relay(tmp_path, "tcp", lport, tport, "--loss", "0.2", "--rto", "0.2", "--seed", "2",
+                 "--stats", str(stats))  # fmt: skip
+    n, sent, late = 100, {}, []
+    try:
+        c = socket.create_connection(("127.0.0.1", lport), timeout=5.0)
+        c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        s, _ = srv.accept()
+        s.settimeout(3.0)
+        got = bytearray()
+
+        def read() -> None:
+            with contextlib.suppress(OSError):
+                while len(got) < n and (data := s.recv(100)):
+                    now = time.monotonic()
+                    late.extend(now - sent[b] for b in data)
+                    got.extend(data)
+
+        reader = threading.Thread(target=read)
+        reader.start()
+        for i in range(n):
+            sent[i] = time.monotonic()
+            c.sendall(bytes([i]))
+            time.sleep(0.04)
+        reader.join(10.0)
+        assert bytes(got) == bytes(range(n))  # all of it, in order
+    finally:
+        stop(proc)
+        srv.close()
+    retransmitted = json.loads(stats.read_text())["up"]["retransmitted"]
+    assert within(retransmitted, n, 0.2)
+    assert sum(t >= 0.2 for t in late) >= retransmitted  # each, and what waited behind it
+
+
 @pytest.mark.wall
 def test_the_spiral_flies_through_5_percent_loss_and_20_ms_on_the_ground_station_link(tmp_path):
     """quadlink up --no-mission (real time), its bridge's ground-station endpoint sending to the
