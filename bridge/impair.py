@@ -10,9 +10,11 @@ waits for the ones before it to be sent, and one that would wait longer than `qu
 dropped. Delivery is in the order of the times so drawn, as netem's time-ordered queue: jitter
 can reorder too. A byte stream (TCP) takes the delay, jitter (order kept), cap and stalls; it
 cannot duplicate or corrupt without breaking what TCP guarantees, and its loss is what a real TCP
-link shows of it: the lost segment (one read of the relay's) is sent again `rto_s` later (200 ms,
-Linux's TCP_RTO_MIN, the loopback RTT being far below it), and the stream behind it waits
-(head-of-line blocking).
+link shows of it (Recovery): a lost segment (one read of the relay's) is sent again once three
+later segments have reached the receiver (RFC 5681's fast retransmit: their duplicate ACKs back,
+the retransmission forward, three one-way delays after the third) or, if fewer come, `rto_s`
+after it was sent (RFC 6298's timeout; 200 ms, Linux's TCP_RTO_MIN), and the stream behind it
+waits for it (head-of-line blocking).
 """
 
 from __future__ import annotations
@@ -103,12 +105,32 @@ def schedule(f: Faults, lane: Lane, rng: np.random.Generator, data: bytes, now: 
     return out
 
 
-def retransmission(f: Faults, lane: Lane, rng: np.random.Generator) -> float:
-    """TCP's loss for one segment: how much later it is sent again (0: it was not lost)."""
+DUPACKS = 3  # RFC 5681: the third duplicate ACK sends the lost segment again
+
+
+@dataclass
+class Recovery:
+    """A TCP direction's lost segment, from when it was sent, and what waits behind it."""
+
+    lost_at: float
+    held: list[bytes]
+    later: int = 0  # segments sent after it
+
+    def due(self, f: Faults, now: float) -> float | None:
+        """When what is held reaches the receiver, once known (None: not yet)."""
+        if self.later >= DUPACKS:
+            return now + 3.0 * f.delay_s
+        if now >= self.lost_at + f.rto_s:
+            return now + f.delay_s
+        return None
+
+
+def segment_lost(f: Faults, lane: Lane, rng: np.random.Generator) -> bool:
+    """Whether a TCP segment is lost (and will be sent again: Recovery)."""
     if f.loss and rng.random() < f.loss:
         lane.counts["retransmitted"] += 1
-        return f.rto_s
-    return 0.0
+        return True
+    return False
 
 
 def stalled(f: Faults, since_open_s: float) -> float:

@@ -24,7 +24,15 @@ from pathlib import Path
 
 import numpy as np
 
-from quadlink.bridge.impair import RTO_S, Faults, Lane, retransmission, schedule, stalled
+from quadlink.bridge.impair import (
+    RTO_S,
+    Faults,
+    Lane,
+    Recovery,
+    schedule,
+    segment_lost,
+    stalled,
+)
 from quadlink.bridge.params import parse_host_port
 from quadlink.common.schema import ConfigError
 from quadlink.common.shell import log_to_stderr, resolved, stop_on_signals
@@ -63,6 +71,7 @@ class Relay:
         self.a.setblocking(False)
         # TCP: peer socket -> (its other side, lane, opened at [s, monotonic])
         self.pairs: dict[socket.socket, tuple[socket.socket, Lane, float]] = {}
+        self.recovering: dict[socket.socket, Recovery] = {}  # TCP: by the socket it goes to
 
     def address(self) -> tuple[str, int]:
         return self.a.getsockname()
@@ -75,6 +84,8 @@ class Relay:
         now = time.monotonic()
         if self.due:
             timeout_s = max(0.0, min(timeout_s, self.due[0][0] - now))
+        for r in self.recovering.values():
+            timeout_s = max(0.0, min(timeout_s, r.lost_at + self.f.rto_s - now))
         try:
             ready, _, _ = select.select(self.sockets(), [], [], timeout_s)
         except (OSError, ValueError):
@@ -87,9 +98,12 @@ class Relay:
                 self._accept(now)
             else:
                 self._read_tcp(s, now)
-        self._send_due(time.monotonic())
         if self.kind == "tcp":
+            for sock, r in list(self.recovering.items()):
+                if (at := r.due(self.f, time.monotonic())) is not None:  # the timeout's
+                    self._release(sock, at)
             self._resets(time.monotonic())
+        self._send_due(time.monotonic())
 
     def _queue(self, lane: Lane, sock: socket.socket, to: tuple[str, int] | None, data: bytes,
                now: float, opened: float | None = None) -> None:  # fmt: skip
@@ -98,13 +112,31 @@ class Relay:
         if opened is None:
             copies = schedule(self.f, lane, self.rng, data, now)
         else:  # a byte stream: delay, jitter (the order kept), cap, stalls, retransmissions
+            r = self.recovering.get(sock)
+            if r is not None:  # behind a lost segment: it waits
+                r.held.append(data)
+                r.later += 1
+                if (at := r.due(self.f, now)) is not None:
+                    self._release(sock, at)
+                return
+            if segment_lost(self.f, lane, self.rng):
+                self.recovering[sock] = Recovery(now, [data])
+                return
             copies = schedule(self.stream, lane, self.rng, data, now)
-            last = max((t for t, _, s, _, _ in self.due if s is sock), default=-np.inf)
             hold = stalled(self.f, now - opened)
-            again = retransmission(self.f, lane, self.rng)
-            copies = [(max(t + again, last, now + hold), d) for t, d in copies]
+            copies = [(max(t, self._last_due(sock), now + hold), d) for t, d in copies]
         for t, d in copies:
             heapq.heappush(self.due, (t, next(self.n), sock, to, d))
+
+    def _last_due(self, sock: socket.socket) -> float:
+        return max((t for t, _, s, _, _ in self.due if s is sock), default=-np.inf)
+
+    def _release(self, sock: socket.socket, at: float) -> None:
+        """A lost segment sent again, and what waited behind it, all reaching sock at `at`."""
+        r = self.recovering.pop(sock)
+        at = max(at, self._last_due(sock))
+        for d in r.held:
+            heapq.heappush(self.due, (at, next(self.n), sock, None, d))
 
     def _send_due(self, now: float) -> None:
         while self.due and self.due[0][0] <= now:

@@ -169,7 +169,8 @@ def test_the_tcp_relay_stalls_and_resets(tmp_path):
 
 def test_tcp_loss_is_a_retransmission_late_by_the_rto_and_nothing_is_lost(tmp_path):
     """--loss on TCP: every byte arrives, in order; a lost segment (one write here, 40 ms apart)
-    comes rto later, the stream behind it waiting, as often as asked."""
+    comes again after three more (fast retransmit: 120 ms) or the 200 ms timeout, the stream
+    behind it waiting, as often as asked."""
     lport, tport = free_tcp_port(), free_tcp_port()
     srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     srv.bind(("127.0.0.1", tport))
@@ -205,7 +206,8 @@ def test_tcp_loss_is_a_retransmission_late_by_the_rto_and_nothing_is_lost(tmp_pa
         srv.close()
     retransmitted = json.loads(stats.read_text())["up"]["retransmitted"]
     assert within(retransmitted, n, 0.2)
-    assert sum(t >= 0.2 for t in late) >= retransmitted  # each, and what waited behind it
+    assert sum(t >= 0.1 for t in late) >= retransmitted  # each, and what waited behind it
+    assert max(late) < 0.2 * 4  # no segment waits beyond a few timeouts
 
 
 @pytest.mark.wall
