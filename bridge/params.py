@@ -101,6 +101,11 @@ class ZenohConfig:
     )  # fmt: skip
     user: str = param("", doc="this session logs in as this user (users_file's)")
     password_file: str = param("", doc="a file holding this session's password")
+    # TLS (tls/HOST:PORT endpoints in listen and connect): the listening side's certificate and
+    # key, and the authority the connecting side checks it against (its name too).
+    tls_certificate: str = param("", doc="PEM certificate the listening side presents")
+    tls_private_key: str = param("", doc="PEM private key of tls_certificate")
+    tls_root_ca: str = param("", doc="PEM certificate authority a connecting session trusts")
 
 
 class VehicleInstance(Protocol):

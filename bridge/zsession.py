@@ -98,6 +98,11 @@ def session_config(z: ZenohConfig, listens: bool) -> zenoh.Config:
     if z.user:
         c.insert_json5("transport/auth/usrpwd/user", json.dumps(z.user))
         c.insert_json5("transport/auth/usrpwd/password", json.dumps(_password(z)))
+    tls = {"listen_certificate": z.tls_certificate, "listen_private_key": z.tls_private_key,
+           "root_ca_certificate": z.tls_root_ca}  # fmt: skip
+    for key, path in tls.items():
+        if path:
+            c.insert_json5(f"transport/link/tls/{key}", json.dumps(path))
     return c
 
 

@@ -15,6 +15,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_config_file_holds_exactly_the_defaults():
     assert load_config(ROOT / "config" / "paper.toml") == Config()
+    # Every key with its documentation, as config_to_toml writes it: a new key is in it too.
+    assert (ROOT / "config" / "paper.toml").read_text() == config_to_toml(Config())
 
 
 def test_defaults_are_the_papers_tables():
