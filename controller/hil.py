@@ -21,11 +21,13 @@ import socket
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from math import isfinite, sqrt
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.common import fastpath
 from quadlink.common import mavlink_codec as codec
+from quadlink.common.faults import FaultLog
 from quadlink.common.frames import Home
 from quadlink.common.poll import Poller
 from quadlink.common.wire import pack
@@ -83,6 +85,7 @@ class HilLink:
         self.mav.robust_parsing = True
         self.rx = fastpath.Receiver(self.mav)  # HIL_SENSOR and the state by the fast path
         self.poller = Poller(spin_s)  # the sensors of a lockstep simulator are polled for
+        self.faults = FaultLog(log=log)  # messages that cannot be used (unusable)
         log.info("connected to the simulator at tcp://%s:%d", host, port)
 
     @classmethod
@@ -113,7 +116,17 @@ class HilLink:
         data = self.sock.recv(65536)
         if not data:
             raise ConnectionError("the simulator closed the connection")
-        return self.rx.parse(data)
+        out = []
+        for m in self.rx.parse(data):
+            why = unusable(m)
+            if why is None:
+                out.append(m)
+                continue
+            self.faults(f"bad {m.get_type()}", why)
+            if m.get_type() == "HIL_SENSOR":  # its step is still answered: kept, marked
+                m._quadlink_bad = True
+                out.append(m)
+        return out
 
     def pending(self, timeout_s: float) -> bool:
         """Something arrives within timeout_s."""
@@ -121,6 +134,31 @@ class HilLink:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def unusable(m) -> str | None:
+    """Why a message from the simulator cannot be used, None if it can: a reading or a state
+    that is not finite, no pressure (no altitude), an attitude that is no rotation (|q| off 1
+    by over 10 %), a position off the Earth. A simulator's bug, a corrupted link: the message
+    is dropped and counted (a HIL_SENSOR only marked: its step is still answered)."""
+    name = m.get_type()
+    if name == "HIL_SENSOR":
+        values = (m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro, m.xmag, m.ymag, m.zmag,
+                  m.abs_pressure, m.pressure_alt, m.temperature)  # fmt: skip
+        if not all(isfinite(v) for v in values) or m.abs_pressure <= 0.0:
+            return f"readings {values}: not finite, or no pressure"
+    elif name in ("ODOMETRY", "HIL_STATE_QUATERNION"):
+        q = tuple(m.q) if name == "ODOMETRY" else tuple(m.attitude_quaternion)
+        values = (m.x, m.y, m.z, m.vx, m.vy, m.vz) if name == "ODOMETRY" else ()
+        rates = (m.rollspeed, m.pitchspeed, m.yawspeed)
+        if not all(isfinite(v) for v in (*q, *values, *rates)):
+            return f"q {q}, {values}, rates {rates}: not finite"
+        if abs(sqrt(sum(c * c for c in q)) - 1.0) > 0.1:
+            return f"q {q}: not a rotation"
+    if name in ("HIL_GPS", "HIL_STATE_QUATERNION") and not (
+            abs(m.lat) <= 900_000_000 and abs(m.lon) <= 1_800_000_000):  # fmt: skip
+        return f"lat {m.lat}, lon {m.lon} [degE7]: off the Earth"
+    return None
 
 
 # A step's state comes in the same write as its HIL_SENSOR. When none follows within this, the
@@ -187,8 +225,12 @@ class SensorEstimate:
         self.truth: dict[int, tuple[float, ...]] = {}
 
     def on_message(self, m) -> None:
-        """Predict on HIL_SENSOR, correct on HIL_GPS, keep ODOMETRY as the truth to log."""
+        """Predict on HIL_SENSOR, correct on HIL_GPS (one that is not later than the last is
+        not used), keep ODOMETRY as the truth to log. A HIL_SENSOR HilLink marked unusable
+        is not predicted on: its step has no estimate."""
         name = m.get_type()
+        if name == "HIL_SENSOR" and getattr(m, "_quadlink_bad", False):
+            return
         if name == "HIL_SENSOR":
             self.last = m
             if self.e is not None:
@@ -205,6 +247,8 @@ class SensorEstimate:
                                         p, v, self.field)  # fmt: skip
                 log.info("state estimate initialised from the first GPS fix")
             elif self.e is not None and self.t_gps is not None:
+                if m.time_usec <= self.t_gps:
+                    return
                 self.e = estimator_gps(self.e, p, v, (m.time_usec - self.t_gps) * 1e-6, self.k)
             self.t_gps = m.time_usec
         elif name == "ODOMETRY":

@@ -31,6 +31,7 @@ import dataclasses
 import logging
 import math
 import socket
+import struct
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -41,6 +42,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from quadlink.common import keyfile, wire
 from quadlink.common import signing as sg
+from quadlink.common.faults import FaultLog
 from quadlink.common.frames import Home
 from quadlink.common.poll import Poller
 from quadlink.common.shell import resolved
@@ -92,13 +94,20 @@ class VehicleLink:
         self.rx = wire.receiver()
         self.signing = signing if signing is not None else sg.Signing()
         self.truncated = 0  # datagrams that ended in a frame cut short (tests/test_fuzz.py)
+        self.faults = FaultLog(log=log)  # messages a field of which does not fit
 
     def fileno(self) -> int:
         return self.sock.fileno()
 
     def send(self, msg) -> None:
+        """Sign (with a key) and send; a message with a field out of its type's range (a state
+        gone wild: an estimator fed garbage) is counted and not sent, never a crash."""
         sg.prepare(self.mav, self.signing, time.time())
-        data = pack(msg, self.mav)
+        try:
+            data = pack(msg, self.mav)
+        except (struct.error, OverflowError, ValueError) as e:
+            self.faults(f"unencodable {msg.get_type()}", str(e))
+            return
         for peer in self.peers:
             with contextlib.suppress(OSError):  # a ground station not there yet
                 self.sock.sendto(data, peer)
@@ -211,14 +220,16 @@ class VehicleProcess:
         """Message by message, not read by read: a controller behind the simulator (real time
         on a busy machine) gets several steps in one read, and each is controlled in turn."""
         for m in msgs:
-            if m.get_type() == "HIL_SENSOR":  # failed and corrected before anything reads it
+            usable = not getattr(m, "_quadlink_bad", False)  # hil.unusable: timing only
+            if m.get_type() == "HIL_SENSOR" and usable:  # failed and corrected before use
                 self.fail_sensors(m)
                 self.calibrate(m)
             self.source.on_message(m)
             if m.get_type() == "HIL_GPS":
                 self.gps = m
             if m.get_type() == "HIL_SENSOR":
-                self.imu = m
+                if usable:
+                    self.imu = m
                 if self.sensor_t is not None:  # no state came for the previous one:
                     self.answer(self.sensor_t, self.last_u, self.v.armed)  # hold the command
                 self.sensor_t = m.time_usec
