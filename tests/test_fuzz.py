@@ -59,6 +59,14 @@ def datagrams(draw) -> bytes:
     return b"".join(parts)
 
 
+def listened(vp: VehicleProcess) -> list[str]:
+    """Every STATUSTEXT the vehicle says from now on, kept (and still sent)."""
+    said: list[str] = []
+    say = vp.statustext
+    vp.statustext = lambda sev, text: (said.append(text), say(sev, text))  # type: ignore[method-assign]
+    return said
+
+
 @pytest.fixture(scope="module")
 def vehicle():
     """An armed vehicle hovering at HOVER (no simulator: its state is set), its link to a
@@ -70,9 +78,7 @@ def vehicle():
     vlink = VehicleLink(gcs.getsockname(), 1)
     vp = VehicleProcess(None, vlink, laws, "spiral", cfg, cfg.sim.control_dt_us,
                         cfg.sitl.home, GroundTruth("odometry", cfg.sitl.home))  # fmt: skip
-    said: list[str] = []
-    say = vp.statustext
-    vp.statustext = lambda sev, text: (said.append(text), say(sev, text))  # type: ignore[method-assign]
+    said = listened(vp)
     try:
         yield vp, gcs, said
     finally:

@@ -27,7 +27,7 @@ from quadlink.controller.hil import GroundTruth, HilLink, SensorEstimate
 from quadlink.controller.vehicle import VehicleLink, VehicleProcess
 from quadlink.missions import MissionFileError, read_plan_lists, read_wpl
 from quadlink.sitl.server import Flight, Session, TcpLink
-from tests.test_fuzz import MESSAGES, QUIET, frame
+from tests.test_fuzz import MESSAGES, QUIET, frame, listened
 
 ROOT = Path(__file__).resolve().parents[1]
 QUIET_LOCAL = [*QUIET, HealthCheck.filter_too_much]
@@ -114,9 +114,7 @@ def vehicle(request):
     source = (SensorEstimate(home, cfg.sitl.mag_field_ned_gauss, cfg.nominal.g, dt * 1e-6)
               if request.param == "estimator" else GroundTruth(request.param, home))  # fmt: skip
     vp = VehicleProcess(link, vlink, laws, "spiral", cfg, dt, home, source)
-    said: list[str] = []
-    say = vp.statustext
-    vp.statustext = lambda sev, text: (said.append(text), say(sev, text))  # type: ignore[method-assign]
+    said = listened(vp)
     try:
         yield vp, sim, said
     finally:
