@@ -40,7 +40,10 @@ def cmd_bridge(args: argparse.Namespace, cfg: BridgeSettings) -> int:
     try:
         if cfg.bridge.zenoh:
             from quadlink.bridge.gateway import Gateway
+            from quadlink.bridge.zsession import log_refusals
 
+            if log_refusals(cfg.zenoh):
+                log.info("zenoh's refusals go to this log (its access_control trace)")
             gateway = Gateway(cfg, instance, router)
         host, port = router.address("vehicle")
         log.info("bridge ready: vehicle link udp://%s:%d%s", host, port,

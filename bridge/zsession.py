@@ -11,6 +11,7 @@ Zenoh refuses silently: a refused put reaches nobody, a refused get has no reply
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -66,6 +67,23 @@ def router_config(z: ZenohConfig) -> dict[str, Any]:
     if acl is not None:
         out["access_control"] = acl
     return out
+
+
+# Zenoh refuses without a word to the application (the gateway never sees a refused put or
+# get). Its access control's trace is the only account: "<session id> on <link> is unauthorized
+# to Put (ingress) on quadlink/vehicle0/cmd", once per session and key expression.
+REFUSALS_LOG = "error,zenoh::net::routing::interceptor::access_control=trace"
+
+
+def log_refusals(z: ZenohConfig) -> bool:
+    """With access rules, Zenoh's account of what it refuses into this process's log (stderr:
+    zenoh writes its log to stdout, which is joined to stderr for it). RUST_LOG, when set, is
+    used instead. Whether it is on."""
+    if access_control(z) is None:
+        return False
+    os.dup2(2, 1)
+    zenoh.init_log_from_env_or(REFUSALS_LOG)
+    return True
 
 
 def access_summary(z: ZenohConfig) -> str:

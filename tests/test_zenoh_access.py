@@ -59,8 +59,13 @@ def test_by_default_nobody_commands_and_everybody_reads(tmp_path):
             assert replies(z, ARM, b'{"arm": true}') == []  # refused: no reply, at once
             assert time.monotonic() - t0 < 2.0
             z.put(ARM, b'{"arm": true}')
+            zid = str(z.info.zid())
         time.sleep(1.0)
         assert not gcs.next("HEARTBEAT").base_mode & 128  # still disarmed
+        # The refusal is in the bridge's log, by the session's id (Zenoh's own account).
+        refused = [ln for ln in b.log.read_text().splitlines() if "is unauthorized to" in ln]
+        assert any(zid in ln and "(ingress) on quadlink/vehicle0/cmd" in ln for ln in refused), (
+            zid, refused[:5])  # fmt: skip
 
 
 def test_with_logins_an_operator_commands_and_a_monitor_only_reads(tmp_path):
