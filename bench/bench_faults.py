@@ -18,12 +18,14 @@ default grids (6 x 6 on the HIL link, 4 x 4 on the ground-station link) about 32
 
     python bench/bench_faults.py [--hil-loss ...] [--hil-delay ...] [--gcs-loss ...]
                                  [--gcs-delay ...] [--figure docs/figures/faults.png]
+                                 [--replot docs/figures/faults.json]
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 import socket
 import subprocess
@@ -153,12 +155,16 @@ def figure(path: Path, hil_grid, gcs_grid, hil, gcs) -> None:
     fig, axes = plt.subplots(1, len(panels), figsize=(6 * len(panels), 4), squeeze=False)
     for ax, (title, cells, value, (losses, delays)) in zip(axes[0], panels, strict=True):
         for d in delays:
-            ax.plot([100 * x for x in losses], [cells[x, d][value] for x in losses], "o-",
-                    label=f"{1000 * d:g} ms")  # fmt: skip
+            ok = [x for x in losses if cells[x, d]["verdict"] in ("flew", "degraded", "PASS")]
+            line = ax.plot([100 * x for x in ok], [cells[x, d][value] for x in ok], "o-",
+                           label=f"{1000 * d:g} ms")[0]  # fmt: skip
+            bad = [x for x in losses if x not in ok]  # lost, or the mission failed: a cross
+            ax.plot([100 * x for x in bad], [cells[x, d][value] for x in bad], "x",
+                    color=line.get_color(), ms=9)  # fmt: skip
         if value == "rmse":
             ax.axhline(TARGET_RMSE_M, color="k", ls="--", lw=0.8, label="target")
             ax.set_yscale("log")
-        ax.set(title=title, xlabel="loss [%]")
+        ax.set(title=f"{title}; x: lost or failed", xlabel="loss [%]")
         ax.legend(title="delay")
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
@@ -174,15 +180,24 @@ def main() -> None:
         ap.add_argument(f"--{link}-loss", type=float, nargs="*", default=losses)
         ap.add_argument(f"--{link}-delay", type=float, nargs="*", default=delays)
     ap.add_argument("--figure", default="docs/figures/faults.png")
+    ap.add_argument("--replot", default=None, metavar="JSON",
+                    help="the figure and tables of an earlier run (its cells' .json)")  # fmt: skip
     args = ap.parse_args()
     hil: dict = {}
     gcs: dict = {}
-    for loss in args.hil_loss:
+    if args.replot:
+        saved = json.loads(Path(args.replot).read_text())
+        for link, cells in (("hil", hil), ("gcs", gcs)):
+            for c in saved[link]:
+                cells[c["loss"], c["delay"]] = c
+            setattr(args, f"{link}_loss", sorted({k[0] for k in cells}))
+            setattr(args, f"{link}_delay", sorted({k[1] for k in cells}))
+    for loss in [] if args.replot else args.hil_loss:
         for delay in args.hil_delay:
             with tempfile.TemporaryDirectory() as d:
                 hil[loss, delay] = hil_cell(loss, delay, Path(d))
             print(f"HIL {loss:.2f} {delay:.3f}: {hil[loss, delay]}", flush=True)
-    for loss in args.gcs_loss:
+    for loss in [] if args.replot else args.gcs_loss:
         for delay in args.gcs_delay:
             with tempfile.TemporaryDirectory() as d:
                 gcs[loss, delay] = gcs_cell(loss, delay, Path(d), 49)
@@ -194,6 +209,9 @@ def main() -> None:
                            "time", "s"))  # fmt: skip
     figure(ROOT / args.figure, (args.hil_loss, args.hil_delay), (args.gcs_loss, args.gcs_delay),
            hil, gcs)  # fmt: skip
+    cells = {link: [{"loss": k[0], "delay": k[1], **v} for k, v in c.items()]
+             for link, c in (("hil", hil), ("gcs", gcs))}  # fmt: skip
+    (ROOT / args.figure).with_suffix(".json").write_text(json.dumps(cells, indent=1))
     print(f"\nfigure: {args.figure}")
 
 

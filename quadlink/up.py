@@ -220,10 +220,14 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
         for c in reversed(children):
             c.stop()
         summary = recorder.close() if recorder is not None else None
+        if summary is not None:
+            from quadlink.bridge.record import summary_line
+
+            say(f"record {out / 'flight.mcap'}: {summary_line(summary)}")
         if children and not args.fast:
             _timing(children[0].log)
     if summary is not None:
-        _report(out, summary, cfg, items)
+        _report(out, cfg, items)
     return 0 if outcome is not None and outcome.ok else 1
 
 
@@ -238,15 +242,13 @@ def _timing(sitl_log: Path) -> None:
             f"most {run} in a row); the simulator slipped {slip} s behind the clock")  # fmt: skip
 
 
-def _report(out: Path, summary: dict, cfg: Config, items: list[ms.Item]) -> None:
+def _report(out: Path, cfg: Config, items: list[ms.Item]) -> None:
     """The flight's figures, from the record; its metrics (over the paper scenario when the
     mission starts with one: its configured duration from the first armed sample)."""
     from dataclasses import replace
 
-    from quadlink.bridge.record import summary_line
     from quadlink.output import metrics_of, metrics_table, run_from_record, write_figures
 
-    say(f"record {out / 'flight.mcap'}: {summary_line(summary)}")
     try:
         run = run_from_record(out / "flight.mcap")
     except ValueError as e:
