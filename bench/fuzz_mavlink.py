@@ -7,9 +7,11 @@ handler, then its telemetry), in process. tests/test_fuzz.py is the short run, i
 
 A crash is any exception that escapes, and any handler's "internal error" (each catches its own
 and says so: that is a bug found). Seeds: one frame of every message of the dialect with a
-zero payload and a correct CRC (random bytes mostly die at the CRC), in a corpus directory that
-atheris grows. Prints the inputs run, their rate, the coverage atheris reached (its last "cov:"
-and "ft:" counts), the peak memory, and the crashes.
+zero payload and a correct CRC (random bytes mostly die at the CRC), and every frame a ground
+station sent the vehicle in a real flight (`quadlink up --fast`'s mission, from its record:
+the mission upload, the commands, the heartbeats; --no-flight leaves them out), in a corpus
+directory that atheris grows. Prints the inputs run, their rate, the coverage atheris reached
+(its last "cov:" and "ft:" counts), the peak memory, and the crashes.
 """
 
 from __future__ import annotations
@@ -101,11 +103,37 @@ def target(signing: bool):  # the harness atheris runs; imports instrumented
     return one
 
 
+def flight_seeds(corpus: Path, instance: int = 54) -> int:
+    """Every frame the ground stations sent the vehicle in `quadlink up --fast`'s default
+    mission, from its record, one seed each."""
+    from quadlink.bridge.record import read_frames
+
+    with tempfile.TemporaryDirectory() as d:
+        cfg = Path(d) / "up.toml"
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        cfg.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{port}"]\n')
+        run = subprocess.run([sys.executable, "-m", "quadlink", "up", "--fast", "--instance",
+                              str(instance), "--config", str(cfg), "--out", f"{d}/up"],
+                             capture_output=True, text=True, timeout=300, cwd=ROOT)  # fmt: skip
+        if run.returncode != 0:
+            raise RuntimeError(f"the seed flight failed: {run.stdout[-2000:]}")
+        n = 0
+        for _topic, _t, m in read_frames(
+            Path(d) / "up" / "flight.mcap", lambda t: "/mavlink_raw/" in t and "/vehicle/" not in t
+        ):
+            (corpus / f"flight_{n}").write_bytes(bytes(m.get_msgbuf()))
+            n += 1
+    return n
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=int, default=300)
     ap.add_argument("--signing", action="store_true", help="the vehicle with a signing key")
     ap.add_argument("--corpus", default=None, help="corpus directory (default: a temporary one)")
+    ap.add_argument("--no-flight", action="store_true", help="no seeds from a real flight")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args, rest = ap.parse_known_args()
     if args.child:
@@ -117,6 +145,7 @@ def main() -> int:
         return 0
     corpus = Path(args.corpus or tempfile.mkdtemp(prefix="quadlink-fuzz-"))
     n = seeds(corpus)
+    flown = 0 if args.no_flight else flight_seeds(corpus)
     t0 = time.monotonic()
     cmd = [sys.executable, __file__, "--child", *(["--signing"] if args.signing else []),
            str(corpus), f"-max_total_time={args.seconds}", "-max_len=300",
@@ -128,8 +157,8 @@ def main() -> int:
     cov = re.findall(r"cov: (\d+) ft: (\d+)", log)
     peak = re.findall(r"stat::peak_rss_mb:\s*(\d+)", log)
     crashes = sorted(p.name for p in corpus.glob("crash-*"))
-    print(f"fuzz_mavlink: {'signing vehicle' if args.signing else 'vehicle'}, {n} seeds, "
-          f"{wall:.0f} s")  # fmt: skip
+    print(f"fuzz_mavlink: {'signing vehicle' if args.signing else 'vehicle'}, {n} seeds and "
+          f"{flown} frames of a flight, {wall:.0f} s")  # fmt: skip
     print(f"inputs run {execs[-1] if execs else '?'} "
           f"({int(execs[-1]) / wall:.0f}/s)" if execs else "inputs run ?")  # fmt: skip
     print(f"coverage: cov {cov[-1][0]} ft {cov[-1][1]}" if cov else "coverage: ?")

@@ -58,8 +58,9 @@ def signing_counts(config: str, instance: int | None) -> tuple[bool, str]:
         for reply in z.get(key, timeout=5.0):
             if reply.ok is not None:
                 d = json.loads(reply.ok.payload.to_bytes())
-                said = [", ".join(f"{n} {why}" for why, n in sorted(d[side].items()) if n) or
-                        "nothing" for side in ("vehicle_refused", "bridge_refused")]  # fmt: skip
+                forms = (("vehicle_refused", "{n} {k}"), ("bridge_refused", "{n} on {k}"))
+                said = [", ".join(form.format(n=n, k=k) for k, n in sorted(d[side].items()) if n)
+                        or "nothing" for side, form in forms]  # fmt: skip
                 return True, f"signing refused: by the vehicle {said[0]}; by the bridge {said[1]}"
     return False, f"no answer to {key} (is the bridge up, and may this session read it?)"
 

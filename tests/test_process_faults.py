@@ -48,8 +48,10 @@ def record_of(tmp_path) -> dict[str, list]:
 
 
 def restart_s(out: str, name: str) -> float:
+    """How long `name` took to serve again, as up said (printed: pytest -s shows it)."""
     m = re.search(rf"{name} serves again \(pid \d+\) ([\d.]+) s after", out)
     assert m, out
+    print(f"\n{name} killed mid-mission: serving again {m.group(1)} s after")
     return float(m.group(1))
 
 
