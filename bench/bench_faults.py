@@ -3,10 +3,11 @@
 
 - HIL link (TCP, the simulator <-> the controller): `quadlink sitl --realtime` and
   `quadlink controller --scenario spiral` (hybrid laws with the boundary layer, 20 s) through a
-  TCP relay; loss is a retransmission 200 ms later (bridge.impair), delay each way. Measured from
-  the controller's log (its truth columns): the RMSE of the position after the first 5 s, the
-  largest error, and whether it flew (RMSE after 5 s under 0.10 m: the report's spiral target
-  under Table 3; "lost": the vehicle hit the ground or strayed over 5 m).
+  TCP relay; loss is what TCP makes of it, a retransmission (bridge.impair), delay each way.
+  Measured from the controller's log (its truth columns): the RMSE of the position after the
+  first 5 s, the largest error after them, and whether it flew (RMSE after 5 s under 0.10 m:
+  the report's spiral target under Table 3; "lost": the vehicle hit the ground or strayed over
+  5 m).
 - Ground-station link (UDP, the bridge <-> a pymavlink mission runner): `quadlink up
   --no-mission` in real time, its bridge's ground-station endpoint through a UDP relay; the
   default mission (the spiral, then a landing) uploaded and flown by quadlink.mission_runner:
@@ -105,7 +106,8 @@ def hil_cell(loss: float, delay: float, tmp: Path) -> dict[str, float | str]:
     rmse = float(np.sqrt(np.mean(err[after] ** 2))) if after.any() else math.nan
     lost = bool(np.any(err[after] > LOST_M) or np.any(p[after, 2] < 0.05))
     verdict = "lost" if lost else "flew" if rmse <= TARGET_RMSE_M else "degraded"
-    return {"rmse": rmse, "max": float(err.max()), "verdict": verdict}
+    top = float(err[after].max()) if after.any() else math.nan
+    return {"rmse": rmse, "max": top, "verdict": verdict}
 
 
 def gcs_cell(loss: float, delay: float, tmp: Path, instance: int) -> dict[str, float | str]:

@@ -14,7 +14,8 @@ link shows of it (Recovery): a lost segment (one read of the relay's) is sent ag
 later segments have reached the receiver (RFC 5681's fast retransmit: their duplicate ACKs back,
 the retransmission forward, three one-way delays after the third) or, if fewer come, `rto_s`
 after it was sent (RFC 6298's timeout; 200 ms, Linux's TCP_RTO_MIN), and the stream behind it
-waits for it (head-of-line blocking).
+waits for it (head-of-line blocking). One loss at a time: the segments held behind a lost one
+are not drawn, so of a steady stream a fraction loss / (1 + 3 loss) is lost (7.7 % at 10 %).
 """
 
 from __future__ import annotations

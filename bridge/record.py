@@ -59,7 +59,9 @@ class Recorder:
         self.last_vehicle_ns: int | None = None
         self.gaps: list[dict[str, float]] = []
         self.events: list[str] = []
-        self.boot_ms: dict[tuple[int, int], int] = {}  # each vehicle sender's latest time_boot_ms
+        # Each vehicle sender's latest time_boot_ms, by message: the streams run on the wall
+        # clock since boot, NAMED_VALUE_FLOAT on simulated time (controller.streams.laws).
+        self.boot_ms: dict[tuple[int, int, int], int] = {}
         self.session = open_session(z, listens=False)
         self.subs = [self.session.declare_subscriber(f"{self.prefix}/{k}", self._on_sample)
                      for k in ("mavlink_raw/*/rx", "telemetry/*")]  # fmt: skip
@@ -77,12 +79,14 @@ class Recorder:
                     time.time_ns()))  # fmt: skip
 
     def _restarted(self, topic: str, m, sysid: int, compid: int, t_ns: int) -> bool:
-        """Whether a vehicle sender restarted: its time_boot_ms went back by over a second."""
+        """Whether a vehicle sender restarted: a message's time_boot_ms went back by over a
+        second."""
         boot = getattr(m, "time_boot_ms", None)
         if topic != f"{self.prefix}/{VEHICLE_RX}" or boot is None:
             return False
-        last = self.boot_ms.get((sysid, compid))
-        self.boot_ms[(sysid, compid)] = boot
+        key = (sysid, compid, m.get_msgId())
+        last = self.boot_ms.get(key)
+        self.boot_ms[key] = boot
         if last is None or boot >= last - 1000:
             return False
         text = f"{sysid}/{compid} restarted: its time_boot_ms went from {last} to {boot} ms"
@@ -149,7 +153,7 @@ class Recorder:
         for s in self.subs:
             s.undeclare()
         self.stop.set()
-        self.writer.join(10.0)
+        self.writer.join()  # it ends once the queue is drained: the file is whole
         summary = {"loss": self.loss(), "messages": self.counts, "gaps": self.gaps,
                    "events": self.events}  # fmt: skip
         self.w.add_metadata("quadlink.loss",

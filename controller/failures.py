@@ -13,9 +13,10 @@ motor (1-4, 0 all)       off       no command for that rotor: it spins down (PX4
 GPS (0, 1)               off       no fix: GPS_RAW_INT without one, arming refused, a flight
                                    lands where it is (PX4: off)
 gyro, accel, mag, baro   off       the group's HIL_SENSOR.fields_updated bits cleared and its
-(0 all, 1)                         values held at the last sample: nothing new for the estimator
-                                   and HIGHRES_IMU, the sensor unhealthy in SYS_STATUS, arming
-                                   refused (PX4: the sample is not published)
+(0 all, 1)                         values held at the last sample before the failure: nothing
+                                   new for HIGHRES_IMU, the estimator coasting on the held
+                                   values, the sensor unhealthy in SYS_STATUS, arming refused
+                                   (PX4: the sample is not published)
                          stuck     the last sample before the failure, again and again, flagged
                                    as new (PX4: stuck, the last sample republished)
                          garbage   uniform values over the sensor's range, a function of

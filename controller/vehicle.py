@@ -224,7 +224,8 @@ class VehicleProcess:
             if m.get_type() == "HIL_SENSOR" and usable:  # failed and corrected before use
                 self.fail_sensors(m)
                 self.calibrate(m)
-            self.source.on_message(m)
+            if not (m.get_type() == "HIL_GPS" and self.failures.gps_off):
+                self.source.on_message(m)  # the receiver off: nothing reaches the estimator
             if m.get_type() == "HIL_GPS":
                 self.gps = m
             if m.get_type() == "HIL_SENSOR":
@@ -340,15 +341,15 @@ class VehicleProcess:
 
     def fail_sensors(self, m) -> None:
         """A HIL_SENSOR as the injected sensor failures give it (controller.failures), in
-        place, where PX4's simulator_mavlink applies them: before everything that reads it."""
-        if not self.failures.sensors:
-            self.held.clear()
-            return
+        place, where PX4's simulator_mavlink applies them: before everything that reads it.
+        Each sensor's last sample is kept throughout, so that a failure holds the one before
+        it."""
         fields = {k: getattr(m, k) for k in m.fieldnames}
         out, self.held = failures.sensor_sample(self.failures, fields, self.held,
                                                 self.failsafe.failure_seed)  # fmt: skip
-        for k, v in out.items():
-            setattr(m, k, v)
+        if self.failures.sensors:
+            for k, v in out.items():
+                setattr(m, k, v)
 
     def calibrate(self, m) -> None:
         """A HIL_SENSOR: its raw readings to the calibration under way, then corrected in place

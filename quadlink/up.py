@@ -83,12 +83,12 @@ class ChildDied(RuntimeError):
                          f"{child.last_line()}")  # fmt: skip
 
 
-def restart(c: Child, recorder) -> None:
+def restart(c: Child, recorder, limit: int) -> None:
     """A child that died, started again as compose's restart policy would; said, and marked in
     the record with how long it took to serve again."""
     t0 = time.monotonic()
-    died = f"{c.name} exited with status {c.proc.returncode}: restarting ({c.starts} of the " \
-        f"restarts allowed)"  # fmt: skip
+    died = f"{c.name} exited with status {c.proc.returncode}: restarting ({c.starts} of " \
+        f"{limit})"  # fmt: skip
     say(died)
     if recorder is not None:
         recorder.note(died)
@@ -203,7 +203,7 @@ def cmd_up(args: argparse.Namespace, cfg: Config) -> int:
                 if c.proc.poll() is not None:
                     if c.starts > args.restart:
                         raise ChildDied(c)
-                    restart(c, recorder)
+                    restart(c, recorder, args.restart)
             time.sleep(0.1)
         if stopped:
             say(f"stopped by {stopped[0]}")

@@ -1,9 +1,9 @@
 """A soak: `quadlink up --fast --no-mission` (lockstep, the recorder attached) with a monitor
 attached, the default mission flown back to back by a pymavlink mission runner on the offboard
-port, every stream the vehicle has on; sampled every few seconds: each process's memory (RSS)
-and open file descriptors, and the rate of each message the runner hears. At the end, the
-record's summary (frames missing, gaps). tests/test_soak.py runs a minute of it; bench/soak.py
-an hour, with the figure.
+port, every stream the vehicle has on. Sampled when a mission ends, once sample_s has passed
+since the last sample: each process's memory (RSS) and open file descriptors, and the rate of
+each of the vehicle's messages the runner heard. At the end, the record's summary (frames
+missing, gaps). tests/test_soak.py runs a minute of it; bench/soak.py an hour, with the figure.
 """
 
 from __future__ import annotations
@@ -106,11 +106,15 @@ def soak(tmp: Path, duration_s: float, instance: int, sample_s: float = 5.0) -> 
     finally:
         if run is not None:
             run.close()
-        if monitor is not None:
-            monitor.terminate()
-            monitor.wait(20)
-        up.send_signal(signal.SIGINT)
-        rest, _ = up.communicate(timeout=120)
+        for p, sig in ((monitor, signal.SIGTERM), (up, signal.SIGINT)):
+            if p is None:
+                continue
+            p.send_signal(sig)
+            try:
+                rest = p.communicate(timeout=120)[0] or ""
+            except subprocess.TimeoutExpired:
+                p.kill()
+                rest = p.communicate()[0] or ""
         m = re.search(r"record \S+: (.*)", rest)
         out.record = m.group(1) if m else rest[-500:]
     return out

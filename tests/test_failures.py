@@ -39,13 +39,18 @@ def take_off(gcs: Gcs, alt_m: float) -> None:
     gcs.next("STATUSTEXT", 60.0, lambda m: "takeoff complete" in m.text)
 
 
-def sim_seconds(gcs: Gcs, seconds: float) -> tuple[float, float, float]:
-    """Wait `seconds` of simulated time (QL_LAWS carries it: the stack runs in lockstep, faster
-    than the wall clock); the vehicle's position NED [m] then."""
+def furthest_over(gcs: Gcs, seconds: float, ned: tuple[float, float, float]) -> float:
+    """Over the next `seconds` of simulated time (QL_LAWS carries it: the stack runs in
+    lockstep, faster than the wall clock), the furthest the vehicle was from ned [m], in its
+    QL_LAWS samples (10 Hz of wall time)."""
     t0 = gcs.next("DEBUG_FLOAT_ARRAY", 5.0).time_usec
-    m = gcs.next("DEBUG_FLOAT_ARRAY", 60.0, lambda m: m.time_usec - t0 >= seconds * 1e6)
-    x, y, z = m.data[16:19]  # the paper's frame: x, y, z up (mavlink_codec.DEBUG_FIELDS)
-    return y, x, -z
+    worst = 0.0
+    while True:
+        m = gcs.next("DEBUG_FLOAT_ARRAY", 60.0)
+        x, y, z = m.data[16:19]  # the paper's frame: x, y, z up (mavlink_codec.DEBUG_FIELDS)
+        worst = max(worst, math.dist((y, x, -z), ned))
+        if m.time_usec - t0 >= seconds * 1e6:
+            return worst
 
 
 def test_a_failed_sensor_shows_where_px4_shows_it_and_its_garbage_repeats_by_the_seed(tmp_path):
@@ -101,8 +106,7 @@ def test_a_motor_at_85_percent_at_20_m_the_tuned_profile_holds_table_2_falls(
         take_off(gcs, 20.0)
         assert gcs.command(INJECT, MOTOR, SLOW, 1).result == ACCEPTED
         if holds:
-            north, east, down = sim_seconds(gcs, 10.0)
-            assert math.dist((north, east, down), (0.0, 0.0, -20.0)) < 0.5
+            assert furthest_over(gcs, 10.0, (0.0, 0.0, -20.0)) < 0.5
         else:
             assert gcs.text(lambda t: "landed" in t, 0, 60.0)
             assert gcs.next("LOCAL_POSITION_NED").z > -0.5

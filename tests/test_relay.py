@@ -205,8 +205,9 @@ def test_tcp_loss_is_a_retransmission_late_by_the_rto_and_nothing_is_lost(tmp_pa
         stop(proc)
         srv.close()
     retransmitted = json.loads(stats.read_text())["up"]["retransmitted"]
-    assert within(retransmitted, n, 0.2)
-    assert sum(t >= 0.1 for t in late) >= retransmitted  # each, and what waited behind it
+    assert within(retransmitted, n, 0.2) and retransmitted >= 8  # seeded: 20 expected
+    # Each lost segment arrives three writes (120 ms) late or more, and what waited behind it.
+    assert sum(t >= 0.1 for t in late) >= retransmitted
     assert max(late) < 0.2 * 4  # no segment waits beyond a few timeouts
 
 

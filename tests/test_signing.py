@@ -224,7 +224,8 @@ def test_the_bridge_forwards_signed_frames_checks_its_required_endpoints_and_hol
             # The other endpoint does not require signatures: its unsigned frames reach the
             # vehicle, which refuses them and sends its counts; both sides' are on Zenoh.
             no_ack_and_disarmed(other, [arm_frame(forger(None)) for _ in range(N)])
-            deadline = time.monotonic() + 5.0
+            # The counts go with each report: the first at once, the next 5 s later.
+            deadline = time.monotonic() + 12.0
             while time.monotonic() < deadline:
                 ok, sec = get_json(z, "quadlink/vehicle0/telemetry/security")
                 if sec["vehicle_refused"].get("unsigned", 0) >= N:

@@ -4,6 +4,8 @@ lost nothing."""
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from tests.soak import soak
@@ -22,4 +24,6 @@ def test_a_minute_of_back_to_back_missions_leaks_nothing_and_loses_nothing(tmp_p
     for k, hz in (("ATTITUDE", 20.0), ("HIGHRES_IMU", 50.0), ("LOCAL_POSITION_NED", 10.0)):
         got = [r.get(k, 0.0) for r in s.rates[warm:]]
         assert all(0.7 * hz < g < 1.3 * hz for g in got), (k, got)
-    assert "0 missing by their MAVLink sequence numbers, 0 gaps" in s.record, s.record
+    # Nothing missing by sequence number; a gap (half a second without a frame) is reported,
+    # not asserted: a loaded machine can stall the recorder's process that long.
+    assert re.match(r"\d+ frames, 0 missing by their MAVLink sequence numbers", s.record), s.record

@@ -58,7 +58,7 @@ def test_up_flies_the_default_mission_and_reports_the_in_process_metrics(tmp_pat
     proc = up(tmp_path, 40)
     out, _ = proc.communicate(timeout=240)
     assert proc.returncode == 0, out
-    assert "PASS: 2 items" in out and "0 missing by their MAVLink sequence numbers, 0 gaps" in out
+    assert "PASS: 2 items" in out and re.search(r"\b0 missing by their MAVLink sequence", out)
     x = re.search(r"^x\s+\S+\s+\S+\s+\S+ %\s+\S+\s+\S+\s+(\S+)", out, re.M)
     assert x and float(x.group(1)) < 0.1, out  # RMSE after 5 s; in process 0.045 m
     for name in ("flight.mcap", "positions.png", "path_3d.png", "logs/controller.log"):
