@@ -112,8 +112,12 @@ def stop(proc: subprocess.Popen, timeout_s: float = 5.0) -> None:
 
 
 def port_free(kind: int, port: int) -> bool:
-    """Nothing is bound to `port` (socket.SOCK_STREAM or SOCK_DGRAM) on 127.0.0.1."""
+    """Nothing is bound to `port` (socket.SOCK_STREAM or SOCK_DGRAM) on 127.0.0.1. TCP binds as
+    the simulator does, with SO_REUSEADDR: a connection left in TIME_WAIT by a simulator that
+    was killed does not hold the port (without it, up refused to start for a minute after)."""
     with socket.socket(socket.AF_INET, kind) as s:
+        if kind == socket.SOCK_STREAM:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind(("127.0.0.1", port))
         except OSError:
