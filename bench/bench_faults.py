@@ -32,7 +32,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +42,7 @@ sys.path.insert(0, str(ROOT))
 from quadlink.mission_runner import MissionRun  # noqa: E402
 from quadlink.up import default_mission  # noqa: E402
 from tests.sitl.px4_client import SitlProcess  # noqa: E402
+from tests.test_relay import relay, stop  # noqa: E402
 
 SPIRAL_S = 20.0
 TARGET_RMSE_M = 0.10  # the report's spiral target with Table 3's disturbances
@@ -55,34 +55,13 @@ def free_port(kind: int) -> int:
         return s.getsockname()[1]
 
 
-def relay(kind: str, listen: int, target: int, loss: float, delay: float, seed: int,
-          log: Path) -> subprocess.Popen:  # fmt: skip
-    proc = subprocess.Popen([sys.executable, "-m", "quadlink", "relay", kind, "--listen",
-                             f"127.0.0.1:{listen}", "--target", f"127.0.0.1:{target}", "--loss",
-                             str(loss), "--delay", str(delay), "--seed", str(seed)],
-                            stderr=log.open("w"))  # fmt: skip
-    deadline = time.monotonic() + 20.0
-    while "relay ready" not in log.read_text():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            raise RuntimeError(log.read_text())
-        time.sleep(0.05)
-    return proc
-
-
-def stop(proc: subprocess.Popen) -> None:
-    proc.terminate()
-    try:
-        proc.wait(10.0)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-
-
 def hil_cell(loss: float, delay: float, tmp: Path) -> dict[str, float | str]:
     """The spiral through a TCP relay on the HIL link: its errors from the controller's log."""
     sitl = SitlProcess(tmp, args=("--realtime",))
     lport = free_port(socket.SOCK_STREAM)
-    rel = relay("tcp", lport, sitl.port, loss, delay, 1, tmp / "relay_hil.log")
+    rel = relay(
+        tmp, "tcp", lport, sitl.port, "--loss", str(loss), "--delay", str(delay), "--seed", "1"
+    )
     log = tmp / "flight.csv"
     try:
         run = subprocess.run([sys.executable, "-m", "quadlink", "controller", "--scenario",
@@ -117,7 +96,7 @@ def gcs_cell(loss: float, delay: float, tmp: Path, instance: int) -> dict[str, f
     zport = free_port(socket.SOCK_STREAM)
     cfg.write_text(f'[bridge]\ngcs = "127.0.0.1:{lport}"\noffboard = ""\n'
                    f'[zenoh]\nlisten = ["tcp/127.0.0.1:{zport}"]\n')  # fmt: skip
-    rel = relay("udp", lport, gport, loss, delay, 1, tmp / "relay_gcs.log")
+    rel = relay(tmp, "udp", lport, gport, "--loss", str(loss), "--delay", str(delay), "--seed", "1")
     stack = subprocess.Popen([sys.executable, "-m", "quadlink", "up", "--no-mission",
                               "--instance", str(instance), "--config", str(cfg), "--out",
                               str(tmp / "up")], stdout=subprocess.DEVNULL,
